@@ -1,0 +1,339 @@
+"""Closed loop (FORMULATION §9): plant, disturbances, and all agents solving simultaneously every step.
+
+Every controller — the distributed robust MPC, its nominal variant and the baselines — is a *team
+controller* with the same two verbs: ``start()`` once and ``step(t, states) -> list[AgentStep]`` every
+sampling instant. The plant and the log are shared, so every method drops into the same metrics and figures.
+
+The distributed controller is synchronous: at step t every agent announces its assumed trajectory
+xi_hat(.|t), receives its neighbours', solves, and applies the first input. With ``workers > 1`` the agents'
+solves run in that many processes, each owning the solvers of its agents; every agent computes exactly what
+it would compute in one process, so the trajectories are identical.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import platform
+import time
+import zlib
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import casadi as ca
+import numpy as np
+
+from .agent import Agent, AgentStep, SolverPool
+from .initial import InitialPlan, initial_plan
+from .log import RunLog
+from .model import euler_np, rk4_np
+from .plan import AssumedPlan
+from .robust import sample_disturbance
+from .scenario import Scenario, ScenarioError
+from .terminal import AgentParams, Report, derive_params, format_report, initial_feasibility
+
+__all__ = ["run", "GuaranteeError", "DistributedTeam", "TeamController", "agent_rng", "Plant", "prepare"]
+
+
+class GuaranteeError(ScenarioError):
+    """The scenario fails a §8 condition and the run was not forced."""
+
+
+class TeamController(Protocol):
+    method: str
+    params: list[AgentParams]
+    report: Report
+
+    def start(self) -> None: ...
+
+    def step(self, t: int, states: np.ndarray) -> list[AgentStep]: ...
+
+    def close(self) -> None: ...
+
+
+def agent_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
+    """The disturbance stream of one agent: seeded by the scenario seed and the agent's id only, so a robot
+    running in its own process draws exactly what the simulator draws for it."""
+    return np.random.default_rng([int(scenario.seed), zlib.crc32(agent_id.encode())])
+
+
+class Plant:
+    """The disturbed robots: xi(t+1) = f(xi(t), u(t)) + w(t), w drawn from scale x W."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.rngs = [agent_rng(scenario, a.id) for a in scenario.agents]
+        self.ells = [a.robot.offset for a in scenario.agents]
+
+    def disturbance(self, i: int) -> np.ndarray:
+        sc = self.scenario
+        w = sample_disturbance(self.rngs[i], sc.disturbance.position, sc.disturbance.heading, sc.plant.draw)
+        return w * sc.plant.scale
+
+    def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sc = self.scenario
+        if sc.plant.integrator == "rk4":
+            nxt = rk4_np(xi, u, self.ells[i], sc.dt)
+        else:
+            nxt = euler_np(xi, u, self.ells[i], sc.dt)
+        w = self.disturbance(i)
+        return nxt + w, w
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the distributed controller
+
+
+def _worker_main(conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]) -> None:
+    """A worker process: owns the agents ``indices`` and their solvers; answers step requests."""
+    try:
+        params, _ = derive_params(scenario, method)
+        pool = SolverPool(scenario.controller.solver)
+        agents = {i: Agent(scenario, params, i, pool) for i in indices}
+        for i, ag in agents.items():
+            ag.initialise(init["X"][i], init["U"][i], init["D"][i], init["lam_g"][i], init["lam_x"][i])
+        conn.send(("ready", pool.build_s))
+        while True:
+            msg = conn.recv()
+            if msg[0] == "stop":
+                break
+            if msg[0] == "fail":
+                for i, steps in msg[1].items():
+                    if i in agents:
+                        agents[i].force_failure(steps)
+                continue
+            _, t, states, plans = msg
+            out = [agents[i].step(t, states[i], plans) for i in indices]
+            conn.send(("ok", out))
+    except (EOFError, KeyboardInterrupt):  # parent went away or Ctrl-C: leave quietly
+        pass
+    except Exception as exc:  # pragma: no cover - reported to the parent
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:
+            pass
+
+
+class DistributedTeam:
+    """Robust (or nominal) distributed MPC for the whole team (the simulator's view of Algorithm 1)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        method: str | None = None,
+        *,
+        workers: int = 1,
+        params: tuple[list[AgentParams], Report] | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.method = method or scenario.controller.method
+        self.params, self.report = params or derive_params(scenario, self.method)
+        self.workers = max(1, int(workers))
+        self.pool = SolverPool(scenario.controller.solver)
+        t0 = time.perf_counter()
+        self.agents = [Agent(scenario, self.params, i, self.pool) for i in range(scenario.n_agents)]
+        self.build_s = time.perf_counter() - t0
+        self.init: InitialPlan | None = None
+        self._procs: list[Any] = []
+        self._conns: list[Any] = []
+        self._assign: list[list[int]] = []
+        self._failures: dict[int, set[int]] = {}
+
+    def plan_initial(self) -> InitialPlan:
+        self.init = initial_plan(self.agents, self.scenario)
+        initial_feasibility(self.scenario, self.params, self.init.X, self.init.U, self.report)
+        return self.init
+
+    def inject_failures(self, failures: dict[str, set[int]]) -> None:
+        """Force the named agents' solves to fail at the given steps."""
+        idx = {a.id: i for i, a in enumerate(self.agents)}
+        for aid, steps in failures.items():
+            self._failures[idx[aid]] = set(steps)
+            self.agents[idx[aid]].force_failure(set(steps))
+
+    def start(self) -> None:
+        init = self.init or self.plan_initial()
+        for i, ag in enumerate(self.agents):
+            ag.initialise(init.X[i], init.U[i], init.D[i], init.lam_g[i], init.lam_x[i])
+        if self.workers > 1:
+            ctx = mp.get_context("spawn")
+            k = min(self.workers, len(self.agents))
+            self._assign = [list(range(w, len(self.agents), k)) for w in range(k)]
+            payload = {"X": init.X, "U": init.U, "D": init.D, "lam_g": init.lam_g, "lam_x": init.lam_x}
+            for idx in self._assign:
+                a, b = ctx.Pipe()
+                p = ctx.Process(target=_worker_main, args=(b, self.scenario, self.method, idx, payload),
+                                daemon=True)
+                p.start()
+                self._procs.append(p)
+                self._conns.append(a)
+            for c in self._conns:
+                msg = c.recv()
+                if msg[0] != "ready":
+                    raise RuntimeError(f"worker failed to start: {msg[1]}")
+            if self._failures:
+                for c in self._conns:
+                    c.send(("fail", self._failures))
+
+    def announced(self, t: int) -> dict[str, AssumedPlan]:
+        return {a.id: a.assumed_plan(t) for a in self.agents}
+
+    def step(self, t: int, states: np.ndarray) -> list[AgentStep]:
+        plans = self.announced(t)
+        if not self._conns:
+            return [ag.step(t, states[i], plans) for i, ag in enumerate(self.agents)]
+        for c, idx in zip(self._conns, self._assign, strict=True):
+            c.send(("step", t, {i: states[i] for i in idx}, plans))
+        out: list[AgentStep | None] = [None] * len(self.agents)
+        for c, idx in zip(self._conns, self._assign, strict=True):
+            kind, res = c.recv()
+            if kind != "ok":
+                raise RuntimeError(f"worker error: {res}")
+            for i, r in zip(idx, res, strict=True):
+                out[i] = r
+        # keep the main process's copies of the assumed trajectories in step with the workers
+        for i, r in enumerate(out):
+            assert r is not None
+            self.agents[i]._shift(r.X, r.U, self.agents[i].Dhat)
+        return out  # type: ignore[return-value]
+
+    def close(self) -> None:
+        for c in self._conns:
+            try:
+                c.send(("stop",))
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+        self._procs, self._conns = [], []
+
+
+def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) -> TeamController:
+    """The team controller for ``method`` (default: the scenario's)."""
+    method = method or scenario.controller.method
+    if method in ("robust", "nominal"):
+        return DistributedTeam(scenario, method, workers=workers)
+    raise ScenarioError("controller.method", f"unknown method {method!r}")
+
+
+def run(
+    scenario: Scenario,
+    *,
+    method: str | None = None,
+    workers: int = 1,
+    force: bool = False,
+    steps: int | None = None,
+    progress: Callable[[int, int, list[AgentStep]], None] | None = None,
+    failures: dict[str, set[int]] | None = None,
+    controller: TeamController | None = None,
+) -> RunLog:
+    """Run the closed loop and return its :class:`RunLog`.
+
+    Raises :class:`GuaranteeError` before any closed-loop step when a §8 condition fails for the robust
+    method, unless ``force`` (or ``controller.require_guarantees: false``). Ctrl-C (KeyboardInterrupt) ends
+    the loop early and returns the steps completed so far with ``interrupted = True``.
+    """
+    t_start = time.perf_counter()
+    ctrl = controller or prepare(scenario, method, workers=workers)
+    method = ctrl.method
+    A, N = scenario.n_agents, scenario.horizon
+    T = int(steps if steps is not None else scenario.steps)
+    must_hold = method == "robust" and scenario.controller.require_guarantees and not force
+    if must_hold and not ctrl.report.all_pass:
+        raise GuaranteeError(
+            "controller",
+            "the sufficient conditions of §8 do not hold, so the guarantees would not either; fix the failing "
+            "conditions below or run anyway with --force (require_guarantees: false)\n"
+            + format_report(ctrl.report),
+        )
+    if isinstance(ctrl, DistributedTeam):
+        ctrl.plan_initial()
+        if failures:
+            ctrl.inject_failures(failures)
+        if must_hold and not ctrl.report.all_pass:
+            raise GuaranteeError("controller.initial_plan", "the initial plan fails condition 6\n"
+                                 + format_report(ctrl.report))
+    plant = Plant(scenario)
+    states = np.zeros((A, T + 1, 3))
+    inputs = np.zeros((A, T, 2))
+    dist = np.zeros((A, T, 3))
+    plans = np.full((A, T, N + 1, 3), np.nan)
+    solve_ms = np.zeros((A, T))
+    iters = np.zeros((A, T), dtype=int)
+    status = np.full((A, T), "", dtype=object)
+    events: list[dict[str, Any]] = []
+    states[:, 0] = [a.start_array for a in scenario.agents]
+    done = 0
+    interrupted = False
+    t_loop = time.perf_counter()
+    try:
+        ctrl.start()
+        for t in range(T):
+            res = ctrl.step(t, states[:, t])
+            for i, r in enumerate(res):
+                inputs[i, t] = r.u
+                plans[i, t] = r.X
+                solve_ms[i, t] = r.solve_ms
+                iters[i, t] = r.iterations
+                status[i, t] = r.status
+                if r.status != "ok":
+                    events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
+                states[i, t + 1], dist[i, t] = plant.step(i, states[i, t], r.u)
+            done = t + 1
+            if progress is not None:
+                progress(done, T, res)
+    except KeyboardInterrupt:
+        interrupted = True
+        events.append({"step": done, "agent": None, "kind": "interrupted", "detail": "KeyboardInterrupt"})
+    finally:
+        ctrl.close()
+    loop_s = time.perf_counter() - t_loop
+    init = getattr(ctrl, "init", None)
+    meta = {
+        "drmpc_version": _version(),
+        "casadi": ca.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "workers": workers,
+        "build_s": getattr(ctrl, "build_s", 0.0),
+        "loop_s": loop_s,
+        "wall_s": time.perf_counter() - t_start,
+        "initial_plan": None if init is None else {
+            "method": init.method, "status": init.status, "time_s": init.time_s, "iterations": init.iterations,
+        },
+        "fingerprint": _safe_fingerprint(scenario),
+    }
+    return RunLog(
+        scenario=scenario,
+        method=method,
+        states=states[:, : done + 1].copy(),
+        inputs=inputs[:, :done].copy(),
+        disturbance=dist[:, :done].copy(),
+        plans=plans[:, :done].copy(),
+        solve_ms=solve_ms[:, :done].copy(),
+        iterations=iters[:, :done].copy(),
+        status=status[:, :done].copy(),
+        events=events,
+        report=ctrl.report.as_dict(),
+        params={"d_min": scenario.controller.d_min, "agents": {p.id: p.as_dict() for p in ctrl.params}},
+        meta=meta,
+        interrupted=interrupted,
+    )
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("drmpc")
+    except Exception:  # pragma: no cover - running from a source tree
+        return "0+unknown"
+
+
+def _safe_fingerprint(scenario: Scenario) -> str | None:
+    try:
+        return scenario.fingerprint()
+    except NotImplementedError:
+        return None
