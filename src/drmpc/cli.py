@@ -1,0 +1,202 @@
+"""Command line: ``drmpc run | check | scenarios``.
+
+Exit status: 0 success (verdict safe); 1 the run's verdict is unsafe, or ``check`` found a failing
+condition; 2 invalid input (the message names the field); 130 interrupted (what was computed is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
+
+__all__ = ["main"]
+
+
+def _err(msg: str) -> None:
+    print(f"drmpc: error: {msg}", file=sys.stderr)
+
+
+class Progress:
+    """A one-line progress bar on stderr (only when it is a terminal, unless forced)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.fallbacks = 0
+
+    def __call__(self, done: int, total: int, results: list[Any]) -> None:
+        self.fallbacks += sum(r.status != "ok" for r in results)
+        if not self.enabled:
+            return
+        width = 30
+        frac = done / max(total, 1)
+        bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
+        el = time.perf_counter() - self.t0
+        eta = el / frac - el if frac > 0 else 0.0
+        ms = max((r.solve_ms for r in results), default=0.0)
+        sys.stderr.write(
+            f"\r  [{bar}] {done}/{total} steps  {el:5.1f}s  eta {eta:4.0f}s  slowest solve {ms:6.1f} ms  "
+            f"fallbacks {self.fallbacks}"
+        )
+        sys.stderr.flush()
+        if done == total:
+            sys.stderr.write("\n")
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _load(args: argparse.Namespace) -> Scenario:
+    sc = load_scenario(args.scenario)
+    changes: dict[str, Any] = {}
+    if getattr(args, "seed", None) is not None:
+        changes["seed"] = int(args.seed)
+    if getattr(args, "steps", None) is not None:
+        if args.steps < 1:
+            raise ScenarioError("--steps", f"must be a positive integer, got {args.steps}")
+        changes["steps"] = int(args.steps)
+    if changes:
+        sc = replace(sc, **changes)
+    if getattr(args, "method", None):
+        sc = load_scenario({**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}})
+    return sc
+
+
+def _print_verdict(summary: dict[str, Any], out: Path | None) -> None:
+    m = summary
+    ma, mo = m.get("min_agent_distance") or {}, m.get("min_obstacle_distance") or {}
+    sm = m.get("solve_ms") or {}
+
+    def fmt(x: Any) -> str:
+        return "n/a" if x is None else f"{x:.4g}"
+
+    print(f"  verdict: {str(m.get('verdict', '?')).upper()}")
+    print(f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})")
+    print(f"  min agent-obstacle distance: {fmt(mo.get('value'))} m (step {mo.get('step')}, "
+          f"{mo.get('agent')} / {mo.get('obstacle')})")
+    print(f"  max input-bound violation:   {fmt(m.get('max_input_violation'))}")
+    print(f"  total cost:                  {fmt(m.get('total_cost'))}")
+    print(f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}")
+    print(f"  fallbacks: {m.get('fallbacks')}")
+    fg = m.get("final_goal_distance") or {}
+    wr = m.get("within_terminal_radius") or {}
+    print("  final distance to goal: " + ", ".join(
+        f"{k} {v:.3g} m{'' if wr.get(k) in (None, True) else ' (outside terminal radius)'}" for k, v in fg.items()))
+    if out is not None:
+        print(f"  outputs in {out}/")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from . import metrics
+    from .sim import run
+
+    sc = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    print(f"drmpc run: scenario '{sc.name}' ({sc.n_agents} agents, {len(sc.obstacles)} obstacles, "
+          f"dt = {sc.dt:g} s, N = {sc.horizon}, {sc.steps} steps, method {sc.controller.method}, seed {sc.seed})")
+    prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
+    log = run(sc, workers=args.workers, force=args.force, progress=prog)
+    rep = log.report
+    fails = [c for c in rep["conditions"] if not c["pass"]]
+    if fails:
+        print(f"  WARNING: guarantees do not hold ({len(fails)} failing §8 conditions; see summary.json)")
+    else:
+        print("  §8 sufficient conditions: all PASS (guarantees hold)")
+    if log.interrupted:
+        print(f"  interrupted after {log.n_steps} steps; writing what was computed")
+    paths = log.save(out, figures=not args.no_figures, animate=args.animate)
+    summary = metrics.summarize(log)
+    _print_verdict(summary, out)
+    del paths
+    if log.interrupted:
+        return 130
+    return 0 if summary.get("verdict") == "safe" else 1
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .sim import prepare
+    from .terminal import format_report
+
+    sc = _load(args)
+    ctrl = prepare(sc)
+    print(f"drmpc check: scenario '{sc.name}' is valid ({sc.n_agents} agents, {len(sc.obstacles)} obstacles)")
+    if not args.no_initial and hasattr(ctrl, "plan_initial"):
+        try:
+            init = ctrl.plan_initial()
+            print(f"initial plan: {init.method} solve, {init.status}, {init.time_s:.2f} s")
+        except ScenarioError as exc:
+            print(format_report(ctrl.report))
+            _err(str(exc))
+            return 1
+    print(format_report(ctrl.report))
+    for p in ctrl.params:
+        print(f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
+              f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m")
+    return 0 if ctrl.report.all_pass else 1
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    items = builtin_scenarios()
+    width = max((len(k) for k in items), default=0)
+    for name, desc in items.items():
+        print(f"  {name.ljust(width)}  {desc}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="drmpc",
+        description="Distributed robust MPC for teams of nonholonomic robots (Dai et al. 2022, and beyond).",
+    )
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def scenario_arg(p: argparse.ArgumentParser) -> None:
+        p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+        p.add_argument("--seed", type=int, help="override the scenario's seed")
+        p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
+        p.add_argument("--method", help="override controller.method")
+
+    p = sub.add_parser("run", help="run a scenario in closed loop and write trajectories, metrics and figures")
+    scenario_arg(p)
+    p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
+    p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
+    p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")
+    scenario_arg(p)
+    p.add_argument("--no-initial", action="store_true", help="skip the initial-plan solve (condition 6)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=cmd_scenarios)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        _err(str(exc))
+        return 2
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
