@@ -52,6 +52,7 @@ def solver_options(spec: SolverSpec, *, warm: bool) -> dict[str, Any]:
             "ipopt.max_iter": spec.max_iter,
             "ipopt.mu_strategy": "adaptive",
             "ipopt.linear_solver": "mumps",
+            "ipopt.honor_original_bounds": "yes",
         }
         if warm:
             opts.update(
