@@ -6,13 +6,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from builders import make_scenario
 from drmpc import geometry as geo
 from drmpc.model import euler_np
 from drmpc.scenario import PlantSpec
 from drmpc.sim import DistributedTeam, GuaranteeError, run
 from drmpc.terminal import kappa_np
-
-from .conftest import make_scenario
 
 
 @pytest.fixture(scope="module")

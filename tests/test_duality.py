@@ -4,10 +4,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from builders import random_convex
 from drmpc import geometry as geo
 from drmpc.problem import dual_avoidance
-
-from .test_geometry import random_convex
 
 
 def max_dual_distance(body, p, theta, other):

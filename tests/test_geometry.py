@@ -1,13 +1,8 @@
 import numpy as np
 import pytest
 
+from builders import random_convex
 from drmpc import geometry as geo
-
-
-def random_convex(rng, n=8, scale=1.0, center=(0.0, 0.0)):
-    pts = rng.normal(size=(n, 2)) * scale + np.asarray(center)
-    hull = geo.convex_hull(pts)
-    return geo.from_vertices(hull)
 
 
 def test_unit_boxes_distance():
