@@ -825,9 +825,6 @@ def test_mutated_valid_scenarios_only_raise_scenario_error(data):
     _loads_or_scenario_error(d)
 
 
-_TMP = Path(tempfile.mkdtemp(prefix="drmpc-scenario-test-"))
-
-
 @settings(max_examples=100, deadline=None)
 @given(st.data())
 def test_mangled_yaml_text_only_raises_scenario_error(data):
@@ -840,6 +837,7 @@ def test_mangled_yaml_text_only_raises_scenario_error(data):
             + data.draw(st.text(alphabet=":-[]{},'\"&*!|> \n\t#0123456789.aexyz", max_size=4))
             + text[j:]
         )
-    p = _TMP / "mangled.yaml"
-    p.write_text(text, encoding="utf-8")
-    _loads_or_scenario_error(p)
+    with tempfile.TemporaryDirectory(prefix="drmpc-scenario-test-") as tmp:
+        p = Path(tmp) / "mangled.yaml"
+        p.write_text(text, encoding="utf-8")
+        _loads_or_scenario_error(p)
