@@ -134,6 +134,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(f"initial plan: {init.method} solve, {init.status}, {init.time_s:.2f} s")
         except ScenarioError as exc:
             print(format_report(ctrl.report))
+            sys.stdout.flush()
             _err(str(exc))
             return 1
     print(format_report(ctrl.report))

@@ -118,15 +118,7 @@ class JointProblem:
             ff = ca.Function(f"f{i}", [prob.w, prob.p], [prob.f])
             g_all.append(gf(ws[i], p_i))
             f_all = f_all + ff(ws[i], p_i)
-            nb_ids = [agents[j].id for j in ag.neighbours]
-            for lab in prob.g_labels:
-                if lab.startswith("neighbour["):
-                    slot = int(lab[len("neighbour[") : lab.index("]")])
-                    lab = f"avoid agent {nb_ids[slot]}" + lab[lab.index("]") + 1 :]
-                elif lab.startswith("obstacle["):
-                    o = int(lab[len("obstacle[") : lab.index("]")])
-                    lab = f"avoid obstacle {ag.scenario.obstacles[o].id}" + lab[lab.index("]") + 1 :]
-                labels.append(f"{ag.id}: {lab}")
+            labels += [f"{ag.id}: {_label(ag, lab)}" for lab in prob.g_labels]
         self.nlp = {"x": W, "p": P, "f": f_all, "g": ca.vertcat(*g_all)}
         self.labels = labels
 
@@ -134,17 +126,24 @@ class JointProblem:
         return [w[int(self.offsets[i]) : int(self.offsets[i + 1])] for i in range(len(self.agents))]
 
 
-def _sequential(agents: list[Agent], scenario: Scenario) -> tuple[list[np.ndarray], str, int]:
-    """Priority-ordered plans: agent i avoids the plans of agents 0..i-1 (later ones inactive)."""
+def _sequential(
+    agents: list[Agent], scenario: Scenario, alone: bool = False
+) -> tuple[list[np.ndarray], str, int, list[str]]:
+    """Priority-ordered plans: agent i avoids the plans of agents 0..i-1 (later ones inactive).
+
+    With ``alone`` every agent plans as if it were alone (obstacles only). The last item lists, per agent,
+    "" when its solve succeeded or the reason it did not.
+    """
     N, dt = scenario.horizon, scenario.dt
     plans: dict[str, AssumedPlan] = {}
     ws: list[np.ndarray] = []
     iters = 0
     worst = "ok"
+    fails: list[str] = []
     for ag in agents:
         X, U = straight_guess(ag.p, N, dt)
         ag.initialise(X, U, np.full((N, ag.shape.n_dual), 0.05))
-        inp = ag.build_inputs(ag.p.start, plans)
+        inp = ag.build_inputs(ag.p.start, {} if alone else plans)
         inp.pop("candidate")
         inp["x0"] = ag.problem.pack(X, U, np.full((N, ag.shape.n_dual), 0.05))
         inp["lam_g0"] = inp["lam_x0"] = None
@@ -159,10 +158,11 @@ def _sequential(agents: list[Agent], scenario: Scenario) -> tuple[list[np.ndarra
         iters += res.iterations
         if not res.ok:
             worst = f"{ag.id}: {res.status} ({res.worst_constraint})"
+        fails.append("" if res.ok else f"{res.status}; most violated: {_label(ag, res.worst_constraint)}")
         Xs, _ = ag.problem.unpack(res.w)
         ws.append(res.w)
         plans[ag.id] = AssumedPlan(ag.id, 0, Xs, ag.p.s.copy(), ag.p.body)
-    return ws, worst, iters
+    return ws, worst, iters, fails
 
 
 def initial_plan(
@@ -178,7 +178,7 @@ def initial_plan(
         D = [np.full((N, a.shape.n_dual), 0.05) for a in agents]
         return InitialPlan(X, U, D, [None] * len(agents), [None] * len(agents), method, "stationary",
                            time.perf_counter() - t0)
-    ws, seq_status, iters = _sequential(agents, scenario)
+    ws, seq_status, iters, seq_fails = _sequential(agents, scenario)
     if method == "sequential":
         parts = [a.problem.unpack(w) for a, w in zip(agents, ws, strict=True)]
         return InitialPlan(
@@ -210,13 +210,10 @@ def initial_plan(
                        lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     iters += res.iterations
     if not res.ok:
-        msg = (
-            f"no initial plan feasible for all agents together: joint solve ended with {res.status}; the most "
-            f"violated constraint is '{res.worst_constraint}' (violation {res.max_violation:.3g}). "
-            "Move the blocking agents' starts or goals apart, shorten the trip (goals within reach of the "
-            "horizon), lower the disturbance bounds, or use terminal: {mode: relaxed}."
+        raise InitialPlanError(
+            "controller.initial_plan",
+            _diagnose(agents, scenario, jp, solver, res, p0, np.concatenate(lbg), seq_fails),
         )
-        raise InitialPlanError("controller.initial_plan", msg)
     wparts = jp.split(res.w)
     # per-agent multipliers for the warm start of the first distributed step
     lg_parts, lx_parts = [], []
@@ -238,3 +235,60 @@ def initial_plan(
         time_s=time.perf_counter() - t0,
         iterations=iters,
     )
+
+
+def _diagnose(
+    agents: list[Agent],
+    scenario: Scenario,
+    jp: JointProblem,
+    solver: CompiledSolver,
+    res: object,
+    p0: np.ndarray,
+    lbg: np.ndarray,
+    seq_fails: list[str],
+) -> str:
+    """Explain a failed joint solve: which agents cannot plan even alone, or which coupling blocks them."""
+    _, _, _, alone = _sequential(agents, scenario, alone=True)
+    blocked = [(a.id, why) for a, why in zip(agents, alone, strict=True) if why]
+    head = f"no initial plan feasible for all agents together (joint solve: {getattr(res, 'status', '?')}). "
+    if blocked:
+        who = "; ".join(f"{aid} ({why})" for aid, why in blocked)
+        return (
+            head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
+            "within reach of the horizon (N dt v_max), move them away from obstacles, or use "
+            "terminal: {mode: relaxed}."
+        )
+    for i, why in enumerate(seq_fails):
+        if why:
+            earlier = ", ".join(a.id for a in agents[:i])
+            return (
+                head + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
+                f"around the plans of {earlier} ({why}). Move these agents' starts or goals apart or give them "
+                "more room (shorter trips relative to the horizon's reach N dt v_max, smaller disturbance or "
+                "compatibility bounds, hence smaller announced margins)."
+            )
+    g = np.asarray(solver.g_fun(getattr(res, "w"), p0), float).ravel()
+    rows = [k for k, lab in enumerate(jp.labels) if lab.endswith(".distance") and "avoid agent" in lab]
+    if rows:
+        k = max(rows, key=lambda r: lbg[r] - g[r])
+        where = f"'{jp.labels[k]}' (short by {lbg[k] - g[k]:.3g} m)"
+    else:
+        where = f"'{getattr(res, 'worst_constraint', '?')}'"
+    return (
+        head + "Every agent can plan alone, so they block each other; the tightest coupling is "
+        f"{where}. Move those agents' starts or goals apart, lower the disturbance bounds or the compatibility "
+        "bound (smaller announced margins), or lengthen the horizon."
+    )
+
+
+def _label(ag: Agent, lab: str) -> str:
+    """A local-problem constraint label with slot numbers replaced by agent and obstacle ids."""
+    if not lab:
+        return "bounds"
+    if lab.startswith("neighbour["):
+        slot = int(lab[len("neighbour[") : lab.index("]")])
+        return f"avoid agent {ag.all[ag.neighbours[slot]].id}" + lab[lab.index("]") + 1 :]
+    if lab.startswith("obstacle["):
+        o = int(lab[len("obstacle[") : lab.index("]")])
+        return f"avoid obstacle {ag.scenario.obstacles[o].id}" + lab[lab.index("]") + 1 :]
+    return lab

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .agent import Agent, AgentStep, SolverPool
-from .initial import InitialPlan, initial_plan
+from .initial import InitialPlan, InitialPlanError, initial_plan
 from .log import RunLog
 from .model import euler_np, rk4_np
 from .plan import AssumedPlan
@@ -139,7 +139,11 @@ class DistributedTeam:
         self._failures: dict[int, set[int]] = {}
 
     def plan_initial(self) -> InitialPlan:
-        self.init = initial_plan(self.agents, self.scenario)
+        try:
+            self.init = initial_plan(self.agents, self.scenario)
+        except InitialPlanError as exc:
+            self.report.add("6", "initial plan feasible for every agent", False, exc.message)
+            raise
         initial_feasibility(self.scenario, self.params, self.init.X, self.init.U, self.report)
         return self.init
 

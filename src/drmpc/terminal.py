@@ -407,7 +407,19 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
             ag.id,
             {"beta": beta, "room": lim},
         )
-        if not strict:
+        if strict:
+            trip = float(np.linalg.norm(ag.goal_array - ag.start_array[:2]))
+            reach = N * dt * b["s_bar"]
+            report.add(
+                "6a",
+                "terminal set within the horizon's reach from the start (necessary for 6)",
+                trip - beta <= reach,
+                f"start-goal distance {trip:.4g} m - beta {beta:.4g} m <= N dt s_bar = {reach:.4g} m "
+                "(the farthest the head point can move in one horizon)",
+                ag.id,
+                {"distance": trip, "beta": beta, "reach": reach},
+            )
+        else:
             report.notes.append(f"{ag.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold")
     if not strict:
         report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
@@ -499,9 +511,15 @@ def format_report(report: dict[str, Any] | Report) -> str:
     """Human-readable §8 report: one line per condition (and agent), PASS/FAIL with its numbers."""
     rep = report.as_dict() if isinstance(report, Report) else report
     lines = ["Sufficient conditions (FORMULATION §8):"]
+    # conditions whose outcome and numbers are the same for several agents are printed once
+    groups: dict[tuple[str, str, bool, str], list[str]] = {}
     for c in rep["conditions"]:
-        who = f" [{c['agent']}]" if c.get("agent") else ""
-        lines.append(f"  {'PASS' if c['pass'] else 'FAIL'}  {c['id']:>2}. {c['name']}{who}: {c['detail']}")
+        groups.setdefault((c["id"], c["name"], bool(c["pass"]), c["detail"]), []).append(c.get("agent") or "")
+    order = {cid: k for k, cid in enumerate(["0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T"])}
+    for (cid, name, ok, detail), who in sorted(groups.items(), key=lambda kv: order.get(kv[0][0], 99)):
+        names = [w for w in who if w]
+        tag = f" [{', '.join(names)}]" if names else ""
+        lines.append(f"  {'PASS' if ok else 'FAIL'}  {cid:>2}. {name}{tag}: {detail}")
     for n in rep.get("notes", []):
         lines.append(f"  note: {n}")
     lines.append(

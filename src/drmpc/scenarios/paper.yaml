@@ -1,12 +1,13 @@
 name: paper
 description: >-
-  Four robots whose routes cross and two rectangular obstacles (our reconstruction of Dai et al. 2022;
-  the paper's numbers were lost in extraction, so these are ours).
+  Four robots whose routes cross, two rectangular obstacles between them (our reconstruction of the set-up
+  of Dai et al. 2022, dt = 0.6 s, N = 12; the paper's positions, sizes and bounds were lost in extraction,
+  so these numbers are ours).
 dt: 0.6
 horizon: 12
 steps: 40
 seed: 0
-workspace: [-1.0, 7.0, -1.0, 7.0]
+workspace: [-1.0, 5.5, -1.0, 5.5]
 disturbance: {position: 0.005, heading: 0.002}
 robot:
   offset: 0.2
@@ -14,14 +15,17 @@ robot:
   v_max: 1.0
   omega_max: 1.5
 agents:
-  - {id: a1, start: [0.0, 0.0, 0.785], goal: [5.0, 5.0]}
-  - {id: a2, start: [5.0, 0.0, 2.356], goal: [0.0, 5.0]}
-  - {id: a3, start: [5.0, 5.0, -2.356], goal: [0.0, 0.0]}
-  - {id: a4, start: [0.0, 5.0, -0.785], goal: [5.0, 0.0]}
+  - {id: a1, start: [0.0, 0.0, 0.785], goal: [4.5, 4.5]}
+  - {id: a2, start: [4.5, 0.0, 2.356], goal: [0.0, 4.5]}
+  - {id: a3, start: [4.5, 4.5, -2.356], goal: [0.0, 0.0]}
+  - {id: a4, start: [0.0, 4.5, -0.785], goal: [4.5, 0.0]}
 obstacles:
-  - {id: O1, vertices: [[1.8, 2.9], [2.6, 2.9], [2.6, 3.6], [1.8, 3.6]]}
-  - {id: O2, vertices: [[3.0, 1.2], [3.7, 1.2], [3.7, 1.9], [3.0, 1.9]]}
+  - {id: O1, vertices: [[1.1, 2.7], [1.9, 2.7], [1.9, 3.2], [1.1, 3.2]]}
+  - {id: O2, vertices: [[2.6, 1.3], [3.4, 1.3], [3.4, 1.8], [2.6, 1.8]]}
 communication: complete
 controller:
   method: robust
   d_min: 0.05
+  weights: {Q: 1.0, R: [0.1, 0.1], P: auto}
+  compatibility: auto
+  terminal: auto
