@@ -17,8 +17,12 @@ def max_dual_distance(body, p, theta, other):
     mu = ca.SX.sym("mu", G.shape[0])
     dist, eq, nrm = dual_avoidance(ca.DM(p), theta, ca.DM(G), ca.DM(g), ca.DM(A), ca.DM(b), lam, mu)
     nlp = {"x": ca.vertcat(lam, mu), "f": -dist, "g": ca.vertcat(eq, nrm)}
-    S = ca.nlpsol("s", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                                      "ipopt.tol": 1e-10})
+    S = ca.nlpsol(
+        "s",
+        "ipopt",
+        nlp,
+        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10},
+    )
     n = A.shape[0] + G.shape[0]
     r = S(x0=np.full(n, 0.1), lbx=0, ubx=np.inf, lbg=[0, 0, -np.inf], ubg=[0, 0, 1])
     return -float(r["f"])
@@ -60,9 +64,14 @@ def test_grown_body_is_the_tightened_constraint():
     exact = geo.polygon_distance(grown.transform([0.5, 0.3], 0.4), other)
     lam = ca.SX.sym("lam", 4)
     mu = ca.SX.sym("mu", 4)
-    dist, eq, nrm = dual_avoidance(ca.DM([0.5, 0.3]), 0.4, ca.DM(body.A), ca.DM(body.b + m), ca.DM(other.A),
-                                   ca.DM(other.b), lam, mu)
-    S = ca.nlpsol("s", "ipopt", {"x": ca.vertcat(lam, mu), "f": -dist, "g": ca.vertcat(eq, nrm)},
-                  {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10})
+    dist, eq, nrm = dual_avoidance(
+        ca.DM([0.5, 0.3]), 0.4, ca.DM(body.A), ca.DM(body.b + m), ca.DM(other.A), ca.DM(other.b), lam, mu
+    )
+    S = ca.nlpsol(
+        "s",
+        "ipopt",
+        {"x": ca.vertcat(lam, mu), "f": -dist, "g": ca.vertcat(eq, nrm)},
+        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10},
+    )
     r = S(x0=np.full(8, 0.1), lbx=0, ubx=np.inf, lbg=[0, 0, -np.inf], ubg=[0, 0, 1])
     assert -float(r["f"]) == pytest.approx(exact, abs=1e-6)

@@ -55,6 +55,7 @@ def test_distance_matches_brute_force(rng):
         P = random_convex(rng, center=rng.uniform(-3, 3, 2))
         Q = random_convex(rng, center=rng.uniform(-3, 3, 2))
         d = geo.polygon_distance(P, Q)
+
         # brute force: dense sampling of both boundaries
         def boundary(V, n=120):
             out = []
@@ -63,6 +64,7 @@ def test_distance_matches_brute_force(rng):
                 t = np.linspace(0, 1, n)[:, None]
                 out.append(a + t * (b - a))
             return np.vstack(out)
+
         bp, bq = boundary(P.vertices), boundary(Q.vertices)
         brute = np.min(np.linalg.norm(bp[:, None] - bq[None], axis=2))
         if geo.polygons_intersect(P, Q):

@@ -46,7 +46,7 @@ def test_overlap_is_negative_and_a_collision():
     assert s["verdict"] == "unsafe"
     assert s["min_agent_distance"]["value"] == pytest.approx(-0.2, abs=1e-14)
     assert s["min_agent_distance"]["step"] == 2
-    assert s["min_agent_distance"]["agents"] == [0, 1]
+    assert s["min_agent_distance"]["agents"] == ["r1", "r2"]
     assert s["min_agent_distance"]["time"] == pytest.approx(2 * log.dt)
 
 
@@ -70,8 +70,8 @@ def test_obstacle_distances_hand_values():
         "value": pytest.approx(-0.2, abs=1e-14),
         "step": 2,
         "time": pytest.approx(1.0),
-        "agent": 0,
-        "obstacle": 0,
+        "agent": "r1",
+        "obstacle": "o1",
     }
     assert s["collisions"] == 1 and s["verdict"] == "unsafe"
 

@@ -32,7 +32,8 @@ from drmpc.scenario import (
     load_scenario,
 )
 
-PAPER_FILE = Path(scn.__file__).parent / "scenarios" / "paper.yaml"
+# a fixed copy of a valid document: the built-in scenarios may be retuned without breaking these tests
+PAPER_FILE = Path(__file__).parent / "data" / "valid_scenario.yaml"
 PAPER: dict[str, Any] = yaml.safe_load(PAPER_FILE.read_text(encoding="utf-8"))
 
 
@@ -76,7 +77,7 @@ def assert_plain(value: object) -> None:
 
 
 def test_paper_loads_with_the_documented_mapping():
-    s = load_scenario("paper")
+    s = load_scenario(PAPER_FILE)
     assert isinstance(s, Scenario)
     assert s.name == "paper" and s.dt == 0.6 and s.horizon == 12 and s.steps == 40 and s.seed == 0
     assert s.workspace == (-1.0, 7.0, -1.0, 7.0)
@@ -101,9 +102,13 @@ def test_builtin_scenarios_lists_paper_with_a_one_line_description():
 
 
 def test_sources_name_path_str_and_dict_agree(tmp_path):
-    p = write(tmp_path, PAPER_FILE.read_text(encoding="utf-8"))
+    builtin = Path(scn.__file__).parent / "scenarios" / "paper.yaml"
+    p = write(tmp_path, builtin.read_text(encoding="utf-8"))
     s = load_scenario("paper")
     assert load_scenario(p) == s
+    assert load_scenario(yaml.safe_load(builtin.read_text(encoding="utf-8"))) == s
+    p = write(tmp_path, PAPER_FILE.read_text(encoding="utf-8"), "t.yaml")
+    s = load_scenario(PAPER_FILE)
     assert load_scenario(str(p)) == s
     assert load_scenario(doc()) == s
 

@@ -49,7 +49,9 @@ class SolverPool:
     def get(self, shape: ProblemShape) -> tuple[LocalProblem, CompiledSolver]:
         if shape not in self._cache:
             prob = LocalProblem(shape)
-            sol = CompiledSolver(prob.nlp(), self.spec, labels=prob.g_labels, name=f"agent_{len(self._cache)}")
+            sol = CompiledSolver(
+                prob.nlp(), self.spec, labels=prob.g_labels, name=f"agent_{len(self._cache)}"
+            )
             self.build_s += sol.build_s
             self._cache[shape] = (prob, sol)
         return self._cache[shape]
@@ -149,14 +151,35 @@ class Agent:
             X[k + 1] = euler_np(X[k], U[k], self.p.ell, self.scenario.dt)
         return X, U
 
+    def dual_warm_start(self, X: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
+        """Dual variables ``(N, n_dual)`` consistent with the poses ``X`` (see :func:`guess.dual_guess`):
+        exact for disjoint bodies, so a collision-free guess starts the solver at a feasible dual point."""
+        from .guess import dual_guess
+
+        sh, p = self.shape, self.p
+        D = np.zeros((self.N, sh.n_dual))
+        obstacles = [o.polytope for o in self.scenario.obstacles]
+        for k in range(1, self.N + 1):
+            parts = []
+            for O in obstacles:
+                parts.append(dual_guess(p.body, X[k], float(p.m[k]), O, O.n_faces))
+            for j in self.neighbours:
+                plan = plans.get(self.all[j].id)
+                if plan is None:
+                    parts.append(np.zeros(sh.neighbour_faces + sh.body_faces))
+                    continue
+                xs = plan.states[k]
+                Q = plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
+                parts.append(dual_guess(p.body, X[k], float(p.m[k]), Q, sh.neighbour_faces))
+            D[k - 1] = np.concatenate(parts) if parts else np.zeros(0)
+        return D
+
     def force_failure(self, steps: set[int]) -> None:
         """Make the solves at these steps fail (failure injection for tests and Monte Carlo)."""
         self._force_fail = set(steps)
 
     # ------------------------------------------------------------------------------------------- step
-    def neighbour_params(
-        self, plans: dict[str, AssumedPlan]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def neighbour_params(self, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sh = self.shape
         N, F = self.N, sh.neighbour_faces
         A = np.zeros((sh.neighbour_slots, N, F, 2))
@@ -197,8 +220,17 @@ class Agent:
                         lbg[3 + (k - 1) * prob.stage_g + 5 + 4 * (self.shape.n_obs + slot)] = -np.inf
         Xc, Uc = self.candidate(measured)
         w0 = prob.pack(Xc, Uc, self.Dhat)
-        return dict(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=self.lam_g, lam_x0=self.lam_x,
-                    candidate=(Xc, Uc))
+        return dict(
+            x0=w0,
+            p=pv,
+            lbx=lbx,
+            ubx=ubx,
+            lbg=lbg,
+            ubg=ubg,
+            lam_g0=self.lam_g,
+            lam_x0=self.lam_x,
+            candidate=(Xc, Uc),
+        )
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""

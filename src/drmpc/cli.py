@@ -7,7 +7,9 @@ condition; 2 invalid input (the message names the field); 130 interrupted (what 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -66,7 +68,9 @@ def _load(args: argparse.Namespace) -> Scenario:
     if changes:
         sc = replace(sc, **changes)
     if getattr(args, "method", None):
-        sc = load_scenario({**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}})
+        sc = load_scenario(
+            {**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}}
+        )
     return sc
 
 
@@ -79,17 +83,28 @@ def _print_verdict(summary: dict[str, Any], out: Path | None) -> None:
         return "n/a" if x is None else f"{x:.4g}"
 
     print(f"  verdict: {str(m.get('verdict', '?')).upper()}")
-    print(f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})")
-    print(f"  min agent-obstacle distance: {fmt(mo.get('value'))} m (step {mo.get('step')}, "
-          f"{mo.get('agent')} / {mo.get('obstacle')})")
+    print(
+        f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})"
+    )
+    print(
+        f"  min agent-obstacle distance: {fmt(mo.get('value'))} m (step {mo.get('step')}, "
+        f"{mo.get('agent')} / {mo.get('obstacle')})"
+    )
     print(f"  max input-bound violation:   {fmt(m.get('max_input_violation'))}")
     print(f"  total cost:                  {fmt(m.get('total_cost'))}")
-    print(f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}")
+    print(
+        f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}"
+    )
     print(f"  fallbacks: {m.get('fallbacks')}")
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
-    print("  final distance to goal: " + ", ".join(
-        f"{k} {v:.3g} m{'' if wr.get(k) in (None, True) else ' (outside terminal radius)'}" for k, v in fg.items()))
+    print(
+        "  final distance to goal: "
+        + ", ".join(
+            f"{k} {v:.3g} m{'' if wr.get(k) in (None, True) else ' (outside terminal radius)'}"
+            for k, v in fg.items()
+        )
+    )
     if out is not None:
         print(f"  outputs in {out}/")
 
@@ -100,8 +115,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     sc = _load(args)
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    print(f"drmpc run: scenario '{sc.name}' ({sc.n_agents} agents, {len(sc.obstacles)} obstacles, "
-          f"dt = {sc.dt:g} s, N = {sc.horizon}, {sc.steps} steps, method {sc.controller.method}, seed {sc.seed})")
+    print(
+        f"drmpc run: scenario '{sc.name}' ({sc.n_agents} agents, {len(sc.obstacles)} obstacles, "
+        f"dt = {sc.dt:g} s, N = {sc.horizon}, {sc.steps} steps, method {sc.controller.method}, seed {sc.seed})"
+    )
     prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
     log = run(sc, workers=args.workers, force=args.force, progress=prog)
     rep = log.report
@@ -139,8 +156,10 @@ def cmd_check(args: argparse.Namespace) -> int:
             return 1
     print(format_report(ctrl.report))
     for p in ctrl.params:
-        print(f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
-              f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m")
+        print(
+            f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
+            f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
+        )
     return 0 if ctrl.report.all_pass else 1
 
 
@@ -160,12 +179,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def scenario_arg(p: argparse.ArgumentParser) -> None:
-        p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+        p.add_argument(
+            "scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file"
+        )
         p.add_argument("--seed", type=int, help="override the scenario's seed")
         p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
         p.add_argument("--method", help="override controller.method")
 
-    p = sub.add_parser("run", help="run a scenario in closed loop and write trajectories, metrics and figures")
+    p = sub.add_parser(
+        "run", help="run a scenario in closed loop and write trajectories, metrics and figures"
+    )
     scenario_arg(p)
     p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
     p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
@@ -173,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", action="store_true", help="also write animation.gif")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.add_argument(
+        "--progress", action="store_true", help="show the progress bar even when not on a terminal"
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")
@@ -186,9 +211,16 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    # SIGTERM (kill, a job scheduler) ends a command like Ctrl-C; run() writes the steps computed so far
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args))
     except ScenarioError as exc:

@@ -303,3 +303,26 @@ def point_polygon_distance(x: np.ndarray, P: Polytope | np.ndarray) -> float:
     if _point_in_convex(x, V):
         return 0.0
     return min(_point_segment(x, V[i], V[(i + 1) % len(V)]) for i in range(len(V)))
+
+
+def closest_points(
+    P: Polytope | np.ndarray, Q: Polytope | np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """(distance, point on P, point on Q) of two convex polygons; for overlapping ones the distance is 0 and
+    the points are the two centroids of the vertex sets."""
+    V, W = _vertices(P), _vertices(Q)
+    if _sat_penetration(V, W) <= 0.0:
+        return 0.0, V.mean(axis=0), W.mean(axis=0)
+    best = (np.inf, V[0], W[0])
+    for X, Y, flip in ((V, W, False), (W, V, True)):
+        ab = np.roll(Y, -1, axis=0) - Y
+        denom = np.einsum("ij,ij->i", ab, ab)
+        d = X[:, None, :] - Y[None, :, :]
+        t = np.clip(np.einsum("nmj,mj->nm", d, ab) / denom[None, :], 0.0, 1.0)
+        proj = Y[None, :, :] + t[..., None] * ab[None, :, :]
+        dist = np.linalg.norm(X[:, None, :] - proj, axis=2)
+        n, m = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        if dist[n, m] < best[0]:
+            a, b = X[n], proj[n, m]
+            best = (float(dist[n, m]), b, a) if flip else (float(dist[n, m]), a, b)
+    return best

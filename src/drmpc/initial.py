@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from .agent import Agent
+from .guess import best_guess
 from .model import euler_np
 from .plan import AssumedPlan
 from .problem import LocalProblem
@@ -65,8 +66,10 @@ def straight_guess(p: AgentParams, N: int, dt: float) -> tuple[np.ndarray, np.nd
             c, s = np.cos(X[k, 2]), np.sin(X[k, 2])
             along = rem[0] * c + rem[1] * s
             lat = -rem[0] * s + rem[1] * c
-            U[k] = [np.clip(along / (steps_left * dt), -p.v_max, p.v_max),
-                    np.clip(lat / (steps_left * dt * max(p.ell, 1e-3)) * 0.5, -p.omega_max, p.omega_max)]
+            U[k] = [
+                np.clip(along / (steps_left * dt), -p.v_max, p.v_max),
+                np.clip(lat / (steps_left * dt * max(p.ell, 1e-3)) * 0.5, -p.omega_max, p.omega_max),
+            ]
         X[k + 1] = euler_np(X[k], U[k], p.ell, dt)
     return X, U
 
@@ -108,8 +111,9 @@ class JointProblem:
                     a1 = Gj[:, 0] * s + Gj[:, 1] * c
                     a0 = ca.vertcat(a0, ca.DM.zeros(F - nf))
                     a1 = ca.vertcat(a1, ca.DM.zeros(F - nf))
-                    bk = ca.vertcat(gj + margins[j][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1],
-                                    ca.DM.ones(F - nf))
+                    bk = ca.vertcat(
+                        gj + margins[j][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf)
+                    )
                     Arows.append(ca.reshape(ca.horzcat(a0, a1).T, 2 * F, 1))  # row-major (F, 2)
                     brows.append(bk)
                 p_i[prob.params.slices[f"nbA{slot}"][0]] = ca.vertcat(*Arows)
@@ -140,12 +144,18 @@ def _sequential(
     iters = 0
     worst = "ok"
     fails: list[str] = []
+    obstacles = [o.polytope for o in scenario.obstacles]
+    done: list[tuple[AgentParams, np.ndarray]] = []
     for ag in agents:
-        X, U = straight_guess(ag.p, N, dt)
-        ag.initialise(X, U, np.full((N, ag.shape.n_dual), 0.05))
-        inp = ag.build_inputs(ag.p.start, {} if alone else plans)
+        X, U = best_guess(
+            ag.p, [] if alone else done, obstacles, N, dt, scenario.workspace, scenario.controller.d_min
+        )
+        visible = {} if alone else plans
+        D0 = ag.dual_warm_start(X, visible)
+        ag.initialise(X, U, D0)
+        inp = ag.build_inputs(ag.p.start, visible)
         inp.pop("candidate")
-        inp["x0"] = ag.problem.pack(X, U, np.full((N, ag.shape.n_dual), 0.05))
+        inp["x0"] = ag.problem.pack(X, U, D0)
         inp["lam_g0"] = inp["lam_x0"] = None
         # compatibility off for the initial plan
         lbg, ubg = inp["lbg"].copy(), inp["ubg"].copy()
@@ -161,6 +171,7 @@ def _sequential(
         fails.append("" if res.ok else f"{res.status}; most violated: {_label(ag, res.worst_constraint)}")
         Xs, _ = ag.problem.unpack(res.w)
         ws.append(res.w)
+        done.append((ag.p, Xs))
         plans[ag.id] = AssumedPlan(ag.id, 0, Xs, ag.p.s.copy(), ag.p.body)
     return ws, worst, iters, fails
 
@@ -176,20 +187,47 @@ def initial_plan(
         X = np.stack([np.repeat(a.p.start[None], N + 1, axis=0) for a in agents])
         U = np.zeros((len(agents), N, 2))
         D = [np.full((N, a.shape.n_dual), 0.05) for a in agents]
-        return InitialPlan(X, U, D, [None] * len(agents), [None] * len(agents), method, "stationary",
-                           time.perf_counter() - t0)
+        return InitialPlan(
+            X,
+            U,
+            D,
+            [None] * len(agents),
+            [None] * len(agents),
+            method,
+            "stationary",
+            time.perf_counter() - t0,
+        )
     ws, seq_status, iters, seq_fails = _sequential(agents, scenario)
     if method == "sequential":
         parts = [a.problem.unpack(w) for a, w in zip(agents, ws, strict=True)]
         return InitialPlan(
-            np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts]),
-            [a.problem.duals(w) for a, w in zip(agents, ws, strict=True)], [None] * len(agents),
-            [None] * len(agents), method, seq_status, time.perf_counter() - t0, iters,
+            np.stack([p[0] for p in parts]),
+            np.stack([p[1] for p in parts]),
+            [a.problem.duals(w) for a, w in zip(agents, ws, strict=True)],
+            [None] * len(agents),
+            [None] * len(agents),
+            method,
+            seq_status,
+            time.perf_counter() - t0,
+            iters,
         )
+    # duals of every coupling at the sequential plans (the later agents' slots were inactive there)
+    seq = [a.problem.unpack(w) for a, w in zip(agents, ws, strict=True)]
+    seq_plans = {
+        a.id: AssumedPlan(a.id, 0, X, a.p.s.copy(), a.p.body) for a, (X, _) in zip(agents, seq, strict=True)
+    }
+    ws = [
+        a.problem.pack(X, U, a.dual_warm_start(X, seq_plans)) for a, (X, U) in zip(agents, seq, strict=True)
+    ]
     jp = JointProblem(agents, [a.p.s for a in agents])
     spec = spec or scenario.controller.solver
-    jspec = SolverSpec(name="ipopt", tol=spec.tol, max_iter=max(spec.max_iter, 1000), warm_start=False,
-                       options=(("expand", True),))
+    jspec = SolverSpec(
+        name="ipopt",
+        tol=spec.tol,
+        max_iter=max(spec.max_iter, 1000),
+        warm_start=False,
+        options=(("expand", True),),
+    )
     solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
     lbx, ubx, lbg, ubg = [], [], [], []
     for ag in agents:
@@ -206,9 +244,36 @@ def initial_plan(
         lbg.append(lo_g)
         ubg.append(hi_g)
     p0 = np.concatenate([a.p.start for a in agents])
-    res = solver.solve(x0=np.concatenate(ws), p=p0, lbx=np.concatenate(lbx), ubx=np.concatenate(ubx),
-                       lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    res = solver.solve(
+        x0=np.concatenate(ws),
+        p=p0,
+        lbx=np.concatenate(lbx),
+        ubx=np.concatenate(ubx),
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+    )
     iters += res.iterations
+    if not res.ok and not any(seq_fails):
+        # the joint solve failed but the priority-ordered plans may already be feasible together: accept them
+        # only if the exact-geometry check of condition 6 passes for every agent
+        from .terminal import Report, initial_feasibility
+
+        X = np.stack([x for x, _ in seq])
+        U = np.stack([u for _, u in seq])
+        rep = Report()
+        initial_feasibility(scenario, [a.p for a in agents], X, U, rep)
+        if rep.all_pass:
+            return InitialPlan(
+                X,
+                U,
+                [a.problem.duals(w) for a, w in zip(agents, ws, strict=True)],
+                [None] * len(agents),
+                [None] * len(agents),
+                "sequential",
+                f"sequential plans (joint solve: {res.status})",
+                time.perf_counter() - t0,
+                iters,
+            )
     if not res.ok:
         raise InitialPlanError(
             "controller.initial_plan",
@@ -254,7 +319,8 @@ def _diagnose(
     if blocked:
         who = "; ".join(f"{aid} ({why})" for aid, why in blocked)
         return (
-            head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
+            head
+            + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
             "within reach of the horizon (N dt v_max), move them away from obstacles, or use "
             "terminal: {mode: relaxed}."
         )
@@ -262,12 +328,13 @@ def _diagnose(
         if why:
             earlier = ", ".join(a.id for a in agents[:i])
             return (
-                head + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
+                head
+                + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
                 f"around the plans of {earlier} ({why}). Move these agents' starts or goals apart or give them "
                 "more room (shorter trips relative to the horizon's reach N dt v_max, smaller disturbance or "
                 "compatibility bounds, hence smaller announced margins)."
             )
-    g = np.asarray(solver.g_fun(getattr(res, "w"), p0), float).ravel()
+    g = np.asarray(solver.g_fun(res.w, p0), float).ravel()
     rows = [k for k, lab in enumerate(jp.labels) if lab.endswith(".distance") and "avoid agent" in lab]
     if rows:
         k = max(rows, key=lambda r: lbg[r] - g[r])

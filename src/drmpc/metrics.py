@@ -391,7 +391,13 @@ def summarize(
     if A >= 2 and T1 > 0:
         t, i, j = np.unravel_index(int(np.argmin(D)), D.shape)
         i, j = sorted((int(i), int(j)))
-        min_agent = {"value": float(D[t, i, j]), "step": int(t), "time": float(t * dt), "agents": [i, j]}
+        ids = log.scenario.agent_ids
+        min_agent = {
+            "value": float(D[t, i, j]),
+            "step": int(t),
+            "time": float(t * dt),
+            "agents": [ids[i], ids[j]],
+        }
     min_obs: dict[str, Any] = {"value": None, "step": None, "time": None, "agent": None, "obstacle": None}
     if O.size:
         t, a, m = np.unravel_index(int(np.argmin(O)), O.shape)
@@ -399,8 +405,8 @@ def summarize(
             "value": float(O[t, a, m]),
             "step": int(t),
             "time": float(t * dt),
-            "agent": int(a),
-            "obstacle": int(m),
+            "agent": log.scenario.agent_ids[int(a)],
+            "obstacle": log.scenario.obstacles[int(m)].id,
         }
     per_step = np.full(T1, np.inf)
     if D.size:

@@ -198,8 +198,12 @@ class LocalProblem:
                     name = f"neighbour[{j}]"
                 dist, eq, nrm = dual_avoidance(xk[:2], xk[2], G, gt, A, b, lam, mu)
                 g_parts += [dist, eq, nrm]
-                labels += [f"{name}[k={k}].distance", f"{name}[k={k}].dual_eq_x", f"{name}[k={k}].dual_eq_y",
-                           f"{name}[k={k}].dual_norm"]
+                labels += [
+                    f"{name}[k={k}].distance",
+                    f"{name}[k={k}].dual_eq_x",
+                    f"{name}[k={k}].dual_eq_y",
+                    f"{name}[k={k}].dual_norm",
+                ]
         g_parts.append(ca.sumsqr(Xs[N][:2] - goal))
         labels.append("terminal")
         g = ca.vertcat(*g_parts)

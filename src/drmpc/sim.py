@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import platform
+import signal
+import threading
 import time
 import zlib
 from collections.abc import Callable
@@ -83,7 +85,9 @@ class Plant:
 # the distributed controller
 
 
-def _worker_main(conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]) -> None:
+def _worker_main(
+    conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]
+) -> None:
     """A worker process: owns the agents ``indices`` and their solvers; answers step requests."""
     try:
         params, _ = derive_params(scenario, method)
@@ -165,8 +169,9 @@ class DistributedTeam:
             payload = {"X": init.X, "U": init.U, "D": init.D, "lam_g": init.lam_g, "lam_x": init.lam_x}
             for idx in self._assign:
                 a, b = ctx.Pipe()
-                p = ctx.Process(target=_worker_main, args=(b, self.scenario, self.method, idx, payload),
-                                daemon=True)
+                p = ctx.Process(
+                    target=_worker_main, args=(b, self.scenario, self.method, idx, payload), daemon=True
+                )
                 p.start()
                 self._procs.append(p)
                 self._conns.append(a)
@@ -256,8 +261,9 @@ def run(
         if failures:
             ctrl.inject_failures(failures)
         if must_hold and not ctrl.report.all_pass:
-            raise GuaranteeError("controller.initial_plan", "the initial plan fails condition 6\n"
-                                 + format_report(ctrl.report))
+            raise GuaranteeError(
+                "controller.initial_plan", "the initial plan fails condition 6\n" + format_report(ctrl.report)
+            )
     plant = Plant(scenario)
     states = np.zeros((A, T + 1, 3))
     inputs = np.zeros((A, T, 2))
@@ -271,10 +277,14 @@ def run(
     done = 0
     interrupted = False
     t_loop = time.perf_counter()
+    stop = _StopFlag()
     try:
+        stop.install()
         ctrl.start()
         for t in range(T):
             res = ctrl.step(t, states[:, t])
+            if stop.raised:  # the signal arrived inside a solver, which swallowed it: discard this step
+                raise KeyboardInterrupt
             for i, r in enumerate(res):
                 inputs[i, t] = r.u
                 plans[i, t] = r.X
@@ -291,6 +301,7 @@ def run(
         interrupted = True
         events.append({"step": done, "agent": None, "kind": "interrupted", "detail": "KeyboardInterrupt"})
     finally:
+        stop.restore()
         ctrl.close()
     loop_s = time.perf_counter() - t_loop
     init = getattr(ctrl, "init", None)
@@ -304,8 +315,13 @@ def run(
         "build_s": getattr(ctrl, "build_s", 0.0),
         "loop_s": loop_s,
         "wall_s": time.perf_counter() - t_start,
-        "initial_plan": None if init is None else {
-            "method": init.method, "status": init.status, "time_s": init.time_s, "iterations": init.iterations,
+        "initial_plan": None
+        if init is None
+        else {
+            "method": init.method,
+            "status": init.status,
+            "time_s": init.time_s,
+            "iterations": init.iterations,
         },
         "fingerprint": _safe_fingerprint(scenario),
     }
@@ -325,6 +341,38 @@ def run(
         meta=meta,
         interrupted=interrupted,
     )
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM handler for the closed loop: remembers the signal and raises KeyboardInterrupt.
+
+    CasADi catches a KeyboardInterrupt raised while a solver runs (it reports a warning and a failed solve),
+    so the loop also checks the flag after every step. Handlers are only touched from the main thread, a
+    signal the process ignores (a background job's SIGINT) stays ignored, and the old handlers come back.
+    """
+
+    def __init__(self) -> None:
+        self.raised = False
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: object) -> None:
+        self.raised = True
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old = signal.getsignal(sig)
+            if old is signal.SIG_IGN:
+                continue
+            self._old[sig] = old
+            signal.signal(sig, self._handler)
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
 
 
 def _version() -> str:

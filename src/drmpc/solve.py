@@ -125,8 +125,17 @@ class CompiledSolver:
         iters = int(stats.get("iter_count", 0) or 0)
         if sol is None:
             n = len(x0)
-            return SolveResult(False, status, np.asarray(x0, float), np.zeros(len(lbg)), np.zeros(n), np.inf,
-                               iters, ms, np.inf)
+            return SolveResult(
+                False,
+                status,
+                np.asarray(x0, float),
+                np.zeros(len(lbg)),
+                np.zeros(n),
+                np.inf,
+                iters,
+                ms,
+                np.inf,
+            )
         w = np.asarray(sol["x"], float).ravel()
         gval = np.asarray(self.g_fun(w, p), float).ravel()
         viol_g = np.maximum(lbg - gval, gval - ubg)

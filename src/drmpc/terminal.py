@@ -420,7 +420,9 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
                 {"distance": trip, "beta": beta, "reach": reach},
             )
         else:
-            report.notes.append(f"{ag.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold")
+            report.notes.append(
+                f"{ag.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold"
+            )
     if not strict:
         report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
 
@@ -500,8 +502,9 @@ def initial_feasibility(
             "initial plan feasible for every agent",
             ok,
             f"separation slack {worst:.4g} m (tightest: {where}); workspace slack {ws:.4g}; input excess "
-            f"{uv:.3g}; terminal excess {term:.3g}" if p.strict else
-            f"separation slack {worst:.4g} m (tightest: {where}); workspace slack {ws:.4g}; input excess {uv:.3g}",
+            f"{uv:.3g}; terminal excess {term:.3g}"
+            if p.strict
+            else f"separation slack {worst:.4g} m (tightest: {where}); workspace slack {ws:.4g}; input excess {uv:.3g}",
             p.id,
             {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv},
         )
