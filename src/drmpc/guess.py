@@ -179,7 +179,7 @@ def best_guess(
 
             dO = min(point_polygon_distance(X[k, :2], O) - R_m[k] for k in range(1, N + 1))
             clear = min(clear, dO - d_min)
-        for (q, Xq), Rq in zip(others, other_R, strict=True):
+        for (_, Xq), Rq in zip(others, other_R, strict=True):
             d = np.linalg.norm(X[1:, :2] - Xq[1:, :2], axis=1) - R_m[1:] - Rq[1:]
             clear = min(clear, float(d.min()) - d_min)
         if clear > 0:

@@ -283,7 +283,7 @@ def initial_plan(
     # per-agent multipliers for the warm start of the first distributed step
     lg_parts, lx_parts = [], []
     goff = 0
-    for ag, w in zip(agents, wparts, strict=True):
+    for ag in agents:
         lg_parts.append(res.lam_g[goff : goff + ag.problem.n_g])
         goff += ag.problem.n_g
     for w in jp.split(res.lam_x):
