@@ -50,8 +50,6 @@ def make_scenario(**over: object) -> Scenario:
     return Scenario(**kw)  # type: ignore[arg-type]
 
 
-def random_convex(
-    rng: np.random.Generator, n: int = 8, scale: float = 1.0, center=(0.0, 0.0)
-) -> geo.Polytope:
+def random_convex(rng: np.random.Generator, n: int = 8, scale: float = 1.0, center=(0.0, 0.0)) -> geo.Polytope:
     pts = rng.normal(size=(n, 2)) * scale + np.asarray(center)
     return geo.from_vertices(geo.convex_hull(pts))

@@ -84,7 +84,7 @@ def test_terminal_controller_contracts_the_head_point(rng):
         np.testing.assert_allclose(nxt[:2] - goal, (1 - dt * kf) * (xi[:2] - goal), atol=1e-12)
 
 
-def test_problem_is_built_once(monkeypatch):
+def test_problem_is_built_once_per_shape(monkeypatch):
     calls = []
     real = ca.nlpsol
 
@@ -93,10 +93,13 @@ def test_problem_is_built_once(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(ca, "nlpsol", counting)
-    log = run(make_scenario(), steps=6)
-    assert log.n_steps == 6
-    # one shared local solver (all four agents have the same shape) and the joint initial solve
-    assert sorted(calls) == ["agent_0", "joint"]
+    log = run(make_scenario(), steps=20)
+    assert log.n_steps == 20
+    # the joint initial solve once, and each slot count's solver once, shared by all four agents
+    assert calls.count("joint") == 1
+    local = [c for c in calls if c != "joint"]
+    assert len(local) == len(set(local)) and all(c.startswith("agent_s") for c in local)
+    assert len(local) <= 6  # slot counts 0..5 at most (2 obstacles + 3 neighbours)
 
 
 def test_closed_loop_collision_free_with_inputs_in_bounds():
@@ -185,3 +188,41 @@ def test_fallback_applies_the_assumed_input_from_the_measured_state():
     np.testing.assert_array_equal(r1[0].X[0], nxt[0])
     np.testing.assert_array_equal(r1[0].U[:-1], r0[0].U[1:])
     assert all(r.status == "ok" for r in r1[1:])
+
+
+def test_culled_constraints_hold_anyway_over_several_steps():
+    """Left-out obstacles and neighbours (by the compatibility bound) are satisfied by every plan."""
+    sc = make_scenario()
+    team = DistributedTeam(sc)
+    team.plan_initial()
+    team.start()
+    states = np.array([a.start_array for a in sc.agents])
+    d_min = sc.controller.d_min
+    slots_used = []
+    for t in range(10):
+        plans = team.announced(t)
+        res = team.step(t, states)
+        for ag, r in zip(team.agents, res, strict=True):
+            assert r.status == "ok"
+            slots_used.append(r.slots)
+            p = ag.p
+            for k in range(1, sc.horizon + 1):
+                Di = p.body.grow(p.m[k]).transform(r.X[k, :2], r.X[k, 2])
+                for o in sc.obstacles:
+                    assert geo.polygon_distance(Di, o.polytope) >= d_min - 1e-6
+                for j in ag.neighbours:
+                    pj, xj = team.params[j], plans[team.params[j].id].states[k]
+                    assert geo.polygon_distance(Di, pj.body.grow(pj.s[k]).transform(xj[:2], xj[2])) >= d_min - 1e-6
+        states = np.array([euler_np(states[i], res[i].u, team.params[i].ell, sc.dt) for i in range(4)])
+    # culling really removed work: fewer slots than the 2 obstacles + 3 neighbours on average
+    assert np.mean(slots_used) < 5
+
+
+def test_culling_does_not_change_the_closed_loop():
+    sc = make_scenario(steps=10)
+    a = run(sc)
+    team = DistributedTeam(sc)
+    for ag in team.agents:
+        ag.cull = False
+    b = run(sc, controller=team)
+    np.testing.assert_allclose(a.states, b.states, atol=1e-5)

@@ -25,9 +25,7 @@ HEADER = "step,time,agent,x,y,theta,v,omega,solve_ms,iterations,status"
 @pytest.fixture
 def to_dict(monkeypatch):
     """Scenario.to_dict is implemented elsewhere; a small stand-in document."""
-    monkeypatch.setattr(
-        Scenario, "to_dict", lambda self: {"name": self.name, "dt": self.dt, "steps": self.steps}
-    )
+    monkeypatch.setattr(Scenario, "to_dict", lambda self: {"name": self.name, "dt": self.dt, "steps": self.steps})
 
 
 def _awkward_log() -> RunLog:
@@ -141,8 +139,7 @@ def test_read_rejects_a_wrong_file(tmp_path):
     with pytest.raises(ValueError, match="expected the header"):
         read_trajectory_csv(bad)
     bad.write_text(
-        HEADER
-        + "\n0,0.0,r1,0,0,0,0,0,1,1,ok\n0,0.0,r2,0,0,0,0,0,1,1,ok\n1,0.5,r2,0,0,0,,,,,\n1,0.5,r1,0,0,0,,,,,\n"
+        HEADER + "\n0,0.0,r1,0,0,0,0,0,1,1,ok\n0,0.0,r2,0,0,0,0,0,1,1,ok\n1,0.5,r2,0,0,0,,,,,\n1,0.5,r1,0,0,0,,,,,\n"
     )
     with pytest.raises(ValueError, match="ordered by step then agent"):
         read_trajectory_csv(bad)

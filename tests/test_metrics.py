@@ -88,9 +88,7 @@ def test_no_obstacles_and_single_agent():
 
 
 def test_centre_and_vertex_distances():
-    log = make_log(
-        stationary([(0.0, 0.0, 0.0), (3.0, 4.0, 1.0), (0.0, -2.0, 0.0)], 2), obstacles=[square(5, 5)]
-    )
+    log = make_log(stationary([(0.0, 0.0, 0.0), (3.0, 4.0, 1.0), (0.0, -2.0, 0.0)], 2), obstacles=[square(5, 5)])
     C = metrics.centre_distances(log, 0)
     assert C.shape == (3, 3)
     assert np.all(np.isinf(C[:, 0]))
@@ -116,14 +114,10 @@ def test_batch_distances_equal_geometry(seed):
     rng = np.random.default_rng(seed)
     A, T = 4, 3
     robots = [
-        RobotSpec(
-            footprint=_regular(int(rng.integers(3, 8)), float(rng.uniform(0.2, 0.8)), rng.uniform(0, 1))
-        )
+        RobotSpec(footprint=_regular(int(rng.integers(3, 8)), float(rng.uniform(0.2, 0.8)), rng.uniform(0, 1)))
         for _ in range(A)
     ]
-    obstacles = [
-        _regular(int(rng.integers(3, 7)), 0.7, rng.uniform(0, 1), *rng.uniform(-2, 2, 2)) for _ in range(2)
-    ]
+    obstacles = [_regular(int(rng.integers(3, 7)), 0.7, rng.uniform(0, 1), *rng.uniform(-2, 2, 2)) for _ in range(2)]
     X = np.concatenate([rng.uniform(-2.5, 2.5, (A, T + 1, 2)), rng.uniform(-4, 4, (A, T + 1, 1))], axis=-1)
     log = make_log(X, robots=robots, obstacles=obstacles)
     fast = metrics.pairwise_distances(log, exact_below=-np.inf)

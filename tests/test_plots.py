@@ -64,9 +64,7 @@ def test_trajectory_figure_content(log):
     for i, ln in enumerate(paths):
         assert matplotlib.colors.same_color(ln.get_color(), plots.agent_color(i))
     faces = [p.get_facecolor() for p in ax.patches]
-    assert sum(matplotlib.colors.same_color(f, plots.OBSTACLE_FACE) for f in faces) == len(
-        log.scenario.obstacles
-    )
+    assert sum(matplotlib.colors.same_color(f, plots.OBSTACLE_FACE) for f in faces) == len(log.scenario.obstacles)
     assert any(type(p).__name__ == "Circle" for p in ax.patches)
 
 

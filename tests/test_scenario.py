@@ -177,9 +177,7 @@ def test_numpy_values_in_a_dict_are_accepted_and_written_plain():
     d["dt"] = np.float64(0.6)
     d["agents"][0]["start"] = np.array([0.0, 0.0, 0.785])
     d["agents"][0]["id"] = np.str_("a1")
-    d["controller"]["solver"] = {
-        "options": {np.str_("mu_strategy"): np.str_("adaptive"), "print_level": np.int32(0)}
-    }
+    d["controller"]["solver"] = {"options": {np.str_("mu_strategy"): np.str_("adaptive"), "print_level": np.int32(0)}}
     s = load_scenario(d)
     assert type(s.agents[0].id) is str and type(s.horizon) is int
     assert_plain(s.to_dict())
@@ -341,9 +339,7 @@ def test_errors_inside_a_file_name_the_field_and_the_file(tmp_path):
     assert str(p) in str(err)
     err = raises_at(write(tmp_path, "name: x\ndt: .nan\nagents: []\n"), "dt")
     assert "not finite" in str(err)
-    err = raises_at(
-        write(tmp_path, PAPER_FILE.read_text().replace("[5.0, 5.0]}", "[.inf, 5.0]}")), "agents[0].goal[0]"
-    )
+    err = raises_at(write(tmp_path, PAPER_FILE.read_text().replace("[5.0, 5.0]}", "[.inf, 5.0]}")), "agents[0].goal[0]")
     assert "inf" in str(err)
 
 
@@ -613,9 +609,7 @@ def test_non_convex_obstacle():
 )
 def test_degenerate_polygons(vertices, words):
     assert words in str(raises_at(with_value("obstacles[1].vertices", vertices), "obstacles[1].vertices"))
-    assert words in str(
-        raises_at(with_value("robot.footprint", {"polygon": vertices}), "robot.footprint.polygon")
-    )
+    assert words in str(raises_at(with_value("robot.footprint", {"polygon": vertices}), "robot.footprint.polygon"))
     err = raises_at(with_value("agents[3].footprint", {"polygon": vertices}), "agents[3].footprint.polygon")
     assert words in str(err)
 
@@ -837,11 +831,7 @@ def test_mangled_yaml_text_only_raises_scenario_error(data):
     for _ in range(data.draw(st.integers(1, 3))):
         i = data.draw(st.integers(0, len(text)))
         j = data.draw(st.integers(i, min(len(text), i + 8)))
-        text = (
-            text[:i]
-            + data.draw(st.text(alphabet=":-[]{},'\"&*!|> \n\t#0123456789.aexyz", max_size=4))
-            + text[j:]
-        )
+        text = text[:i] + data.draw(st.text(alphabet=":-[]{},'\"&*!|> \n\t#0123456789.aexyz", max_size=4)) + text[j:]
     with tempfile.TemporaryDirectory(prefix="drmpc-scenario-test-") as tmp:
         p = Path(tmp) / "mangled.yaml"
         p.write_text(text, encoding="utf-8")

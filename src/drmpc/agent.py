@@ -4,6 +4,13 @@ The agent owns its previous solution and its assumed trajectory; each step it ta
 the neighbours' assumed plans, solves Problem 2 with a warm start from the shifted previous solution and
 returns the input to apply. A failed solve never raises: the agent applies its assumed (shifted) plan from the
 measured state, announces it, and reports ``status = "fallback"``.
+
+Which obstacles and neighbours enter the problem at which stage is decided every step, *exactly*: the
+compatibility constraint keeps the new plan within eps_p of the agent's own assumed trajectory, so its grown
+body at stage k lies in the disc of radius R_i(m_i(k)) + eps_p around p_hat_i(k). An obstacle or announced
+set that keeps d_min from that disc cannot constrain any feasible plan and is left out. The rest is packed
+into the smallest prebuilt slot count that fits (:data:`SLOT_SIZES`), so the problem grows with the agents
+that matter, not with the team.
 """
 
 from __future__ import annotations
@@ -13,26 +20,33 @@ from typing import Any
 
 import numpy as np
 
+from .geometry import Polytope
 from .model import euler_np
 from .plan import AssumedPlan
-from .problem import LocalProblem, ProblemShape
+from .problem import ROWS_PER_SLOT, LocalProblem, ProblemShape
 from .scenario import Scenario, SolverSpec
-from .solve import CompiledSolver
+from .solve import CompiledSolver, SolveResult
 from .terminal import AgentParams, kappa_np, neighbour_graph
 
-__all__ = ["Agent", "AgentStep", "SolverPool", "problem_shape"]
+__all__ = ["Agent", "AgentStep", "SolverPool", "SLOT_SIZES", "Key", "grown_radii"]
+
+#: slot counts for which a solver is built (lazily, once per process): the smallest that fits is used
+SLOT_SIZES: tuple[int, ...] = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+
+#: what a slot holds: ("o", obstacle index) or ("a", agent index)
+Key = tuple[str, int]
+
+_CULL_TOL = 1e-6
 
 
-def problem_shape(scenario: Scenario, params: list[AgentParams], i: int) -> ProblemShape:
-    nb = neighbour_graph(scenario)
-    nG = params[i].body.n_faces
-    return ProblemShape(
-        N=scenario.horizon,
-        body_faces=nG,
-        obstacle_faces=tuple(o.polytope.n_faces for o in scenario.obstacles),
-        neighbour_slots=len(nb[i]),
-        neighbour_faces=max([params[j].body.n_faces for j in nb[i]], default=3),
-    )
+def grown_radii(body: Polytope, margins: np.ndarray) -> np.ndarray:
+    """max ||y|| over the body grown face-wise by each margin (vertex v moves by m (n1 + n2)/(1 + n1.n2))."""
+    V, A = body.vertices, body.A
+    n_prev, n_next = np.roll(A, 1, axis=0), A  # vertex i lies between edge i-1 and edge i
+    c = (n_prev + n_next) / (1.0 + np.einsum("ij,ij->i", n_prev, n_next))[:, None]
+    m = np.asarray(margins, float)
+    pts = V[None, :, :] + m[:, None, None] * c[None, :, :]
+    return np.max(np.linalg.norm(pts, axis=2), axis=1)
 
 
 class SolverPool:
@@ -43,18 +57,26 @@ class SolverPool:
 
     def __init__(self, spec: SolverSpec) -> None:
         self.spec = spec
-        self._cache: dict[ProblemShape, tuple[LocalProblem, CompiledSolver]] = {}
+        self._problems: dict[ProblemShape, LocalProblem] = {}
+        self._solvers: dict[ProblemShape, CompiledSolver] = {}
         self.build_s = 0.0
 
+    def problem(self, shape: ProblemShape) -> LocalProblem:
+        if shape not in self._problems:
+            self._problems[shape] = LocalProblem(shape)
+        return self._problems[shape]
+
     def get(self, shape: ProblemShape) -> tuple[LocalProblem, CompiledSolver]:
-        if shape not in self._cache:
-            prob = LocalProblem(shape)
-            sol = CompiledSolver(
-                prob.nlp(), self.spec, labels=prob.g_labels, name=f"agent_{len(self._cache)}"
-            )
+        prob = self.problem(shape)
+        if shape not in self._solvers:
+            sol = CompiledSolver(prob.nlp(), self.spec, labels=prob.g_labels, name=f"agent_s{shape.slots}")
             self.build_s += sol.build_s
-            self._cache[shape] = (prob, sol)
-        return self._cache[shape]
+            self._solvers[shape] = sol
+        return prob, self._solvers[shape]
+
+    @property
+    def n_solvers(self) -> int:
+        return len(self._solvers)
 
 
 @dataclass
@@ -71,7 +93,17 @@ class AgentStep:
     iterations: int
     detail: str = ""
     cost: float = float("nan")
+    slots: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Memory:
+    """Warm-start data of one slot key, stage-indexed for the next solve: duals and their multipliers."""
+
+    D: np.ndarray  # (N, slot_vars)
+    LX: np.ndarray  # (N, slot_vars)
+    LG: np.ndarray  # (N, ROWS_PER_SLOT)
 
 
 class Agent:
@@ -84,55 +116,60 @@ class Agent:
         index: int,
         pool: SolverPool,
         *,
-        compatibility: bool = True,
+        cull: bool = True,
     ) -> None:
         self.scenario = scenario
-        self.p = params[index]
+        self.p = p = params[index]
         self.all = params
         self.index = index
-        self.id = self.p.id
+        self.id = p.id
+        self.pool = pool
+        self.cull = cull
         self.neighbours = neighbour_graph(scenario)[index]
-        self.shape = problem_shape(scenario, params, index)
-        self.problem, self.solver = pool.get(self.shape)
-        self.compatibility = compatibility
-        N = scenario.horizon
-        self.N = N
-        self.obstacles = [o.polytope.padded(o.polytope.n_faces) for o in scenario.obstacles]
-        self.weights = (self.p.q, self.p.r_v, self.p.r_w, self.p.p_f)
+        self.N = N = scenario.horizon
+        self.obstacles = [o.polytope for o in scenario.obstacles]
+        self.F = max([O.n_faces for O in self.obstacles] + [params[j].body.n_faces for j in self.neighbours] + [3])
+        self.nG = p.body.n_faces
+        self.obs_A = np.zeros((len(self.obstacles), self.F, 2))
+        self.obs_b = np.ones((len(self.obstacles), self.F))
+        for o, O in enumerate(self.obstacles):
+            self.obs_A[o], self.obs_b[o] = O.padded(self.F)
+        self.max_slots = len(self.obstacles) + len(self.neighbours)
+        self.sizes = sorted({s for s in SLOT_SIZES if s < self.max_slots} | {self.max_slots})
+        # culling radii: own grown body about the head point plus eps_p; neighbours' announced sets
+        self.R_own = grown_radii(p.body, p.m) + (p.eps_p if np.isfinite(p.eps_p) else np.inf)
+        self._R_nb: dict[tuple[int, bytes], np.ndarray] = {}
+        self.weights = (p.q, p.r_v, p.r_w, p.p_f)
         self._force_fail: set[int] = set()
-        # assumed trajectory xi_hat(.|t), u_hat(.|t) and shifted duals; set by initialise()
         self.Xhat = np.zeros((N + 1, 3))
         self.Uhat = np.zeros((N, 2))
-        self.Dhat = np.zeros((N, self.shape.n_dual))
-        self.lam_g: np.ndarray | None = None
-        self.lam_x: np.ndarray | None = None
-        self._fixed_bounds = self.problem.bounds(
-            v_max=self.p.v_max,
-            omega_max=self.p.omega_max,
-            workspace=scenario.workspace,
-            r_p=self.p.tube.r_p,
-            eps_p=self.p.eps_p if compatibility else np.inf,
-            eps_theta=self.p.eps_theta if compatibility else np.inf,
-            beta=self.p.beta if self.p.strict else None,
-            d_min=scenario.controller.d_min,
-            neighbour_active=np.ones((self.shape.neighbour_slots, N), bool),
-        )
+        self.mem: dict[Key, _Memory] = {}
+        self.base_lx: tuple[np.ndarray, np.ndarray] | None = None  # (X part (N+1,3), U part (N,2))
+        self.base_lg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (init 3, base (N,5), term 1)
+        self.table: list[list[Key | None]] = []
+        self._bounds: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
 
     # ------------------------------------------------------------------------------------------ state
+    def shape(self, slots: int) -> ProblemShape:
+        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F)
+
+    @property
+    def full_shape(self) -> ProblemShape:
+        return self.shape(self.max_slots)
+
     def initialise(
         self,
         X: np.ndarray,
         U: np.ndarray,
-        D: np.ndarray | None = None,
-        lam_g: np.ndarray | None = None,
-        lam_x: np.ndarray | None = None,
+        mem: dict[Key, _Memory] | None = None,
+        base_lx: tuple[np.ndarray, np.ndarray] | None = None,
+        base_lg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """Set the t = 0 assumed trajectory to the initial plan (and warm-start data when known)."""
         self.Xhat = np.array(X, float)
         self.Uhat = np.array(U, float)
-        if D is not None:
-            self.Dhat = np.array(D, float)
-        self.lam_g, self.lam_x = lam_g, lam_x
+        self.mem = dict(mem or {})
+        self.base_lx, self.base_lg = base_lx, base_lg
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
@@ -151,52 +188,114 @@ class Agent:
             X[k + 1] = euler_np(X[k], U[k], self.p.ell, self.scenario.dt)
         return X, U
 
-    def dual_warm_start(self, X: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
-        """Dual variables ``(N, n_dual)`` consistent with the poses ``X`` (see :func:`guess.dual_guess`):
-        exact for disjoint bodies, so a collision-free guess starts the solver at a feasible dual point."""
-        from .guess import dual_guess
-
-        sh, p = self.shape, self.p
-        D = np.zeros((self.N, sh.n_dual))
-        obstacles = [o.polytope for o in self.scenario.obstacles]
-        for k in range(1, self.N + 1):
-            parts = []
-            for O in obstacles:
-                parts.append(dual_guess(p.body, X[k], float(p.m[k]), O, O.n_faces))
-            for j in self.neighbours:
-                plan = plans.get(self.all[j].id)
-                if plan is None:
-                    parts.append(np.zeros(sh.neighbour_faces + sh.body_faces))
-                    continue
-                xs = plan.states[k]
-                Q = plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
-                parts.append(dual_guess(p.body, X[k], float(p.m[k]), Q, sh.neighbour_faces))
-            D[k - 1] = np.concatenate(parts) if parts else np.zeros(0)
-        return D
-
     def force_failure(self, steps: set[int]) -> None:
         """Make the solves at these steps fail (failure injection for tests and Monte Carlo)."""
         self._force_fail = set(steps)
 
-    # ------------------------------------------------------------------------------------------- step
-    def neighbour_params(self, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        sh = self.shape
-        N, F = self.N, sh.neighbour_faces
-        A = np.zeros((sh.neighbour_slots, N, F, 2))
-        b = np.ones((sh.neighbour_slots, N, F))
-        active = np.zeros((sh.neighbour_slots, N), bool)
-        for slot, j in enumerate(self.neighbours):
+    # ----------------------------------------------------------------------------------- slot choice
+    def _nb_radii(self, j: int, margins: np.ndarray) -> np.ndarray:
+        key = (j, np.asarray(margins, float).tobytes())
+        r = self._R_nb.get(key)
+        if r is None:
+            if len(self._R_nb) > 64:
+                self._R_nb.clear()
+            r = grown_radii(self.all[j].body, margins)
+            self._R_nb[key] = r
+        return r
+
+    def relevance(self, plans: dict[str, AssumedPlan], compat: bool = True) -> dict[Key, np.ndarray]:
+        """For every obstacle and neighbour with a plan: the stages k = 1..N (bool mask) where it can matter."""
+        N, d_min = self.N, self.scenario.controller.d_min
+        rel: dict[Key, np.ndarray] = {}
+        exact = self.cull and compat and np.isfinite(self.p.eps_p)
+        P = self.Xhat[1:, :2]
+        reach = self.R_own[1:] + d_min + _CULL_TOL
+        for o, O in enumerate(self.obstacles):
+            if exact:
+                lb = np.max(P @ O.A.T - O.b[None, :], axis=1)  # lower bound of the point-polygon distance
+                rel[("o", o)] = lb < reach
+            else:
+                rel[("o", o)] = np.ones(N, bool)
+        for j in self.neighbours:
             plan = plans.get(self.all[j].id)
             if plan is None:
                 continue
-            A[slot], b[slot] = plan.halfspaces(F)
-            active[slot] = True
-        return A, b, active
+            if exact:
+                d = np.linalg.norm(P - plan.states[1:, :2], axis=1)
+                rel[("a", j)] = d < reach + self._nb_radii(j, plan.margins)[1:]
+            else:
+                rel[("a", j)] = np.ones(N, bool)
+        return rel
 
-    def build_inputs(self, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> dict[str, Any]:
-        """Parameter vector, bounds and warm start of this step's problem."""
-        prob, p = self.problem, self.p
-        nbA, nbb, active = self.neighbour_params(plans)
+    def assign(self, rel: dict[Key, np.ndarray]) -> list[list[Key | None]]:
+        """Slot table ``table[s][k-1]``: the key slot s holds at stage k. Sticky: a key keeps the slot it
+        had one stage later in the previous table, so its warm start shifts with it."""
+        N = self.N
+        need = max((sum(bool(m[k]) for m in rel.values()) for k in range(N)), default=0)
+        S = next(s for s in self.sizes if s >= need)
+        prev = self.table
+        table: list[list[Key | None]] = [[None] * N for _ in range(S)]
+        for k in range(N):
+            keys = [key for key, m in rel.items() if m[k]]
+            taken: set[int] = set()
+            rest = []
+            for key in keys:
+                s = next((s for s in range(min(len(prev), S)) if k + 1 < N and prev[s][k + 1] == key), None)
+                if s is not None and s not in taken:
+                    table[s][k] = key
+                    taken.add(s)
+                else:
+                    rest.append(key)
+            free = (s for s in range(S) if s not in taken)
+            for key in rest:
+                table[next(free)][k] = key
+        return table
+
+    # ------------------------------------------------------------------------------------------- step
+    def build_inputs(
+        self,
+        measured: np.ndarray,
+        plans: dict[str, AssumedPlan],
+        *,
+        compat: bool = True,
+        table: list[list[Key | None]] | None = None,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> dict[str, Any]:
+        """Problem, solver, parameters, bounds and warm start of this step's problem.
+
+        ``compat = False`` drops the compatibility constraint (initial plans); ``table`` forces a slot table;
+        ``guess`` replaces the shifted candidate as the primal starting point.
+        """
+        p, N, F = self.p, self.N, self.F
+        if table is None:
+            table = self.assign(self.relevance(plans, compat))
+        S = len(table)
+        prob, solver = self.pool.get(self.shape(S))
+        Xc, Uc = self.candidate(measured) if guess is None else guess
+        slot_A = np.zeros((S, N, F, 2))
+        slot_b = np.ones((S, N, F))
+        active = np.zeros((S, N), bool)
+        D = np.zeros((N, S, prob.shape.slot_vars))
+        LX = np.zeros((N, S, prob.shape.slot_vars))
+        LG = np.zeros((N, S, ROWS_PER_SLOT))
+        hs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for s, row in enumerate(table):
+            for k0, key in enumerate(row):
+                if key is None:
+                    continue
+                kind, idx = key
+                if kind == "o":
+                    slot_A[s, k0], slot_b[s, k0] = self.obs_A[idx], self.obs_b[idx]
+                else:
+                    if idx not in hs:
+                        hs[idx] = plans[self.all[idx].id].halfspaces(F)
+                    slot_A[s, k0], slot_b[s, k0] = hs[idx][0][k0], hs[idx][1][k0]
+                active[s, k0] = True
+                m = self.mem.get(key)
+                if m is not None and np.any(m.D[k0]):
+                    D[k0, s], LX[k0, s], LG[k0, s] = m.D[k0], m.LX[k0], m.LG[k0]
+                else:
+                    D[k0, s] = self._dual_guess(Xc[k0 + 1], k0 + 1, key, plans)
         pv = prob.param_vector(
             x0=measured,
             goal=p.goal,
@@ -207,56 +306,118 @@ class Agent:
             G=p.body.A,
             g=p.body.b,
             m=p.m,
-            obstacles=self.obstacles,
-            nb_A=nbA,
-            nb_b=nbb,
+            slot_A=slot_A,
+            slot_b=slot_b,
         )
-        lbx, ubx, lbg, ubg = self._fixed_bounds
-        if not active.all():
-            lbg = lbg.copy()
-            for slot in range(self.shape.neighbour_slots):
-                for k in range(1, self.N + 1):
-                    if not active[slot, k - 1]:
-                        lbg[3 + (k - 1) * prob.stage_g + 5 + 4 * (self.shape.n_obs + slot)] = -np.inf
-        Xc, Uc = self.candidate(measured)
-        w0 = prob.pack(Xc, Uc, self.Dhat)
+        lbx, ubx, lbg, ubg = prob.bounds(
+            v_max=p.v_max,
+            omega_max=p.omega_max,
+            workspace=self.scenario.workspace,
+            r_p=p.tube.r_p,
+            eps_p=p.eps_p if compat else np.inf,
+            eps_theta=p.eps_theta if compat else np.inf,
+            beta=p.beta if p.strict else None,
+            d_min=self.scenario.controller.d_min,
+            active=active,
+        )
+        w0 = prob.join_w(Xc, Uc, D)
+        lam_x0 = lam_g0 = None
+        if self.base_lx is not None and self.base_lg is not None:
+            lam_x0 = prob.join_w(self.base_lx[0], self.base_lx[1], LX)
+            l0, base, term = self.base_lg
+            lam_g0 = prob.join_lam_g(l0, base, LG, term)
         return dict(
-            x0=w0,
-            p=pv,
-            lbx=lbx,
-            ubx=ubx,
-            lbg=lbg,
-            ubg=ubg,
-            lam_g0=self.lam_g,
-            lam_x0=self.lam_x,
+            problem=prob,
+            solver=solver,
+            table=table,
             candidate=(Xc, Uc),
+            args=dict(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0),
         )
+
+    def _dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:
+        from .guess import dual_guess
+
+        kind, idx = key
+        if kind == "o":
+            other = self.obstacles[idx]
+        else:
+            plan = plans[self.all[idx].id]
+            xs = plan.states[k]
+            other = plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
+        return dual_guess(self.p.body, pose, float(self.p.m[k]), other, self.F)
+
+    def remember(
+        self, prob: LocalProblem, table: list[list[Key | None]], res: SolveResult, *, shift: bool = True
+    ) -> None:
+        """Keep the solution's duals and multipliers per key, shifted one stage for the next step
+        (``shift=False``: as they are, for a solve whose stages the next one shares, the initial plan)."""
+        self.remember_arrays(prob, table, res.w, res.lam_x, res.lam_g, shift=shift)
+
+    def remember_arrays(
+        self,
+        prob: LocalProblem,
+        table: list[list[Key | None]],
+        w: np.ndarray,
+        lam_x: np.ndarray,
+        lam_g: np.ndarray,
+        *,
+        shift: bool = True,
+    ) -> None:
+        N = self.N
+        X, U, D = prob.split_w(w)
+        LXx, LXu, LXd = prob.split_w(lam_x)
+        l0, base, LGs, term = prob.split_lam_g(lam_g)
+        mem: dict[Key, _Memory] = {}
+        for s, row in enumerate(table):
+            for k0, key in enumerate(row):
+                if key is None:
+                    continue
+                m = mem.get(key)
+                if m is None:
+                    m = mem[key] = _Memory(
+                        np.zeros((N, prob.shape.slot_vars)),
+                        np.zeros((N, prob.shape.slot_vars)),
+                        np.zeros((N, ROWS_PER_SLOT)),
+                    )
+                # stage k0+1 now is stage k0 at the next step; the last stage keeps its values
+                if shift:
+                    dsts = ([k0 - 1] if k0 > 0 else []) + ([k0] if k0 == N - 1 else [])
+                else:
+                    dsts = [k0]
+                for dst in dsts:
+                    m.D[dst], m.LX[dst], m.LG[dst] = D[k0, s], LXd[k0, s], LGs[k0, s]
+        self.mem = mem
+        if shift:
+            vs = np.vstack
+            self.base_lx = (vs([LXx[:1], LXx[2:], LXx[-1:]]), vs([LXu[1:], LXu[-1:]]))
+            self.base_lg = (l0, vs([base[1:], base[-1:]]), term)
+        else:
+            self.base_lx, self.base_lg = (LXx, LXu), (l0, base, term)
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
         measured = np.asarray(measured, float)
         inp = self.build_inputs(measured, plans)
-        Xc, Uc = inp.pop("candidate")
+        Xc, Uc = inp["candidate"]
+        prob, table = inp["problem"], inp["table"]
         if t in self._force_fail:
             res = None
             detail = "injected failure"
         else:
-            res = self.solver.solve(**inp)
+            res = inp["solver"].solve(**inp["args"])
             detail = "" if res.ok else res.status
         if res is not None and res.ok:
-            X, U = self.problem.unpack(res.w)
-            D = self.problem.duals(res.w)
-            self.lam_g = self.problem.shift_constraint_multipliers(res.lam_g)
-            self.lam_x = self.problem.shift_variable_multipliers(res.lam_x)
+            X, U = prob.unpack(res.w)
+            self.remember(prob, table, res)
             status = "ok"
         else:
             X, U = Xc, Uc
-            D = self.Dhat
-            self.lam_g = self.lam_x = None  # the multipliers of a failed solve are no guide
+            self.mem, self.base_lx, self.base_lg = {}, None, None  # a failed solve's multipliers are no guide
             status = "fallback"
+        self.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
-        self._shift(X, U, D)
+        self.shift(X, U)
         return AgentStep(
             agent_id=self.id,
             step=t,
@@ -268,11 +429,15 @@ class Agent:
             iterations=res.iterations if res is not None else 0,
             detail=detail,
             cost=res.cost if res is not None and res.ok else float("nan"),
+            slots=len(table),
         )
 
-    def _shift(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> None:
+    def shift(self, X: np.ndarray, U: np.ndarray) -> None:
         """Assumed trajectory for t + 1 (FORMULATION §4): drop the first step, append kappa."""
         uN = self.kappa(X[-1])
         self.Xhat = np.vstack([X[1:], euler_np(X[-1], uN, self.p.ell, self.scenario.dt)])
         self.Uhat = np.vstack([U[1:], uN])
-        self.Dhat = np.vstack([D[1:], D[-1:]])
+
+    def warm_state(self) -> dict[str, Any]:
+        """Warm-start data (plain arrays) to hand an agent to another process."""
+        return {"mem": self.mem, "base_lx": self.base_lx, "base_lg": self.base_lg}

@@ -68,9 +68,7 @@ def _load(args: argparse.Namespace) -> Scenario:
     if changes:
         sc = replace(sc, **changes)
     if getattr(args, "method", None):
-        sc = load_scenario(
-            {**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}}
-        )
+        sc = load_scenario({**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}})
     return sc
 
 
@@ -83,26 +81,21 @@ def _print_verdict(summary: dict[str, Any], out: Path | None) -> None:
         return "n/a" if x is None else f"{x:.4g}"
 
     print(f"  verdict: {str(m.get('verdict', '?')).upper()}")
-    print(
-        f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})"
-    )
+    print(f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})")
     print(
         f"  min agent-obstacle distance: {fmt(mo.get('value'))} m (step {mo.get('step')}, "
         f"{mo.get('agent')} / {mo.get('obstacle')})"
     )
     print(f"  max input-bound violation:   {fmt(m.get('max_input_violation'))}")
     print(f"  total cost:                  {fmt(m.get('total_cost'))}")
-    print(
-        f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}"
-    )
+    print(f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}")
     print(f"  fallbacks: {m.get('fallbacks')}")
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
     print(
         "  final distance to goal: "
         + ", ".join(
-            f"{k} {v:.3g} m{'' if wr.get(k) in (None, True) else ' (outside terminal radius)'}"
-            for k, v in fg.items()
+            f"{k} {v:.3g} m{'' if wr.get(k) in (None, True) else ' (outside terminal radius)'}" for k, v in fg.items()
         )
     )
     if out is not None:
@@ -179,16 +172,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def scenario_arg(p: argparse.ArgumentParser) -> None:
-        p.add_argument(
-            "scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file"
-        )
+        p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
         p.add_argument("--seed", type=int, help="override the scenario's seed")
         p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
         p.add_argument("--method", help="override controller.method")
 
-    p = sub.add_parser(
-        "run", help="run a scenario in closed loop and write trajectories, metrics and figures"
-    )
+    p = sub.add_parser("run", help="run a scenario in closed loop and write trajectories, metrics and figures")
     scenario_arg(p)
     p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
     p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
@@ -196,9 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", action="store_true", help="also write animation.gif")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--progress", action="store_true", help="show the progress bar even when not on a terminal"
-    )
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")

@@ -171,9 +171,7 @@ def box(length: float, width: float, center: tuple[float, float] = (0.0, 0.0)) -
     """Axis-aligned rectangle ``length`` along x, ``width`` along y, centred at ``center``."""
     cx, cy = center
     hl, hw = length / 2.0, width / 2.0
-    return from_vertices(
-        [[cx - hl, cy - hw], [cx + hl, cy - hw], [cx + hl, cy + hw], [cx - hl, cy + hw]], what="box"
-    )
+    return from_vertices([[cx - hl, cy - hw], [cx + hl, cy - hw], [cx + hl, cy + hw], [cx - hl, cy + hw]], what="box")
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -305,9 +303,7 @@ def point_polygon_distance(x: np.ndarray, P: Polytope | np.ndarray) -> float:
     return min(_point_segment(x, V[i], V[(i + 1) % len(V)]) for i in range(len(V)))
 
 
-def closest_points(
-    P: Polytope | np.ndarray, Q: Polytope | np.ndarray
-) -> tuple[float, np.ndarray, np.ndarray]:
+def closest_points(P: Polytope | np.ndarray, Q: Polytope | np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """(distance, point on P, point on Q) of two convex polygons; for overlapping ones the distance is 0 and
     the points are the two centroids of the vertex sets."""
     V, W = _vertices(P), _vertices(Q)

@@ -1,34 +1,39 @@
 """The initial plan (FORMULATION §9): a plan for every agent that is feasible *together*.
 
-``joint`` (default): one centralised NLP over all agents' local problems, in which each agent's neighbour
-slots see the other agents' *planned* bodies grown by their announced margins s_j(k) (the same constraint
-the agents impose on themselves at t = 0), initialised by a priority-ordered sequential solve.
+``joint`` (default): one centralised NLP over all agents' local problems, in which each agent's slots see
+the other agents' *planned* bodies grown by their announced margins s_j(k) (the same constraint the agents
+impose on themselves at t = 0), initialised by a priority-ordered sequential solve.
 ``sequential``: the priority-ordered solve alone (agent 1 plans first; each later agent avoids the earlier
 ones' plans), accepted only if the exact-geometry check of condition 6 passes.
 ``stationary``: every agent stays put (feasible only with a relaxed terminal constraint and a clear start).
 
 The joint problem is built from the very same symbolic local problems as the agents' own, so its solution
-is, agent by agent, a feasible point of each agent's Problem 2 at t = 0 and a warm start for it.
+is, agent by agent, a feasible point of each agent's Problem 2 at t = 0 and a warm start for it. For large
+teams only the pairs that come near each other in the sequential plans are coupled in the joint solve; the
+exact check of condition 6 (every pair, every stage) then decides whether the plan is accepted.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from .agent import Agent
+from .agent import Agent, Key, grown_radii
 from .guess import best_guess
-from .model import euler_np
 from .plan import AssumedPlan
 from .problem import LocalProblem
 from .scenario import Scenario, ScenarioError, SolverSpec
 from .solve import CompiledSolver
 from .terminal import AgentParams
 
-__all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "straight_guess", "JointProblem"]
+__all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "JointProblem", "PAIR_MARGIN"]
+
+#: pairs whose sequential plans stay this much farther apart than their bounding discs are not coupled
+PAIR_MARGIN = 1.0
 
 
 class InitialPlanError(ScenarioError):
@@ -39,141 +44,221 @@ class InitialPlanError(ScenarioError):
 class InitialPlan:
     X: np.ndarray  # (A, N+1, 3)
     U: np.ndarray  # (A, N, 2)
-    D: list[np.ndarray]  # per agent (N, n_dual)
-    lam_g: list[np.ndarray | None]
-    lam_x: list[np.ndarray | None]
+    warm: list[dict[str, Any]]  # per agent: {"mem", "base_lx", "base_lg"} for Agent.initialise
     method: str
     status: str
     time_s: float
     iterations: int = 0
 
 
-def straight_guess(p: AgentParams, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """A rough guess: turn toward the goal, then drive there at the speed that arrives at step N-2."""
-    X = np.empty((N + 1, 3))
-    U = np.zeros((N, 2))
-    X[0] = p.start
-    diff = p.goal - p.start[:2]
-    heading = float(np.arctan2(diff[1], diff[0])) if np.linalg.norm(diff) > 1e-9 else float(p.start[2])
-    dth = np.arctan2(np.sin(heading - p.start[2]), np.cos(heading - p.start[2]))
-    k_turn = int(min(N // 3, np.ceil(abs(dth) / (p.omega_max * dt * 0.8)))) if abs(dth) > 0.05 else 0
-    for k in range(N):
-        if k < k_turn:
-            U[k] = [0.0, np.clip(dth / (k_turn * dt), -p.omega_max, p.omega_max)]
-        else:
-            rem = p.goal - X[k, :2]
-            steps_left = max(N - 2 - k, 1)
-            c, s = np.cos(X[k, 2]), np.sin(X[k, 2])
-            along = rem[0] * c + rem[1] * s
-            lat = -rem[0] * s + rem[1] * c
-            U[k] = [
-                np.clip(along / (steps_left * dt), -p.v_max, p.v_max),
-                np.clip(lat / (steps_left * dt * max(p.ell, 1e-3)) * 0.5, -p.omega_max, p.omega_max),
-            ]
-        X[k + 1] = euler_np(X[k], U[k], p.ell, dt)
-    return X, U
+def _static_table(keys: list[Key], N: int) -> list[list[Key | None]]:
+    return [[key] * N for key in keys]
 
 
 class JointProblem:
-    """All agents' local problems stacked, neighbours' announced sets expressed in their decision variables.
+    """All agents' local problems stacked; each agent's neighbour slots hold the other agents' bodies at
+    their *planned* poses, grown by ``margins[j]`` (s_j for the initial plan, m_j for a centralised MPC).
 
-    ``margins[j]`` is the margin agent j's set is grown by (s_j for the initial plan, m_j for the
-    centralised controller).
+    ``pairs[i]`` lists the agents coupled to agent i (default: all its neighbours). Parameters of the
+    joint NLP are the agents' initial states ``(3 A,)``.
     """
 
-    def __init__(self, agents: list[Agent], margins: list[np.ndarray]) -> None:
+    def __init__(self, agents: list[Agent], margins: list[np.ndarray], pairs: list[list[int]] | None = None) -> None:
         self.agents = agents
         A = len(agents)
-        probs: list[LocalProblem] = [a.problem for a in agents]
-        self.offsets = np.cumsum([0] + [p.n_w for p in probs])
+        self.pairs = pairs if pairs is not None else [list(a.neighbours) for a in agents]
+        self.keys: list[list[Key]] = [
+            [("o", o) for o in range(len(a.obstacles))] + [("a", j) for j in self.pairs[i]]
+            for i, a in enumerate(agents)
+        ]
+        self.tables = [_static_table(keys, a.N) for keys, a in zip(self.keys, agents, strict=True)]
+        self.problems: list[LocalProblem] = [
+            a.pool.problem(a.shape(len(k))) for a, k in zip(agents, self.keys, strict=True)
+        ]
+        self.offsets = np.cumsum([0] + [p.n_w for p in self.problems])
         W = ca.MX.sym("W", int(self.offsets[-1]))
         self.W = W
         ws = [W[int(self.offsets[i]) : int(self.offsets[i + 1])] for i in range(A)]
-        P = ca.MX.sym("P", 3 * A)  # initial states
+        P = ca.MX.sym("P", 3 * A)
         self.P = P
-        self.base_params: list[np.ndarray] = []
         g_all, f_all, labels = [], 0, []
         for i, ag in enumerate(agents):
-            prob = probs[i]
-            N, F = prob.shape.N, prob.shape.neighbour_faces
-            base = ag.build_inputs(ag.p.start, {})["p"]
-            self.base_params.append(base)
+            prob = self.problems[i]
+            N, F, S = ag.N, ag.F, prob.shape.slots
+            slot_A = np.zeros((S, N, F, 2))
+            slot_b = np.ones((S, N, F))
+            for s, (kind, idx) in enumerate(self.keys[i]):
+                if kind == "o":
+                    slot_A[s, :], slot_b[s, :] = ag.obs_A[idx], ag.obs_b[idx]
+            base = prob.param_vector(
+                x0=ag.p.start,
+                goal=ag.p.goal,
+                xhat=np.zeros((N + 1, 3)),
+                ell=ag.p.ell,
+                dt=ag.scenario.dt,
+                weights=ag.weights,
+                G=ag.p.body.A,
+                g=ag.p.body.b,
+                m=ag.p.m,
+                slot_A=slot_A,
+                slot_b=slot_b,
+            )
             p_i = ca.MX(ca.DM(base))
             p_i[prob.params.slices["x0"][0]] = P[3 * i : 3 * i + 3]
-            for slot, j in enumerate(ag.neighbours):
-                Xj = ca.horzcat(*[ws[j][probs[j].x_slice(k)] for k in range(1, N + 1)]).T  # (N, 3)
+            a_sl, b_sl = prob.params.slices["slotA"][0], prob.params.slices["slotb"][0]
+            for s, (kind, j) in enumerate(self.keys[i]):
+                if kind != "a":
+                    continue
+                pj = self.problems[j]
+                Xj = ca.horzcat(*[ws[j][pj.x_slice(k)] for k in range(1, N + 1)]).T  # (N, 3)
                 Gj, gj = agents[j].p.body.A, agents[j].p.body.b
                 nf = Gj.shape[0]
                 Arows, brows = [], []
                 for k in range(N):
-                    c, s = ca.cos(Xj[k, 2]), ca.sin(Xj[k, 2])
-                    a0 = Gj[:, 0] * c - Gj[:, 1] * s
-                    a1 = Gj[:, 0] * s + Gj[:, 1] * c
-                    a0 = ca.vertcat(a0, ca.DM.zeros(F - nf))
-                    a1 = ca.vertcat(a1, ca.DM.zeros(F - nf))
+                    c, sn = ca.cos(Xj[k, 2]), ca.sin(Xj[k, 2])
+                    a0 = ca.vertcat(Gj[:, 0] * c - Gj[:, 1] * sn, ca.DM.zeros(F - nf))
+                    a1 = ca.vertcat(Gj[:, 0] * sn + Gj[:, 1] * c, ca.DM.zeros(F - nf))
                     bk = ca.vertcat(
                         gj + margins[j][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf)
                     )
                     Arows.append(ca.reshape(ca.horzcat(a0, a1).T, 2 * F, 1))  # row-major (F, 2)
                     brows.append(bk)
-                p_i[prob.params.slices[f"nbA{slot}"][0]] = ca.vertcat(*Arows)
-                p_i[prob.params.slices[f"nbb{slot}"][0]] = ca.vertcat(*brows)
+                p_i[a_sl.start + s * N * F * 2 : a_sl.start + (s + 1) * N * F * 2] = ca.vertcat(*Arows)
+                p_i[b_sl.start + s * N * F : b_sl.start + (s + 1) * N * F] = ca.vertcat(*brows)
             gf = ca.Function(f"g{i}", [prob.w, prob.p], [prob.g])
             ff = ca.Function(f"f{i}", [prob.w, prob.p], [prob.f])
             g_all.append(gf(ws[i], p_i))
             f_all = f_all + ff(ws[i], p_i)
-            labels += [f"{ag.id}: {_label(ag, lab)}" for lab in prob.g_labels]
+            labels += [f"{ag.id}: {_label(ag, lab, self.keys[i])}" for lab in prob.g_labels]
         self.nlp = {"x": W, "p": P, "f": f_all, "g": ca.vertcat(*g_all)}
         self.labels = labels
 
     def split(self, w: np.ndarray) -> list[np.ndarray]:
-        return [w[int(self.offsets[i]) : int(self.offsets[i + 1])] for i in range(len(self.agents))]
+        return [np.asarray(w[int(self.offsets[i]) : int(self.offsets[i + 1])]) for i in range(len(self.agents))]
+
+    def split_g(self, g: np.ndarray) -> list[np.ndarray]:
+        out, off = [], 0
+        for p in self.problems:
+            out.append(np.asarray(g[off : off + p.n_g]))
+            off += p.n_g
+        return out
+
+    def bounds(self, *, compat: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Stacked (lbx, ubx, lbg, ubg); compatibility off by default (no assumed trajectory)."""
+        parts = []
+        for ag, prob in zip(self.agents, self.problems, strict=True):
+            p = ag.p
+            parts.append(
+                prob.bounds(
+                    v_max=p.v_max,
+                    omega_max=p.omega_max,
+                    workspace=ag.scenario.workspace,
+                    r_p=p.tube.r_p,
+                    eps_p=p.eps_p if compat else np.inf,
+                    eps_theta=p.eps_theta if compat else np.inf,
+                    beta=p.beta if p.strict else None,
+                    d_min=ag.scenario.controller.d_min,
+                    active=np.ones((prob.shape.slots, ag.N), bool),
+                )
+            )
+        return tuple(np.concatenate([b[i] for b in parts]) for i in range(4))  # type: ignore[return-value]
+
+    def warm_start(self, X: list[np.ndarray], U: list[np.ndarray]) -> np.ndarray:
+        """Primal start: the given plans and exact duals at their poses."""
+        plans = {a.id: AssumedPlan(a.id, 0, X[i], a.p.s.copy(), a.p.body) for i, a in enumerate(self.agents)}
+        parts = []
+        for i, (ag, prob) in enumerate(zip(self.agents, self.problems, strict=True)):
+            D = np.zeros((ag.N, prob.shape.slots, prob.shape.slot_vars))
+            for s, key in enumerate(self.keys[i]):
+                for k in range(1, ag.N + 1):
+                    D[k - 1, s] = ag._dual_guess(X[i][k], k, key, plans)
+            parts.append(prob.join_w(X[i], U[i], D))
+        return np.concatenate(parts)
+
+
+def _label(ag: Agent, lab: str, keys: list[Key] | None = None, table: list[list[Key | None]] | None = None) -> str:
+    """A local-problem constraint label with the slot replaced by the agent or obstacle it held."""
+    if not lab.startswith("slot["):
+        return lab or "bounds"
+    s = int(lab[len("slot[") : lab.index("]")])
+    rest = lab[lab.index("]") + 1 :]
+    key: Key | None = None
+    if keys is not None and s < len(keys):
+        key = keys[s]
+    elif table is not None and s < len(table):
+        k = int(rest[rest.index("k=") + 2 : rest.index("]")])
+        key = table[s][k - 1]
+    if key is None:
+        return lab
+    kind, idx = key
+    name = f"obstacle {ag.scenario.obstacles[idx].id}" if kind == "o" else f"agent {ag.all[idx].id}"
+    return f"avoid {name}{rest}"
+
+
+def _near_pairs(
+    agents: list[Agent], X: list[np.ndarray], candidates: list[list[int]], margin: float
+) -> list[list[int]]:
+    """For every agent, the candidates whose plans come within their bounding discs plus ``margin``."""
+    out = []
+    for i, ag in enumerate(agents):
+        Ri = grown_radii(ag.p.body, ag.p.m)[1:]
+        keep = []
+        for j in candidates[i]:
+            Rj = grown_radii(agents[j].p.body, agents[j].p.s)[1:]
+            d = np.linalg.norm(X[i][1:, :2] - X[j][1:, :2], axis=1)
+            if np.any(d < Ri + Rj + ag.scenario.controller.d_min + margin):
+                keep.append(j)
+        out.append(keep)
+    return out
 
 
 def _sequential(
     agents: list[Agent], scenario: Scenario, alone: bool = False
-) -> tuple[list[np.ndarray], str, int, list[str]]:
-    """Priority-ordered plans: agent i avoids the plans of agents 0..i-1 (later ones inactive).
+) -> tuple[list[np.ndarray], list[np.ndarray], str, int, list[str]]:
+    """Priority-ordered plans: agent i avoids the plans of agents 0..i-1 (later ones are not seen).
 
-    With ``alone`` every agent plans as if it were alone (obstacles only). The last item lists, per agent,
-    "" when its solve succeeded or the reason it did not.
+    With ``alone`` every agent plans as if it were alone (obstacles only). Returns states, inputs, a status
+    line, the iteration count and, per agent, "" when its solve succeeded or the reason it did not.
     """
     N, dt = scenario.horizon, scenario.dt
     plans: dict[str, AssumedPlan] = {}
-    ws: list[np.ndarray] = []
+    Xs: list[np.ndarray] = []
+    Us: list[np.ndarray] = []
     iters = 0
     worst = "ok"
     fails: list[str] = []
     obstacles = [o.polytope for o in scenario.obstacles]
     done: list[tuple[AgentParams, np.ndarray]] = []
-    for ag in agents:
+    for i, ag in enumerate(agents):
+        earlier = [] if alone else [j for j in ag.neighbours if j < i]
         X, U = best_guess(
-            ag.p, [] if alone else done, obstacles, N, dt, scenario.workspace, scenario.controller.d_min
+            ag.p, [done[j] for j in earlier], obstacles, N, dt, scenario.workspace, scenario.controller.d_min
         )
-        visible = {} if alone else plans
-        D0 = ag.dual_warm_start(X, visible)
-        ag.initialise(X, U, D0)
-        inp = ag.build_inputs(ag.p.start, visible)
-        inp.pop("candidate")
-        inp["x0"] = ag.problem.pack(X, U, D0)
-        inp["lam_g0"] = inp["lam_x0"] = None
-        # compatibility off for the initial plan
-        lbg, ubg = inp["lbg"].copy(), inp["ubg"].copy()
-        for k in range(1, N + 1):
-            base = 3 + (k - 1) * ag.problem.stage_g
-            lbg[base + 3], ubg[base + 3] = -np.inf, np.inf
-            lbg[base + 4], ubg[base + 4] = -np.inf, np.inf
-        inp["lbg"], inp["ubg"] = lbg, ubg
-        res = ag.solver.solve(**inp)
+        if earlier:
+            Ri = grown_radii(ag.p.body, ag.p.m)[1:]
+            keep = []
+            for j in earlier:
+                Rj = grown_radii(agents[j].p.body, agents[j].p.s)[1:]
+                d = np.linalg.norm(X[1:, :2] - Xs[j][1:, :2], axis=1)
+                if np.any(d < Ri + Rj + scenario.controller.d_min + 2 * PAIR_MARGIN):
+                    keep.append(j)
+            earlier = keep
+        keys: list[Key] = [("o", o) for o in range(len(obstacles))] + [("a", j) for j in earlier]
+        ag.initialise(X, U)
+        inp = ag.build_inputs(ag.p.start, plans, compat=False, table=_static_table(keys, N), guess=(X, U))
+        res = inp["solver"].solve(**inp["args"])
         iters += res.iterations
         if not res.ok:
-            worst = f"{ag.id}: {res.status} ({res.worst_constraint})"
-        fails.append("" if res.ok else f"{res.status}; most violated: {_label(ag, res.worst_constraint)}")
-        Xs, _ = ag.problem.unpack(res.w)
-        ws.append(res.w)
-        done.append((ag.p, Xs))
-        plans[ag.id] = AssumedPlan(ag.id, 0, Xs, ag.p.s.copy(), ag.p.body)
-    return ws, worst, iters, fails
+            worst = f"{ag.id}: {res.status}"
+        fails.append(
+            "" if res.ok else f"{res.status}; most violated: {_label(ag, res.worst_constraint, table=inp['table'])}"
+        )
+        Xi, Ui = inp["problem"].unpack(res.w)
+        Xs.append(Xi)
+        Us.append(Ui)
+        done.append((ag.p, Xi))
+        plans[ag.id] = AssumedPlan(ag.id, 0, Xi, ag.p.s.copy(), ag.p.body)
+    return Xs, Us, worst, iters, fails
 
 
 def initial_plan(
@@ -183,144 +268,86 @@ def initial_plan(
     method = method or scenario.controller.initial_plan
     t0 = time.perf_counter()
     N = scenario.horizon
+    A = len(agents)
     if method == "stationary":
         X = np.stack([np.repeat(a.p.start[None], N + 1, axis=0) for a in agents])
-        U = np.zeros((len(agents), N, 2))
-        D = [np.full((N, a.shape.n_dual), 0.05) for a in agents]
-        return InitialPlan(
-            X,
-            U,
-            D,
-            [None] * len(agents),
-            [None] * len(agents),
-            method,
-            "stationary",
-            time.perf_counter() - t0,
-        )
-    ws, seq_status, iters, seq_fails = _sequential(agents, scenario)
+        return InitialPlan(X, np.zeros((A, N, 2)), [{} for _ in agents], method, "stationary", time.perf_counter() - t0)
+    Xs, Us, seq_status, iters, seq_fails = _sequential(agents, scenario)
     if method == "sequential":
-        parts = [a.problem.unpack(w) for a, w in zip(agents, ws, strict=True)]
+        if any(seq_fails):
+            raise InitialPlanError("controller.initial_plan", _diagnose(agents, scenario, seq_fails, None))
         return InitialPlan(
-            np.stack([p[0] for p in parts]),
-            np.stack([p[1] for p in parts]),
-            [a.problem.duals(w) for a, w in zip(agents, ws, strict=True)],
-            [None] * len(agents),
-            [None] * len(agents),
-            method,
-            seq_status,
-            time.perf_counter() - t0,
-            iters,
+            np.stack(Xs), np.stack(Us), [{} for _ in agents], method, seq_status, time.perf_counter() - t0, iters
         )
-    # duals of every coupling at the sequential plans (the later agents' slots were inactive there)
-    seq = [a.problem.unpack(w) for a, w in zip(agents, ws, strict=True)]
-    seq_plans = {
-        a.id: AssumedPlan(a.id, 0, X, a.p.s.copy(), a.p.body) for a, (X, _) in zip(agents, seq, strict=True)
-    }
-    ws = [
-        a.problem.pack(X, U, a.dual_warm_start(X, seq_plans)) for a, (X, U) in zip(agents, seq, strict=True)
-    ]
-    jp = JointProblem(agents, [a.p.s for a in agents])
+    pairs = _near_pairs(agents, Xs, [list(a.neighbours) for a in agents], PAIR_MARGIN)
+    jp = JointProblem(agents, [a.p.s for a in agents], pairs)
     spec = spec or scenario.controller.solver
     jspec = SolverSpec(
-        name="ipopt",
-        tol=spec.tol,
-        max_iter=max(spec.max_iter, 1000),
-        warm_start=False,
-        options=(("expand", True),),
+        name="ipopt", tol=spec.tol, max_iter=max(spec.max_iter, 1000), warm_start=False, options=(("expand", True),)
     )
     solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
-    lbx, ubx, lbg, ubg = [], [], [], []
-    for ag in agents:
-        inp = ag.build_inputs(ag.p.start, {})
-        lo_g, hi_g = inp["lbg"].copy(), inp["ubg"].copy()
-        for k in range(1, N + 1):
-            base = 3 + (k - 1) * ag.problem.stage_g
-            lo_g[base + 3], hi_g[base + 3] = -np.inf, np.inf
-            lo_g[base + 4], hi_g[base + 4] = -np.inf, np.inf
-            for slot in range(ag.shape.neighbour_slots):
-                lo_g[base + 5 + 4 * (ag.shape.n_obs + slot)] = scenario.controller.d_min
-        lbx.append(inp["lbx"])
-        ubx.append(inp["ubx"])
-        lbg.append(lo_g)
-        ubg.append(hi_g)
+    lbx, ubx, lbg, ubg = jp.bounds()
     p0 = np.concatenate([a.p.start for a in agents])
-    res = solver.solve(
-        x0=np.concatenate(ws),
-        p=p0,
-        lbx=np.concatenate(lbx),
-        ubx=np.concatenate(ubx),
-        lbg=np.concatenate(lbg),
-        ubg=np.concatenate(ubg),
-    )
+    res = solver.solve(x0=jp.warm_start(Xs, Us), p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     iters += res.iterations
-    if not res.ok and not any(seq_fails):
-        # the joint solve failed but the priority-ordered plans may already be feasible together: accept them
-        # only if the exact-geometry check of condition 6 passes for every agent
-        from .terminal import Report, initial_feasibility
+    if res.ok:
+        wparts, lxparts, lgparts = jp.split(res.w), jp.split(res.lam_x), jp.split_g(res.lam_g)
+        X, U, warm = [], [], []
+        for i, ag in enumerate(agents):
+            prob = jp.problems[i]
+            Xi, Ui = prob.unpack(wparts[i])
+            X.append(Xi)
+            U.append(Ui)
+            ag.remember_arrays(prob, jp.tables[i], wparts[i], lxparts[i], lgparts[i], shift=False)
+            warm.append(ag.warm_state())
+        plan = InitialPlan(np.stack(X), np.stack(U), warm, "joint", res.status, time.perf_counter() - t0, iters)
+    else:
+        plan = None
+    # the joint problem couples only nearby pairs: every pair is checked exactly (condition 6) before use;
+    # when the joint solve failed, the sequential plans are accepted if they pass the same check
+    from .terminal import Report, initial_feasibility
 
-        X = np.stack([x for x, _ in seq])
-        U = np.stack([u for _, u in seq])
-        rep = Report()
-        initial_feasibility(scenario, [a.p for a in agents], X, U, rep)
-        if rep.all_pass:
-            return InitialPlan(
-                X,
-                U,
-                [a.problem.duals(w) for a, w in zip(agents, ws, strict=True)],
-                [None] * len(agents),
-                [None] * len(agents),
+    for cand in ([plan] if plan is not None else []) + (
+        [
+            InitialPlan(
+                np.stack(Xs),
+                np.stack(Us),
+                [{} for _ in agents],
                 "sequential",
                 f"sequential plans (joint solve: {res.status})",
                 time.perf_counter() - t0,
                 iters,
             )
-    if not res.ok:
-        raise InitialPlanError(
-            "controller.initial_plan",
-            _diagnose(agents, scenario, jp, solver, res, p0, np.concatenate(lbg), seq_fails),
-        )
-    wparts = jp.split(res.w)
-    # per-agent multipliers for the warm start of the first distributed step
-    lg_parts, lx_parts = [], []
-    goff = 0
-    for ag in agents:
-        lg_parts.append(res.lam_g[goff : goff + ag.problem.n_g])
-        goff += ag.problem.n_g
-    for w in jp.split(res.lam_x):
-        lx_parts.append(w)
-    parts = [a.problem.unpack(w) for a, w in zip(agents, wparts, strict=True)]
-    return InitialPlan(
-        X=np.stack([p[0] for p in parts]),
-        U=np.stack([p[1] for p in parts]),
-        D=[a.problem.duals(w) for a, w in zip(agents, wparts, strict=True)],
-        lam_g=lg_parts,
-        lam_x=lx_parts,
-        method="joint",
-        status=res.status,
-        time_s=time.perf_counter() - t0,
-        iterations=iters,
-    )
+        ]
+        if not any(seq_fails)
+        else []
+    ):
+        rep = Report()
+        initial_feasibility(scenario, [a.p for a in agents], cand.X, cand.U, rep)
+        if rep.all_pass:
+            return cand
+    raise InitialPlanError("controller.initial_plan", _diagnose(agents, scenario, seq_fails, res, jp, solver, p0, lbg))
 
 
 def _diagnose(
     agents: list[Agent],
     scenario: Scenario,
-    jp: JointProblem,
-    solver: CompiledSolver,
-    res: object,
-    p0: np.ndarray,
-    lbg: np.ndarray,
     seq_fails: list[str],
+    res: Any,
+    jp: JointProblem | None = None,
+    solver: CompiledSolver | None = None,
+    p0: np.ndarray | None = None,
+    lbg: np.ndarray | None = None,
 ) -> str:
-    """Explain a failed joint solve: which agents cannot plan even alone, or which coupling blocks them."""
-    _, _, _, alone = _sequential(agents, scenario, alone=True)
+    """Explain a failed initial plan: who cannot plan even alone, or which coupling blocks whom."""
+    status = getattr(res, "status", "not attempted") if res is not None else "not attempted"
+    head = f"no initial plan feasible for all agents together (joint solve: {status}). "
+    _, _, _, _, alone = _sequential(agents, scenario, alone=True)
     blocked = [(a.id, why) for a, why in zip(agents, alone, strict=True) if why]
-    head = f"no initial plan feasible for all agents together (joint solve: {getattr(res, 'status', '?')}). "
     if blocked:
         who = "; ".join(f"{aid} ({why})" for aid, why in blocked)
         return (
-            head
-            + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
+            head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
             "within reach of the horizon (N dt v_max), move them away from obstacles, or use "
             "terminal: {mode: relaxed}."
         )
@@ -328,34 +355,20 @@ def _diagnose(
         if why:
             earlier = ", ".join(a.id for a in agents[:i])
             return (
-                head
-                + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
+                head + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
                 f"around the plans of {earlier} ({why}). Move these agents' starts or goals apart or give them "
                 "more room (shorter trips relative to the horizon's reach N dt v_max, smaller disturbance or "
                 "compatibility bounds, hence smaller announced margins)."
             )
-    g = np.asarray(solver.g_fun(res.w, p0), float).ravel()
-    rows = [k for k, lab in enumerate(jp.labels) if lab.endswith(".distance") and "avoid agent" in lab]
-    if rows:
-        k = max(rows, key=lambda r: lbg[r] - g[r])
-        where = f"'{jp.labels[k]}' (short by {lbg[k] - g[k]:.3g} m)"
-    else:
-        where = f"'{getattr(res, 'worst_constraint', '?')}'"
+    where = "unknown"
+    if jp is not None and solver is not None and res is not None and lbg is not None:
+        g = np.asarray(solver.g_fun(res.w, p0), float).ravel()
+        rows = [k for k, lab in enumerate(jp.labels) if lab.endswith(".distance") and "avoid agent" in lab]
+        if rows:
+            k = max(rows, key=lambda r: lbg[r] - g[r])
+            where = f"'{jp.labels[k]}' (short by {lbg[k] - g[k]:.3g} m)"
     return (
-        head + "Every agent can plan alone, so they block each other; the tightest coupling is "
-        f"{where}. Move those agents' starts or goals apart, lower the disturbance bounds or the compatibility "
-        "bound (smaller announced margins), or lengthen the horizon."
+        head + "Every agent can plan alone and in priority order, but no plan satisfies every pair in both "
+        f"directions; the tightest coupling is {where}. Move those agents' starts or goals apart, lower the "
+        "disturbance or compatibility bounds (smaller announced margins), or lengthen the horizon."
     )
-
-
-def _label(ag: Agent, lab: str) -> str:
-    """A local-problem constraint label with slot numbers replaced by agent and obstacle ids."""
-    if not lab:
-        return "bounds"
-    if lab.startswith("neighbour["):
-        slot = int(lab[len("neighbour[") : lab.index("]")])
-        return f"avoid agent {ag.all[ag.neighbours[slot]].id}" + lab[lab.index("]") + 1 :]
-    if lab.startswith("obstacle["):
-        o = int(lab[len("obstacle[") : lab.index("]")])
-        return f"avoid obstacle {ag.scenario.obstacles[o].id}" + lab[lab.index("]") + 1 :]
-    return lab

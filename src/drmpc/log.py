@@ -223,9 +223,7 @@ class RunLog:
         """Arrays of a ``trajectory.csv`` (see :func:`read_trajectory_csv`)."""
         return read_trajectory_csv(path)
 
-    def save(
-        self, out_dir: str | os.PathLike[str], figures: bool = True, animate: bool = False
-    ) -> dict[str, Path]:
+    def save(self, out_dir: str | os.PathLike[str], figures: bool = True, animate: bool = False) -> dict[str, Path]:
         """Write the run into ``out_dir`` (created if needed); returns file name -> path.
 
         ``trajectory.csv`` is written first (the one file that cannot be recomputed), then
@@ -240,9 +238,7 @@ class RunLog:
         paths: dict[str, Path] = {}
         paths["trajectory.csv"] = write_text_atomic(out / "trajectory.csv", self.trajectory_csv())
         doc = plain(self.scenario.to_dict(), finite=False)
-        paths["scenario.yaml"] = write_text_atomic(
-            out / "scenario.yaml", yaml.safe_dump(doc, sort_keys=False)
-        )
+        paths["scenario.yaml"] = write_text_atomic(out / "scenario.yaml", yaml.safe_dump(doc, sort_keys=False))
         text = json.dumps(self.summary_document(), indent=2, allow_nan=False) + "\n"
         paths["summary.json"] = write_text_atomic(out / "summary.json", text)
         if figures:

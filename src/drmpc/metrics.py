@@ -432,10 +432,7 @@ def summarize(
     goal_dist = np.linalg.norm(P - goals[:, None, :], axis=-1) if T1 else np.zeros((A, 0))  # (A, T+1)
     final = {ids[k]: (_f(goal_dist[k, -1]) if T1 else None) for k in range(A)}
     alphas = terminal_radii(log)
-    within = {
-        ids[k]: (None if alphas[k] is None or not T1 else bool(goal_dist[k, -1] <= alphas[k]))
-        for k in range(A)
-    }
+    within = {ids[k]: (None if alphas[k] is None or not T1 else bool(goal_dist[k, -1] <= alphas[k])) for k in range(A)}
     steps_to_goal: int | None = None
     if A and T1 and all(a is not None for a in alphas):
         inside = np.all(goal_dist <= np.array(alphas, float)[:, None], axis=0)  # (T+1,)
@@ -449,9 +446,7 @@ def summarize(
     solve = _stats(np.asarray(log.solve_ms, float)[solved], ("median", "p95", "max", "mean"))
     it = np.asarray(log.iterations, float)[solved]
     it = it[np.isfinite(it)]
-    iterations = (
-        {"median": float(np.median(it)), "max": int(it.max())} if it.size else {"median": None, "max": None}
-    )
+    iterations = {"median": float(np.median(it)), "max": int(it.max())} if it.size else {"median": None, "max": None}
 
     verdict = "safe" if (collisions == 0 and safe_viol == 0 and max_sv <= state_tol) else "unsafe"
     report = log.report if isinstance(log.report, dict) else {}

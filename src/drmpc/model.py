@@ -90,9 +90,7 @@ def casadi_step(ell: float | None = None, dt: float | None = None) -> ca.Functio
     """CasADi function ``F(xi, u, ell, dt) -> xi+`` of the Euler model."""
     xi, u = ca.SX.sym("xi", 3), ca.SX.sym("u", 2)
     l_, d_ = ca.SX.sym("ell"), ca.SX.sym("dt")
-    return ca.Function(
-        "euler", [xi, u, l_, d_], [euler_step(ca, xi, u, l_, d_)], ["xi", "u", "ell", "dt"], ["xi_next"]
-    )
+    return ca.Function("euler", [xi, u, l_, d_], [euler_step(ca, xi, u, l_, d_)], ["xi", "u", "ell", "dt"], ["xi_next"])
 
 
 def axle_midpoint(xi: np.ndarray, ell: float) -> np.ndarray:

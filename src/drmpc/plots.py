@@ -115,14 +115,10 @@ def plot_trajectories(log: RunLog, *, body_every: int | None = None) -> Figure:
         ks = sorted(set(range(0, T1, every)) | {T1 - 1}) if T1 else []
         for k in ks:
             ax.add_patch(
-                Polygon(
-                    _world_body(log, i, X[i, k]), closed=True, fc=col, ec=col, alpha=0.18, lw=0.6, zorder=4
-                )
+                Polygon(_world_body(log, i, X[i, k]), closed=True, fc=col, ec=col, alpha=0.18, lw=0.6, zorder=4)
             )
         if T1:
-            ax.plot(
-                X[i, 0, 0], X[i, 0, 1], marker="o", ms=6, color=col, mec="k", mew=0.5, ls="none", zorder=6
-            )
+            ax.plot(X[i, 0, 0], X[i, 0, 1], marker="o", ms=6, color=col, mec="k", mew=0.5, ls="none", zorder=6)
     x0, x1, y0, y1 = _scene_limits(log)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
@@ -204,9 +200,7 @@ def plot_vertex_distances(log: RunLog, agent: int | str = 0, obstacle: int | str
     ax.axhline(metrics.rho(log, i), color="k", ls="--", lw=0.9, label=r"$\bar\rho_i$")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title(
-        _title(log, f"Agent {_label(log, i)} to vertices of obstacle {log.scenario.obstacles[m].id}")
-    )
+    ax.set_title(_title(log, f"Agent {_label(log, i)} to vertices of obstacle {log.scenario.obstacles[m].id}"))
     ax.grid(True, lw=0.3, alpha=0.5)
     ax.legend(loc="best", fontsize=8)
     return fig
@@ -269,9 +263,7 @@ def plot_input_set(log: RunLog) -> Figure:
         ax_s.add_patch(Rectangle((-vm, -wm), 2 * vm, 2 * wm, fill=False, ec="k", ls="--", lw=1.0))
     for i in range(A):
         col = agent_color(i)
-        ax_s.plot(
-            U[i, :, 0], U[i, :, 1], ls="none", marker=".", ms=5, color=col, alpha=0.8, label=_label(log, i)
-        )
+        ax_s.plot(U[i, :, 0], U[i, :, 1], ls="none", marker=".", ms=5, color=col, alpha=0.8, label=_label(log, i))
         ax_i.stairs(idx[i], edges, color=col, lw=1.2, label=_label(log, i), baseline=None)
     ax_s.plot([], [], color="k", ls="--", lw=1.0, label="input set U")
     ax_s.autoscale_view()

@@ -1,11 +1,14 @@
-"""The agent's local problem (FORMULATION §6, "Problem 2"), described symbolically once.
+"""The agent's local problem (FORMULATION §6, "Problem 2"), described symbolically once per shape.
 
 Decision variables, stage-wise (so solvers that exploit OCP structure can see it)::
 
     w = [ x_0 | u_0, x_1, duals_1 | u_1, x_2, duals_2 | ... | u_{N-1}, x_N, duals_N ]
 
-``duals_k`` holds, for every obstacle slot and then every neighbour slot, the dual multipliers
-``lambda`` (one per face of the other polytope) and ``mu`` (one per face of the own body).
+``duals_k`` holds, for every *avoidance slot*, the multipliers ``lambda`` (one per face of the other
+polytope) and ``mu`` (one per face of the own body). A slot is one convex polytope to keep ``d_min`` away
+from at stage k: an obstacle or a neighbour's announced set. Every slot has its own polytope *per stage*
+(parameters), so the agent decides each step which obstacles and neighbours can matter at which stage and
+packs them into the smallest prebuilt slot count that fits; unused (slot, stage) pairs are switched off.
 
 Constraints, stage-wise::
 
@@ -14,10 +17,10 @@ Constraints, stage-wise::
 with ``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
 
 Everything that changes between steps or agents is a *parameter* (measured state, goal, assumed trajectory,
-margins, obstacles, the neighbours' announced polytopes for every k, weights, body, offset, dt) or a *bound*
-(input box, tightened workspace, compatibility and terminal radii, d_min and the slot activity mask, which
-switches a slot's distance row off with ``lbg = -inf``). The symbolic problem therefore depends only on its
-:class:`ProblemShape`, and one compiled solver serves every step (and every agent of the same shape).
+margins, the slots' polytopes for every k, weights, body, offset, dt) or a *bound* (input box, tightened
+workspace, compatibility and terminal radii, d_min and the slot activity mask, which switches a slot's
+distance row off with ``lbg = -inf``). The symbolic problem therefore depends only on its
+:class:`ProblemShape`, and one compiled solver serves every step and every agent of that shape.
 """
 
 from __future__ import annotations
@@ -32,14 +35,16 @@ import numpy as np
 
 from .model import euler_step
 
-__all__ = ["ProblemShape", "LocalProblem", "dual_avoidance", "Layout"]
+__all__ = ["ProblemShape", "LocalProblem", "dual_avoidance", "Layout", "ROWS_PER_SLOT", "BASE_ROWS"]
 
 INF = np.inf
+#: constraint rows per slot and stage: distance, two dual equalities, dual norm
+ROWS_PER_SLOT = 4
+#: constraint rows per stage before the slots: dynamics (3), compatibility position and heading (2)
+BASE_ROWS = 5
 
 
-def dual_avoidance(
-    p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam: Any, mu: Any
-) -> tuple[Any, Any, Any]:
+def dual_avoidance(p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam: Any, mu: Any) -> tuple[Any, Any, Any]:
     """Smooth OBCA constraints between a body at pose (p, theta) and the polytope {A y <= b}.
 
     Returns ``(dist, eq, norm)``; the body keeps distance ``>= d_min`` from the polytope iff some
@@ -59,33 +64,25 @@ def dual_avoidance(
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """Everything the symbolic structure depends on."""
+    """Everything the symbolic structure depends on: horizon, body faces, slot count, faces per slot."""
 
     N: int
     body_faces: int
-    obstacle_faces: tuple[int, ...]
-    neighbour_slots: int
-    neighbour_faces: int
+    slots: int
+    faces: int
 
     @property
-    def n_obs(self) -> int:
-        return len(self.obstacle_faces)
-
-    @property
-    def n_slots(self) -> int:
-        return self.n_obs + self.neighbour_slots
-
-    @property
-    def slot_faces(self) -> tuple[int, ...]:
-        return self.obstacle_faces + (self.neighbour_faces,) * self.neighbour_slots
+    def slot_vars(self) -> int:
+        """Dual variables of one slot at one stage."""
+        return self.faces + self.body_faces
 
     @property
     def n_dual(self) -> int:
         """Dual variables per stage."""
-        return sum(F + self.body_faces for F in self.slot_faces)
+        return self.slots * self.slot_vars
 
     def fingerprint(self, extra: dict[str, Any] | None = None) -> str:
-        doc = {"shape": asdict(self), "extra": extra or {}, "v": 1}
+        doc = {"shape": asdict(self), "extra": extra or {}, "v": 2}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -115,7 +112,7 @@ class LocalProblem:
 
     def __init__(self, shape: ProblemShape) -> None:
         self.shape = sh = shape
-        N, nG = sh.N, sh.body_faces
+        N, nG, S, F = sh.N, sh.body_faces, sh.slots, sh.faces
         P = Layout()
         P.add("x0", (3,))
         P.add("goal", (2,))
@@ -126,13 +123,8 @@ class LocalProblem:
         P.add("G", (nG, 2))
         P.add("g", (nG,))
         P.add("m", (N + 1,))
-        for o, F in enumerate(sh.obstacle_faces):
-            P.add(f"obsA{o}", (F, 2))
-            P.add(f"obsb{o}", (F,))
-        F = sh.neighbour_faces
-        for j in range(sh.neighbour_slots):
-            P.add(f"nbA{j}", (N, F * 2))  # row k-1: A_hat(k) row-major
-            P.add(f"nbb{j}", (N, F))
+        P.add("slotA", (S, N, F, 2))
+        P.add("slotb", (S, N, F))
         self.params = P
         p = ca.SX.sym("p", P.size)
         self.p = p
@@ -145,16 +137,17 @@ class LocalProblem:
         G = ca.reshape(P.get(p, "G"), 2, nG).T
         gvec = P.get(p, "g")
         mvec = P.get(p, "m")
-        obs = [
-            (ca.reshape(P.get(p, f"obsA{o}"), 2, Fo).T, P.get(p, f"obsb{o}"))
-            for o, Fo in enumerate(sh.obstacle_faces)
-        ]
-        nbA = [ca.reshape(P.get(p, f"nbA{j}"), F * 2, N) for j in range(sh.neighbour_slots)]
-        nbb = [ca.reshape(P.get(p, f"nbb{j}"), F, N) for j in range(sh.neighbour_slots)]
+        slotA = P.get(p, "slotA")
+        slotb = P.get(p, "slotb")
 
-        # decision variables, stage-wise
+        def poly(s: int, k: int) -> tuple[Any, Any]:
+            """(A, b) of slot s at stage k (1..N), from the row-major packed parameters."""
+            a0 = (s * N + (k - 1)) * F * 2
+            b0 = (s * N + (k - 1)) * F
+            A = ca.reshape(slotA[a0 : a0 + 2 * F], 2, F).T
+            return A, slotb[b0 : b0 + F]
+
         w_parts: list[ca.SX] = []
-        self.w_index: dict[str, list[int]] = {"x": [], "u": [], "dual": []}
         X0 = ca.SX.sym("x_0", 3)
         w_parts.append(X0)
         Xs, Us, Ds = [X0], [], []
@@ -171,48 +164,36 @@ class LocalProblem:
         self.n_w = int(w.numel())
         self.stage_w = 2 + 3 + sh.n_dual
 
-        # constraints
         g_parts: list[ca.SX] = [X0 - x0]
         labels: list[str] = ["init.x", "init.y", "init.theta"]
         for k in range(1, N + 1):
             xk, xprev, uprev = Xs[k], Xs[k - 1], Us[k - 1]
             g_parts.append(xk - euler_step(ca, xprev, uprev, ell, dt))
             labels += [f"dynamics[k={k}].x", f"dynamics[k={k}].y", f"dynamics[k={k}].theta"]
-            dp = xk[:2] - xhat[:2, k]
-            g_parts.append(ca.sumsqr(dp))
+            g_parts.append(ca.sumsqr(xk[:2] - xhat[:2, k]))
             g_parts.append(xk[2] - xhat[2, k])
             labels += [f"compatibility[k={k}].position", f"compatibility[k={k}].heading"]
-            off = 0
             gt = gvec + mvec[k]
-            for sl, Fs in enumerate(sh.slot_faces):
-                lam = Ds[k - 1][off : off + Fs]
-                mu = Ds[k - 1][off + Fs : off + Fs + nG]
-                off += Fs + nG
-                if sl < sh.n_obs:
-                    A, b = obs[sl]
-                    name = f"obstacle[{sl}]"
-                else:
-                    j = sl - sh.n_obs
-                    A = ca.reshape(nbA[j][:, k - 1], 2, F).T
-                    b = nbb[j][:, k - 1]
-                    name = f"neighbour[{j}]"
+            for s in range(S):
+                off = s * sh.slot_vars
+                lam = Ds[k - 1][off : off + F]
+                mu = Ds[k - 1][off + F : off + F + nG]
+                A, b = poly(s, k)
                 dist, eq, nrm = dual_avoidance(xk[:2], xk[2], G, gt, A, b, lam, mu)
                 g_parts += [dist, eq, nrm]
                 labels += [
-                    f"{name}[k={k}].distance",
-                    f"{name}[k={k}].dual_eq_x",
-                    f"{name}[k={k}].dual_eq_y",
-                    f"{name}[k={k}].dual_norm",
+                    f"slot[{s}][k={k}].distance",
+                    f"slot[{s}][k={k}].dual_eq_x",
+                    f"slot[{s}][k={k}].dual_eq_y",
+                    f"slot[{s}][k={k}].dual_norm",
                 ]
         g_parts.append(ca.sumsqr(Xs[N][:2] - goal))
         labels.append("terminal")
-        g = ca.vertcat(*g_parts)
-        self.g = g
+        self.g = ca.vertcat(*g_parts)
         self.g_labels = labels
-        self.n_g = int(g.numel())
-        self.stage_g = 3 + 2 + 4 * sh.n_slots
+        self.n_g = int(self.g.numel())
+        self.stage_g = BASE_ROWS + ROWS_PER_SLOT * S
 
-        # cost
         q, rv, rw, pf = wts[0], wts[1], wts[2], wts[3]
         J = 0
         for k in range(N):
@@ -232,48 +213,45 @@ class LocalProblem:
         base = 3 + k * self.stage_w
         return slice(base, base + 2)
 
-    def dual_slice(self, k: int) -> slice:
-        base = 3 + (k - 1) * self.stage_w + 5
-        return slice(base, base + self.shape.n_dual)
+    def distance_row(self, slot: int, k: int) -> int:
+        """Row of g holding the distance constraint of ``slot`` at stage ``k`` (1..N)."""
+        return 3 + (k - 1) * self.stage_g + BASE_ROWS + ROWS_PER_SLOT * slot
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States ``(N+1, 3)`` and inputs ``(N, 2)`` of a primal vector."""
-        N = self.shape.N
-        X = np.empty((N + 1, 3))
-        U = np.empty((N, 2))
-        X[0] = w[0:3]
-        body = np.asarray(w[3:]).reshape(N, self.stage_w)
-        U[:] = body[:, 0:2]
-        X[1:] = body[:, 2:5]
+        X, U, _ = self.split_w(w)
         return X, U
 
-    def duals(self, w: np.ndarray) -> np.ndarray:
-        """Dual (lambda, mu) blocks ``(N, n_dual)`` of a primal vector."""
-        return np.asarray(w[3:]).reshape(self.shape.N, self.stage_w)[:, 5:]
+    def split_w(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States ``(N+1, 3)``, inputs ``(N, 2)``, duals ``(N, slots, slot_vars)``."""
+        N, sh = self.shape.N, self.shape
+        body = np.asarray(w[3:], float).reshape(N, self.stage_w)
+        X = np.vstack([np.asarray(w[0:3], float)[None], body[:, 2:5]])
+        return X, body[:, 0:2].copy(), body[:, 5:].reshape(N, sh.slots, sh.slot_vars).copy()
 
-    def pack(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
+    def join_w(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
         N = self.shape.N
         body = np.empty((N, self.stage_w))
         body[:, 0:2] = U
         body[:, 2:5] = X[1:]
-        body[:, 5:] = D
+        body[:, 5:] = np.asarray(D, float).reshape(N, -1)
         return np.concatenate([X[0], body.reshape(-1)])
 
-    def shift_constraint_multipliers(self, lam_g: np.ndarray) -> np.ndarray:
-        """Stage-shifted constraint multipliers (stage k <- k+1; the last stage is kept)."""
-        N = self.shape.N
-        out = lam_g.copy()
-        body = lam_g[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
-        shifted = np.vstack([body[1:], body[-1:]])
-        out[3 : 3 + N * self.stage_g] = shifted.reshape(-1)
-        return out
+    def split_lam_g(self, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), terminal (1)."""
+        N, S = self.shape.N, self.shape.slots
+        body = np.asarray(lg[3 : 3 + N * self.stage_g], float).reshape(N, self.stage_g)
+        return (
+            np.asarray(lg[:3], float),
+            body[:, :BASE_ROWS].copy(),
+            body[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT).copy(),
+            np.asarray(lg[-1:], float),
+        )
 
-    def shift_variable_multipliers(self, lam_x: np.ndarray) -> np.ndarray:
+    def join_lam_g(self, l0: np.ndarray, base: np.ndarray, slots: np.ndarray, term: np.ndarray) -> np.ndarray:
         N = self.shape.N
-        out = lam_x.copy()
-        body = lam_x[3:].reshape(N, self.stage_w)
-        out[3:] = np.vstack([body[1:], body[-1:]]).reshape(-1)
-        return out
+        body = np.concatenate([base, slots.reshape(N, -1)], axis=1)
+        return np.concatenate([l0, body.reshape(-1), term])
 
     # ----------------------------------------------------------------------------------------- bounds
     def bounds(
@@ -287,47 +265,40 @@ class LocalProblem:
         eps_theta: float,
         beta: float | None,
         d_min: float,
-        neighbour_active: np.ndarray,
-        obstacle_active: np.ndarray | None = None,
+        active: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lbx, ubx, lbg, ubg). ``neighbour_active (slots, N)`` switches each slot's distance row per stage.
+        """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
 
         ``eps_p = inf`` disables the compatibility constraint, ``beta = None`` the terminal constraint.
         """
         sh = self.shape
-        N = sh.N
+        N, S = sh.N, sh.slots
         x0, x1, y0, y1 = workspace
         lbx = np.full(self.n_w, -INF)
         ubx = np.full(self.n_w, INF)
-        for k in range(1, N + 1):
-            xs = self.x_slice(k)
-            lbx[xs.start] = x0 + r_p[k]
-            ubx[xs.start] = x1 - r_p[k]
-            lbx[xs.start + 1] = y0 + r_p[k]
-            ubx[xs.start + 1] = y1 - r_p[k]
-            us = self.u_slice(k - 1)
-            lbx[us] = [-v_max, -omega_max]
-            ubx[us] = [v_max, omega_max]
-            ds = self.dual_slice(k)
-            lbx[ds] = 0.0
+        body_lo = lbx[3:].reshape(N, self.stage_w)
+        body_hi = ubx[3:].reshape(N, self.stage_w)
+        body_lo[:, 0], body_hi[:, 0] = -v_max, v_max
+        body_lo[:, 1], body_hi[:, 1] = -omega_max, omega_max
+        r = np.asarray(r_p, float)[1:]
+        body_lo[:, 2], body_hi[:, 2] = x0 + r, x1 - r
+        body_lo[:, 3], body_hi[:, 3] = y0 + r, y1 - r
+        body_lo[:, 5:] = 0.0
         lbg = np.zeros(self.n_g)
         ubg = np.zeros(self.n_g)
-        obs_on = np.ones(sh.n_obs, bool) if obstacle_active is None else np.asarray(obstacle_active, bool)
-        for k in range(1, N + 1):
-            base = 3 + (k - 1) * self.stage_g
-            # dynamics rows stay == 0
-            lbg[base + 3] = -INF
-            ubg[base + 3] = eps_p**2 if np.isfinite(eps_p) else INF
-            lbg[base + 4] = -eps_theta if np.isfinite(eps_theta) else -INF
-            ubg[base + 4] = eps_theta if np.isfinite(eps_theta) else INF
-            for sl in range(sh.n_slots):
-                r = base + 5 + 4 * sl
-                active = obs_on[sl] if sl < sh.n_obs else bool(neighbour_active[sl - sh.n_obs, k - 1])
-                lbg[r] = d_min if active else -INF
-                ubg[r] = INF
-                # r+1, r+2: equality rows (0, 0)
-                lbg[r + 3] = -INF
-                ubg[r + 3] = 1.0
+        lo = lbg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
+        hi = ubg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
+        lo[:, 3] = -INF
+        hi[:, 3] = eps_p**2 if np.isfinite(eps_p) else INF
+        lo[:, 4] = -eps_theta if np.isfinite(eps_theta) else -INF
+        hi[:, 4] = eps_theta if np.isfinite(eps_theta) else INF
+        slo = lo[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
+        shi = hi[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
+        act = np.asarray(active, bool).T  # (N, S)
+        slo[:, :, 0] = np.where(act, d_min, -INF)
+        shi[:, :, 0] = INF
+        slo[:, :, 3] = -INF
+        shi[:, :, 3] = 1.0
         lbg[-1] = -INF
         ubg[-1] = beta**2 if beta is not None else INF
         return lbx, ubx, lbg, ubg
@@ -345,12 +316,11 @@ class LocalProblem:
         G: np.ndarray,
         g: np.ndarray,
         m: np.ndarray,
-        obstacles: list[tuple[np.ndarray, np.ndarray]],
-        nb_A: np.ndarray,
-        nb_b: np.ndarray,
+        slot_A: np.ndarray,
+        slot_b: np.ndarray,
     ) -> np.ndarray:
-        """Flat parameter vector. ``nb_A (slots, N, F, 2)`` and ``nb_b (slots, N, F)`` are the neighbours'
-        announced polytopes for k = 1..N (inactive slots: any finite values)."""
+        """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
+        polytopes for k = 1..N (inactive pairs: any finite values)."""
         P = self.params
         v = np.zeros(P.size)
         P.put(v, "x0", x0)
@@ -362,12 +332,8 @@ class LocalProblem:
         P.put(v, "G", G)
         P.put(v, "g", g)
         P.put(v, "m", m)
-        for o, (A, b) in enumerate(obstacles):
-            P.put(v, f"obsA{o}", A)
-            P.put(v, f"obsb{o}", b)
-        for j in range(self.shape.neighbour_slots):
-            P.put(v, f"nbA{j}", nb_A[j])
-            P.put(v, f"nbb{j}", nb_b[j])
+        P.put(v, "slotA", slot_A)
+        P.put(v, "slotb", slot_b)
         return v
 
     def nlp(self) -> dict[str, ca.SX]:

@@ -405,8 +405,7 @@ def _mapping(
         if not isinstance(key, str):
             _fail(
                 path,
-                f"keys must be strings, found the key {_found(key)}; allowed keys at {where}: "
-                + ", ".join(allowed),
+                f"keys must be strings, found the key {_found(key)}; allowed keys at {where}: " + ", ".join(allowed),
             )
         if key not in allowed:
             _fail(
@@ -420,9 +419,7 @@ def _mapping(
     return out
 
 
-def _number(
-    value: object, path: str, *, gt: float | None = None, ge: float | None = None, hint: str = ""
-) -> float:
+def _number(value: object, path: str, *, gt: float | None = None, ge: float | None = None, hint: str = "") -> float:
     """A finite real number (bools refused), optionally bounded below."""
     bound = f" > {gt:g}" if gt is not None else f" >= {ge:g}" if ge is not None else ""
     expected = f"a finite number{bound}"
@@ -450,9 +447,7 @@ def _integer(value: object, path: str, *, ge: int) -> int:
     """A whole number (bools and floats refused), at least ``ge``."""
     expected = f"an integer >= {ge}"
     if isinstance(value, (float, np.floating)):
-        _fail(
-            path, f"expected {expected}, found {_found(value)}; write a whole number without a decimal point"
-        )
+        _fail(path, f"expected {expected}, found {_found(value)}; write a whole number without a decimal point")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         _fail(path, f"expected {expected}, found {_found(value)}; write a whole number (without quotes)")
     n = int(value)
@@ -470,9 +465,7 @@ def _boolean(value: object, path: str) -> bool:
 def _string(value: object, path: str, *, allow_empty: bool = False) -> str:
     expected = "a string" if allow_empty else "a non-empty string"
     if not isinstance(value, str):
-        _fail(
-            path, f"expected {expected}, found {_found(value)}; quote it if YAML reads it as something else"
-        )
+        _fail(path, f"expected {expected}, found {_found(value)}; quote it if YAML reads it as something else")
     if not allow_empty and not value.strip():
         _fail(path, f"expected {expected}, found {_found(value)}; write some text")
     return str(value)  # a plain str, also for str subclasses such as numpy.str_
@@ -634,9 +627,7 @@ def _compatibility(value: object, path: str) -> CompatibilitySpec:
         _fail(path, f"expected {what}, found an empty mapping")
     for key in ("position", "heading"):
         if key not in d:
-            _fail(
-                _join(path, key), "required key missing: explicit bounds need both 'position' and 'heading'"
-            )
+            _fail(_join(path, key), "required key missing: explicit bounds need both 'position' and 'heading'")
     return CompatibilitySpec(
         position=_number(d["position"], _join(path, "position"), gt=0.0),
         heading=_number(d["heading"], _join(path, "heading"), gt=0.0),
@@ -721,9 +712,7 @@ def _controller(value: object, path: str) -> ControllerSpec:
     if "tube" in d:
         kw["tube"] = _choice(d["tube"], _join(path, "tube"), TUBES, "tube")
     if "initial_plan" in d:
-        kw["initial_plan"] = _choice(
-            d["initial_plan"], _join(path, "initial_plan"), INITIAL_PLANS, "initial plan"
-        )
+        kw["initial_plan"] = _choice(d["initial_plan"], _join(path, "initial_plan"), INITIAL_PLANS, "initial plan")
     if "require_guarantees" in d:
         kw["require_guarantees"] = _boolean(d["require_guarantees"], _join(path, "require_guarantees"))
     if "solver" in d:
@@ -787,13 +776,10 @@ def _obstacles(value: object, path: str) -> tuple[ObstacleSpec, ...]:
         if oid in first:
             _fail(
                 f"{p}.id",
-                f"duplicate obstacle id {oid!r}{how} (also {path}[{first[oid]}]); "
-                "give every obstacle its own id",
+                f"duplicate obstacle id {oid!r}{how} (also {path}[{first[oid]}]); give every obstacle its own id",
             )
         first[oid] = i
-        obstacles.append(
-            ObstacleSpec(id=oid, vertices=_vertex_tuple(_polygon(d["vertices"], f"{p}.vertices")))
-        )
+        obstacles.append(ObstacleSpec(id=oid, vertices=_vertex_tuple(_polygon(d["vertices"], f"{p}.vertices"))))
     return tuple(obstacles)
 
 
@@ -863,11 +849,7 @@ def _check_placement(
             for m, (o, poly) in enumerate(zip(obstacles, obstacle_sets, strict=True)):
                 if polygon_distance(body, poly) <= 0.0:
                     depth = -signed_distance(body, poly)
-                    verb = (
-                        f"overlaps obstacle {o.id!r} by {depth:.3g} m"
-                        if depth > 0
-                        else f"touches obstacle {o.id!r}"
-                    )
+                    verb = f"overlaps obstacle {o.id!r} by {depth:.3g} m" if depth > 0 else f"touches obstacle {o.id!r}"
                     how = f"{verb} (obstacles[{m}])"
                     _fail(
                         f"agents[{i}].start",
@@ -917,9 +899,7 @@ def _build(doc: object) -> Scenario:
         kw["disturbance"] = _disturbance(d["disturbance"], "disturbance")
     robot = RobotSpec()
     if "robot" in d:
-        robot_doc = _mapping(
-            d["robot"], "robot", _ROBOT_KEYS, what="a mapping {offset, footprint, v_max, omega_max}"
-        )
+        robot_doc = _mapping(d["robot"], "robot", _ROBOT_KEYS, what="a mapping {offset, footprint, v_max, omega_max}")
         robot = replace(robot, **_robot_changes(robot_doc, "robot"))
     kw["robot"] = robot
     agents = _agents(d["agents"], "agents", robot)
@@ -968,9 +948,7 @@ def _load_file(path: Path) -> Scenario:
     except IsADirectoryError:
         _fail("", f"{str(path)!r} is a directory; expected a YAML scenario file")
     except UnicodeDecodeError as exc:
-        _fail(
-            "", f"{str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start}); save it as UTF-8 YAML"
-        )
+        _fail("", f"{str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start}); save it as UTF-8 YAML")
     except (OSError, ValueError) as exc:
         _fail("", f"cannot read the scenario file {str(path)!r}: {exc}")
     return _load_text(text, str(path))
@@ -1039,8 +1017,7 @@ def load_scenario(source: object) -> Scenario:
     if isinstance(source, (bytes, bytearray)):
         _fail(
             "",
-            f"expected {expected}, found bytes; decode them to a str path, or parse the YAML and pass "
-            "the dict",
+            f"expected {expected}, found bytes; decode them to a str path, or parse the YAML and pass the dict",
         )
     _fail("", f"expected {expected}, found {_found(source)}")
 

@@ -85,16 +85,14 @@ class Plant:
 # the distributed controller
 
 
-def _worker_main(
-    conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]
-) -> None:
+def _worker_main(conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]) -> None:
     """A worker process: owns the agents ``indices`` and their solvers; answers step requests."""
     try:
         params, _ = derive_params(scenario, method)
         pool = SolverPool(scenario.controller.solver)
         agents = {i: Agent(scenario, params, i, pool) for i in indices}
         for i, ag in agents.items():
-            ag.initialise(init["X"][i], init["U"][i], init["D"][i], init["lam_g"][i], init["lam_x"][i])
+            ag.initialise(init["X"][i], init["U"][i], **init["warm"][i])
         conn.send(("ready", pool.build_s))
         while True:
             msg = conn.recv()
@@ -161,17 +159,15 @@ class DistributedTeam:
     def start(self) -> None:
         init = self.init or self.plan_initial()
         for i, ag in enumerate(self.agents):
-            ag.initialise(init.X[i], init.U[i], init.D[i], init.lam_g[i], init.lam_x[i])
+            ag.initialise(init.X[i], init.U[i], **init.warm[i])
         if self.workers > 1:
             ctx = mp.get_context("spawn")
             k = min(self.workers, len(self.agents))
             self._assign = [list(range(w, len(self.agents), k)) for w in range(k)]
-            payload = {"X": init.X, "U": init.U, "D": init.D, "lam_g": init.lam_g, "lam_x": init.lam_x}
+            payload = {"X": init.X, "U": init.U, "warm": init.warm}
             for idx in self._assign:
                 a, b = ctx.Pipe()
-                p = ctx.Process(
-                    target=_worker_main, args=(b, self.scenario, self.method, idx, payload), daemon=True
-                )
+                p = ctx.Process(target=_worker_main, args=(b, self.scenario, self.method, idx, payload), daemon=True)
                 p.start()
                 self._procs.append(p)
                 self._conns.append(a)
@@ -202,7 +198,7 @@ class DistributedTeam:
         # keep the main process's copies of the assumed trajectories in step with the workers
         for i, r in enumerate(out):
             assert r is not None
-            self.agents[i]._shift(r.X, r.U, self.agents[i].Dhat)
+            self.agents[i].shift(r.X, r.U)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
@@ -253,8 +249,7 @@ def run(
         raise GuaranteeError(
             "controller",
             "the sufficient conditions of §8 do not hold, so the guarantees would not either; fix the failing "
-            "conditions below or run anyway with --force (require_guarantees: false)\n"
-            + format_report(ctrl.report),
+            "conditions below or run anyway with --force (require_guarantees: false)\n" + format_report(ctrl.report),
         )
     if isinstance(ctrl, DistributedTeam):
         ctrl.plan_initial()

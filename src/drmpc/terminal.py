@@ -198,9 +198,7 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
     plant = scenario.plant
     for ag in scenario.agents:
         rb = ag.robot
-        mismatch = (
-            euler_mismatch_bound(rb.v_max, rb.omega_max, rb.offset, dt) if plant.integrator == "rk4" else 0.0
-        )
+        mismatch = euler_mismatch_bound(rb.v_max, rb.omega_max, rb.offset, dt) if plant.integrator == "rk4" else 0.0
         need_p = plant.scale * gp + mismatch
         ok = plant.scale <= 1.0 + 1e-12 and need_p <= gp + 1e-12
         report.add(
@@ -420,9 +418,7 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
                 {"distance": trip, "beta": beta, "reach": reach},
             )
         else:
-            report.notes.append(
-                f"{ag.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold"
-            )
+            report.notes.append(f"{ag.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold")
     if not strict:
         report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
 
