@@ -17,7 +17,7 @@ from .geometry import Polytope, _sat_penetration, closest_points, point_polygon_
 from .model import euler_np
 from .terminal import AgentParams
 
-__all__ = ["visibility_path", "track_path", "candidate_guesses", "best_guess"]
+__all__ = ["visibility_path", "track_path", "candidate_guesses", "ranked_guesses", "best_guess", "dual_guess"]
 
 
 def _segment_blocked(a: np.ndarray, b: np.ndarray, polys: list[np.ndarray]) -> bool:
@@ -156,6 +156,36 @@ def candidate_guesses(
     return out
 
 
+def ranked_guesses(
+    p: AgentParams,
+    others: list[tuple[AgentParams, np.ndarray]],
+    obstacles: list[Polytope],
+    N: int,
+    dt: float,
+    workspace: tuple[float, float, float, float],
+    d_min: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Candidates ranked: those whose bounding discs keep clear of ``others`` (params, planned states) and of
+    the obstacles, in order of preference, then the others by decreasing clearance."""
+    from .agent import grown_radii
+
+    R_m = grown_radii(p.body, p.m)
+    other_R = [grown_radii(q.body, q.s) for q, _ in others]
+    clear_ones, rest = [], []
+    for _, X, U in candidate_guesses(p, obstacles, N, dt, workspace):
+        clear = np.inf
+        for O in obstacles:
+            # conservative: disc around the head point vs the polygon
+            dO = min(point_polygon_distance(X[k, :2], O) - R_m[k] for k in range(1, N + 1))
+            clear = min(clear, dO - d_min)
+        for (_, Xq), Rq in zip(others, other_R, strict=True):
+            d = np.linalg.norm(X[1:, :2] - Xq[1:, :2], axis=1) - R_m[1:] - Rq[1:]
+            clear = min(clear, float(d.min()) - d_min)
+        (clear_ones if clear > 0 else rest).append((clear, X, U))
+    rest.sort(key=lambda c: -c[0])
+    return [(X, U) for _, X, U in clear_ones + rest]
+
+
 def best_guess(
     p: AgentParams,
     others: list[tuple[AgentParams, np.ndarray]],
@@ -165,29 +195,8 @@ def best_guess(
     workspace: tuple[float, float, float, float],
     d_min: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The most preferred candidate whose bounding discs keep clear of ``others`` (params, planned states)
-    and of the obstacles; the one with the largest clearance when none is clear."""
-    from .robust import grown_radius
-
-    R_m = np.array([grown_radius(p.body, float(m)) for m in p.m])
-    other_R = [np.array([grown_radius(q.body, float(s)) for s in q.s]) for q, _ in others]
-    best, best_clear = None, -np.inf
-    for _, X, U in candidate_guesses(p, obstacles, N, dt, workspace):
-        clear = np.inf
-        for O in obstacles:
-            # conservative: disc around the head point vs the polygon
-
-            dO = min(point_polygon_distance(X[k, :2], O) - R_m[k] for k in range(1, N + 1))
-            clear = min(clear, dO - d_min)
-        for (_, Xq), Rq in zip(others, other_R, strict=True):
-            d = np.linalg.norm(X[1:, :2] - Xq[1:, :2], axis=1) - R_m[1:] - Rq[1:]
-            clear = min(clear, float(d.min()) - d_min)
-        if clear > 0:
-            return X, U
-        if clear > best_clear:
-            best, best_clear = (X, U), clear
-    assert best is not None
-    return best
+    """The first of :func:`ranked_guesses`."""
+    return ranked_guesses(p, others, obstacles, N, dt, workspace, d_min)[0]
 
 
 def _cone_coeffs(normals: np.ndarray, u: np.ndarray) -> np.ndarray:

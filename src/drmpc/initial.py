@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .agent import Agent, Key, grown_radii
-from .guess import best_guess
+from .guess import ranked_guesses
 from .plan import AssumedPlan
 from .problem import LocalProblem
 from .scenario import Scenario, ScenarioError, SolverSpec
@@ -34,6 +34,8 @@ __all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "JointProblem", "P
 
 #: pairs whose sequential plans stay this much farther apart than their bounding discs are not coupled
 PAIR_MARGIN = 1.0
+#: guesses tried per agent in the priority-ordered solve before moving on
+TRIES = 3
 
 
 class InitialPlanError(ScenarioError):
@@ -66,7 +68,10 @@ class JointProblem:
     def __init__(self, agents: list[Agent], margins: list[np.ndarray], pairs: list[list[int]] | None = None) -> None:
         self.agents = agents
         A = len(agents)
-        self.pairs = pairs if pairs is not None else [list(a.neighbours) for a in agents]
+        # keys and pairs use the agents' own (global) indices; pos maps them to their place in this problem
+        pos = {a.index: n for n, a in enumerate(agents)}
+        self.pos = pos
+        self.pairs = pairs if pairs is not None else [[j for j in a.neighbours if j in pos] for a in agents]
         self.keys: list[list[Key]] = [
             [("o", o) for o in range(len(a.obstacles))] + [("a", j) for j in self.pairs[i]]
             for i, a in enumerate(agents)
@@ -109,9 +114,9 @@ class JointProblem:
             for s, (kind, j) in enumerate(self.keys[i]):
                 if kind != "a":
                     continue
-                pj = self.problems[j]
-                Xj = ca.horzcat(*[ws[j][pj.x_slice(k)] for k in range(1, N + 1)]).T  # (N, 3)
-                Gj, gj = agents[j].p.body.A, agents[j].p.body.b
+                pj = self.problems[pos[j]]
+                Xj = ca.horzcat(*[ws[pos[j]][pj.x_slice(k)] for k in range(1, N + 1)]).T  # (N, 3)
+                Gj, gj = agents[pos[j]].p.body.A, agents[pos[j]].p.body.b
                 nf = Gj.shape[0]
                 Arows, brows = [], []
                 for k in range(N):
@@ -119,7 +124,7 @@ class JointProblem:
                     a0 = ca.vertcat(Gj[:, 0] * c - Gj[:, 1] * sn, ca.DM.zeros(F - nf))
                     a1 = ca.vertcat(Gj[:, 0] * sn + Gj[:, 1] * c, ca.DM.zeros(F - nf))
                     bk = ca.vertcat(
-                        gj + margins[j][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf)
+                        gj + margins[pos[j]][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf)
                     )
                     Arows.append(ca.reshape(ca.horzcat(a0, a1).T, 2 * F, 1))  # row-major (F, 2)
                     brows.append(bk)
@@ -164,7 +169,7 @@ class JointProblem:
         return tuple(np.concatenate([b[i] for b in parts]) for i in range(4))  # type: ignore[return-value]
 
     def warm_start(self, X: list[np.ndarray], U: list[np.ndarray]) -> np.ndarray:
-        """Primal start: the given plans and exact duals at their poses."""
+        """Primal start: the given plans (one per agent of this problem) and exact duals at their poses."""
         plans = {a.id: AssumedPlan(a.id, 0, X[i], a.p.s.copy(), a.p.body) for i, a in enumerate(self.agents)}
         parts = []
         for i, (ag, prob) in enumerate(zip(self.agents, self.problems, strict=True)):
@@ -231,29 +236,30 @@ def _sequential(
     done: list[tuple[AgentParams, np.ndarray]] = []
     for i, ag in enumerate(agents):
         earlier = [] if alone else [j for j in ag.neighbours if j < i]
-        X, U = best_guess(
+        guesses = ranked_guesses(
             ag.p, [done[j] for j in earlier], obstacles, N, dt, scenario.workspace, scenario.controller.d_min
         )
-        if earlier:
-            Ri = grown_radii(ag.p.body, ag.p.m)[1:]
+        for attempt, (X, U) in enumerate(guesses[:TRIES]):
             keep = []
+            Ri = grown_radii(ag.p.body, ag.p.m)[1:]
             for j in earlier:
                 Rj = grown_radii(agents[j].p.body, agents[j].p.s)[1:]
                 d = np.linalg.norm(X[1:, :2] - Xs[j][1:, :2], axis=1)
                 if np.any(d < Ri + Rj + scenario.controller.d_min + 2 * PAIR_MARGIN):
                     keep.append(j)
-            earlier = keep
-        keys: list[Key] = [("o", o) for o in range(len(obstacles))] + [("a", j) for j in earlier]
-        ag.initialise(X, U)
-        inp = ag.build_inputs(ag.p.start, plans, compat=False, table=_static_table(keys, N), guess=(X, U))
-        res = inp["solver"].solve(**inp["args"])
-        iters += res.iterations
+            keys: list[Key] = [("o", o) for o in range(len(obstacles))] + [("a", j) for j in keep]
+            ag.initialise(X, U)
+            inp = ag.build_inputs(ag.p.start, plans, compat=False, table=_static_table(keys, N), guess=(X, U))
+            res = inp["solver"].solve(**inp["args"])
+            iters += res.iterations
+            if res.ok or attempt == min(TRIES, len(guesses)) - 1:
+                break
         if not res.ok:
             worst = f"{ag.id}: {res.status}"
         fails.append(
             "" if res.ok else f"{res.status}; most violated: {_label(ag, res.worst_constraint, table=inp['table'])}"
         )
-        Xi, Ui = inp["problem"].unpack(res.w)
+        Xi, Ui = inp["problem"].unpack(res.w) if res.ok else (X, U)
         Xs.append(Xi)
         Us.append(Ui)
         done.append((ag.p, Xi))
@@ -280,53 +286,76 @@ def initial_plan(
             np.stack(Xs), np.stack(Us), [{} for _ in agents], method, seq_status, time.perf_counter() - t0, iters
         )
     pairs = _near_pairs(agents, Xs, [list(a.neighbours) for a in agents], PAIR_MARGIN)
-    jp = JointProblem(agents, [a.p.s for a in agents], pairs)
     spec = spec or scenario.controller.solver
     jspec = SolverSpec(
         name="ipopt", tol=spec.tol, max_iter=max(spec.max_iter, 1000), warm_start=False, options=(("expand", True),)
     )
-    solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
-    lbx, ubx, lbg, ubg = jp.bounds()
-    p0 = np.concatenate([a.p.start for a in agents])
-    res = solver.solve(x0=jp.warm_start(Xs, Us), p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    iters += res.iterations
-    if res.ok:
+    # agents coupled (directly or through others) are planned together; the groups are independent problems
+    X = [x.copy() for x in Xs]
+    U = [u.copy() for u in Us]
+    warm: list[dict[str, Any]] = [{} for _ in agents]
+    statuses, failed_groups = [], []
+    last: tuple[Any, ...] | None = None
+    for group in _components(pairs):
+        if len(group) == 1 and not seq_fails[group[0]]:
+            continue  # alone and already planned
+        sub = [agents[i] for i in group]
+        jp = JointProblem(sub, [a.p.s for a in sub], [pairs[i] for i in group])
+        solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
+        lbx, ubx, lbg, ubg = jp.bounds()
+        p0 = np.concatenate([a.p.start for a in sub])
+        res = solver.solve(
+            x0=jp.warm_start([Xs[i] for i in group], [Us[i] for i in group]), p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+        )
+        iters += res.iterations
+        statuses.append(res.status)
+        if not res.ok:
+            failed_groups.append(group)
+            last = (res, jp, solver, p0, lbg)
+            continue
         wparts, lxparts, lgparts = jp.split(res.w), jp.split(res.lam_x), jp.split_g(res.lam_g)
-        X, U, warm = [], [], []
-        for i, ag in enumerate(agents):
-            prob = jp.problems[i]
-            Xi, Ui = prob.unpack(wparts[i])
-            X.append(Xi)
-            U.append(Ui)
-            ag.remember_arrays(prob, jp.tables[i], wparts[i], lxparts[i], lgparts[i], shift=False)
-            warm.append(ag.warm_state())
-        plan = InitialPlan(np.stack(X), np.stack(U), warm, "joint", res.status, time.perf_counter() - t0, iters)
-    else:
-        plan = None
-    # the joint problem couples only nearby pairs: every pair is checked exactly (condition 6) before use;
-    # when the joint solve failed, the sequential plans are accepted if they pass the same check
+        for n, i in enumerate(group):
+            prob = jp.problems[n]
+            X[i], U[i] = prob.unpack(wparts[n])
+            agents[i].remember_arrays(prob, jp.tables[n], wparts[n], lxparts[n], lgparts[n], shift=False)
+            warm[i] = agents[i].warm_state()
+    status = ", ".join(sorted(set(statuses))) or "no coupled agents"
+    # the joint problems couple only nearby pairs: every pair is checked exactly (condition 6) before use; a
+    # group whose joint solve failed keeps its sequential plans, accepted only if they pass the same check
     from .terminal import Report, initial_feasibility
 
-    for cand in ([plan] if plan is not None else []) + (
-        [
-            InitialPlan(
-                np.stack(Xs),
-                np.stack(Us),
-                [{} for _ in agents],
-                "sequential",
-                f"sequential plans (joint solve: {res.status})",
-                time.perf_counter() - t0,
-                iters,
-            )
-        ]
-        if not any(seq_fails)
-        else []
-    ):
-        rep = Report()
-        initial_feasibility(scenario, [a.p for a in agents], cand.X, cand.U, rep)
-        if rep.all_pass:
-            return cand
+    rep = Report()
+    initial_feasibility(scenario, [a.p for a in agents], np.stack(X), np.stack(U), rep)
+    if rep.all_pass and not (failed_groups and any(seq_fails[i] for g in failed_groups for i in g)):
+        how = "joint" if not failed_groups else "joint/sequential"
+        groups = len(_components(pairs))
+        return InitialPlan(
+            np.stack(X), np.stack(U), warm, how, f"{status} ({groups} groups)", time.perf_counter() - t0, iters
+        )
+    res, jp, solver, p0, lbg = last if last is not None else (None, None, None, None, None)
     raise InitialPlanError("controller.initial_plan", _diagnose(agents, scenario, seq_fails, res, jp, solver, p0, lbg))
+
+
+def _components(pairs: list[list[int]]) -> list[list[int]]:
+    """Connected components of the (symmetrised) pair graph, as sorted index lists."""
+    n = len(pairs)
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, js in enumerate(pairs):
+        for j in js:
+            ri, rj = find(i), find(j)
+            if ri != rj:
+                parent[ri] = rj
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    return sorted(groups.values())
 
 
 def _diagnose(

@@ -38,7 +38,8 @@ __all__ = [
     "neighbour_graph",
 ]
 
-#: auto terminal gain keeps dt * k_f in [KF_MIN_DT, 1]: at least a 25 % contraction per step, no overshoot
+#: auto terminal gain: the smallest with dt * k_f >= KF_MIN_DT (at least a 25 % contraction per step) that
+#: passes condition 2; the auto radius is then the largest condition 3 admits for it (and the room allows)
 KF_MIN_DT = 0.25
 #: auto terminal radius uses this fraction of the geometric room of condition 5 (the rest is slack)
 ROOM_FRACTION = 0.95
@@ -307,7 +308,11 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
             if term.gain is not None:
                 kf = float(term.gain)
             else:
-                kf = min(1.0 / dt, b["c_adm"] / max(beta + st["d"], 1e-12)) if beta > 0 else 1.0 / dt
+                # the smallest gain that keeps the terminal set invariant (condition 2) and contracts by at
+                # least KF_MIN_DT per step: a smaller gain means a smaller heading compatibility bound
+                # (condition 1), hence smaller announced margins; condition 3 caps it from above
+                k2 = st["d"] / (dt * (beta + st["d"])) if beta > 0 else 1.0 / dt
+                kf = min(max(KF_MIN_DT / dt, k2), 1.0 / dt)
             changed = max(changed, abs(beta - st["beta"]), abs(kf - st["k_f"]))
             st["beta"], st["k_f"] = beta, kf
         if changed < 1e-12:
