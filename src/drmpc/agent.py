@@ -20,15 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import Polytope
 from .model import euler_np
 from .plan import AssumedPlan
 from .problem import ROWS_PER_SLOT, LocalProblem, ProblemShape
+from .robust import grown_radii
 from .scenario import Scenario, SolverSpec
 from .solve import CompiledSolver, SolveResult
 from .terminal import AgentParams, kappa_np, neighbour_graph
 
-__all__ = ["Agent", "AgentStep", "SolverPool", "SLOT_SIZES", "Key", "grown_radii"]
+__all__ = ["Agent", "AgentStep", "SolverPool", "SLOT_SIZES", "Key"]
 
 #: slot counts for which a solver is built (lazily, once per process): the smallest that fits is used
 SLOT_SIZES: tuple[int, ...] = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
@@ -37,16 +37,6 @@ SLOT_SIZES: tuple[int, ...] = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 
 Key = tuple[str, int]
 
 _CULL_TOL = 1e-6
-
-
-def grown_radii(body: Polytope, margins: np.ndarray) -> np.ndarray:
-    """max ||y|| over the body grown face-wise by each margin (vertex v moves by m (n1 + n2)/(1 + n1.n2))."""
-    V, A = body.vertices, body.A
-    n_prev, n_next = np.roll(A, 1, axis=0), A  # vertex i lies between edge i-1 and edge i
-    c = (n_prev + n_next) / (1.0 + np.einsum("ij,ij->i", n_prev, n_next))[:, None]
-    m = np.asarray(margins, float)
-    pts = V[None, :, :] + m[:, None, None] * c[None, :, :]
-    return np.max(np.linalg.norm(pts, axis=2), axis=1)
 
 
 class SolverPool:

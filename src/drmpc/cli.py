@@ -156,6 +156,21 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0 if ctrl.report.all_pass else 1
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from .bench import bench, format_bench
+
+    sc = _load(args)
+    prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
+    res = bench(sc, workers=args.workers, steps=args.steps, naive_steps=args.naive_steps, progress=prog)
+    print(format_bench(res))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=2))
+    return 0
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
     items = builtin_scenarios()
     width = max((len(k) for k in items), default=0)
@@ -192,6 +207,15 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_arg(p)
     p.add_argument("--no-initial", action="store_true", help="skip the initial-plan solve (condition 6)")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("bench", help="time the agents' solves (and a naive implementation of the same problems)")
+    scenario_arg(p)
+    p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
+    p.add_argument("--naive-steps", type=int, default=0, help="also solve the first M steps' problems naively")
+    p.add_argument("--json", help="write the results as JSON to this file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)

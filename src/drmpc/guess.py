@@ -167,7 +167,7 @@ def ranked_guesses(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Candidates ranked: those whose bounding discs keep clear of ``others`` (params, planned states) and of
     the obstacles, in order of preference, then the others by decreasing clearance."""
-    from .agent import grown_radii
+    from .robust import grown_radii
 
     R_m = grown_radii(p.body, p.m)
     other_R = [grown_radii(q.body, q.s) for q, _ in others]

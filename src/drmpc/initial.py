@@ -22,13 +22,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .agent import Agent, Key, grown_radii
+from .agent import Agent, Key
 from .guess import ranked_guesses
 from .plan import AssumedPlan
 from .problem import LocalProblem
+from .robust import grown_radii
 from .scenario import Scenario, ScenarioError, SolverSpec
 from .solve import CompiledSolver
-from .terminal import AgentParams
 
 __all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "JointProblem", "PAIR_MARGIN"]
 
@@ -36,6 +36,8 @@ __all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "JointProblem", "P
 PAIR_MARGIN = 1.0
 #: guesses tried per agent in the priority-ordered solve before moving on
 TRIES = 3
+#: priority orders tried for a group whose joint solve fails
+ORDERS = 3
 
 
 class InitialPlanError(ScenarioError):
@@ -227,25 +229,25 @@ def _sequential(
     """
     N, dt = scenario.horizon, scenario.dt
     plans: dict[str, AssumedPlan] = {}
+    placed: dict[int, np.ndarray] = {}  # global agent index -> planned states
     Xs: list[np.ndarray] = []
     Us: list[np.ndarray] = []
     iters = 0
     worst = "ok"
     fails: list[str] = []
     obstacles = [o.polytope for o in scenario.obstacles]
-    done: list[tuple[AgentParams, np.ndarray]] = []
-    for i, ag in enumerate(agents):
-        earlier = [] if alone else [j for j in ag.neighbours if j < i]
-        guesses = ranked_guesses(
-            ag.p, [done[j] for j in earlier], obstacles, N, dt, scenario.workspace, scenario.controller.d_min
-        )
+    d_min = scenario.controller.d_min
+    for ag in agents:
+        earlier = [] if alone else [j for j in ag.neighbours if j in placed]
+        others = [(ag.all[j], placed[j]) for j in earlier]
+        guesses = ranked_guesses(ag.p, others, obstacles, N, dt, scenario.workspace, d_min)
+        Ri = grown_radii(ag.p.body, ag.p.m)[1:]
         for attempt, (X, U) in enumerate(guesses[:TRIES]):
             keep = []
-            Ri = grown_radii(ag.p.body, ag.p.m)[1:]
             for j in earlier:
-                Rj = grown_radii(agents[j].p.body, agents[j].p.s)[1:]
-                d = np.linalg.norm(X[1:, :2] - Xs[j][1:, :2], axis=1)
-                if np.any(d < Ri + Rj + scenario.controller.d_min + 2 * PAIR_MARGIN):
+                Rj = grown_radii(ag.all[j].body, ag.all[j].s)[1:]
+                d = np.linalg.norm(X[1:, :2] - placed[j][1:, :2], axis=1)
+                if np.any(d < Ri + Rj + d_min + 2 * PAIR_MARGIN):
                     keep.append(j)
             keys: list[Key] = [("o", o) for o in range(len(obstacles))] + [("a", j) for j in keep]
             ag.initialise(X, U)
@@ -262,7 +264,7 @@ def _sequential(
         Xi, Ui = inp["problem"].unpack(res.w) if res.ok else (X, U)
         Xs.append(Xi)
         Us.append(Ui)
-        done.append((ag.p, Xi))
+        placed[ag.index] = Xi
         plans[ag.id] = AssumedPlan(ag.id, 0, Xi, ag.p.s.copy(), ag.p.body)
     return Xs, Us, worst, iters, fails
 
@@ -299,19 +301,30 @@ def initial_plan(
     for group in _components(pairs):
         if len(group) == 1 and not seq_fails[group[0]]:
             continue  # alone and already planned
-        sub = [agents[i] for i in group]
-        jp = JointProblem(sub, [a.p.s for a in sub], [pairs[i] for i in group])
-        solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
-        lbx, ubx, lbg, ubg = jp.bounds()
-        p0 = np.concatenate([a.p.start for a in sub])
-        res = solver.solve(
-            x0=jp.warm_start([Xs[i] for i in group], [Us[i] for i in group]), p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-        )
-        iters += res.iterations
+        # the joint solve is local: when it fails, plan the group again in other priority orders
+        orders = [group, group[::-1]] + [group[r:] + group[:r] for r in range(1, min(len(group), ORDERS - 1))]
+        for attempt, order in enumerate(orders[:ORDERS]):
+            sub = [agents[i] for i in group]
+            if attempt > 0:
+                sx, su, _, it, sf = _sequential([agents[i] for i in order], scenario)
+                iters += it
+                for i, x, u, f in zip(order, sx, su, sf, strict=True):
+                    Xs[i], Us[i], seq_fails[i] = x, u, f
+            jp = JointProblem(sub, [a.p.s for a in sub], [pairs[i] for i in group])
+            solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
+            lbx, ubx, lbg, ubg = jp.bounds()
+            p0 = np.concatenate([a.p.start for a in sub])
+            x0 = jp.warm_start([Xs[i] for i in group], [Us[i] for i in group])
+            res = solver.solve(x0=x0, p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            iters += res.iterations
+            if res.ok:
+                break
         statuses.append(res.status)
         if not res.ok:
             failed_groups.append(group)
             last = (res, jp, solver, p0, lbg)
+            for i in group:  # keep the latest sequential plans of the failed group
+                X[i], U[i] = Xs[i].copy(), Us[i].copy()
             continue
         wparts, lxparts, lgparts = jp.split(res.w), jp.split(res.lam_x), jp.split_g(res.lam_g)
         for n, i in enumerate(group):

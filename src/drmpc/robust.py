@@ -20,6 +20,7 @@ __all__ = [
     "compatibility_body_bound",
     "neighbour_halfspaces",
     "grown_radius",
+    "grown_radii",
     "sample_disturbance",
     "DRAWS",
 ]
@@ -138,3 +139,13 @@ def sample_disturbance(
     else:
         raise ValueError(f"unknown disturbance draw {draw!r}; expected one of {DRAWS}")
     return np.array([r * np.cos(ang), r * np.sin(ang), wt])
+
+
+def grown_radii(body: Polytope, margins: np.ndarray) -> np.ndarray:
+    """max ||y|| over the body grown face-wise by each margin (vertex v moves by m (n1 + n2)/(1 + n1.n2))."""
+    V, A = body.vertices, body.A
+    n_prev, n_next = np.roll(A, 1, axis=0), A  # vertex i lies between edge i-1 and edge i
+    c = (n_prev + n_next) / (1.0 + np.einsum("ij,ij->i", n_prev, n_next))[:, None]
+    m = np.asarray(margins, float)
+    pts = V[None, :, :] + m[:, None, None] * c[None, :, :]
+    return np.max(np.linalg.norm(pts, axis=2), axis=1)

@@ -20,6 +20,7 @@ from .robust import (
     Tube,
     body_margins,
     compatibility_body_bound,
+    grown_radii,
     grown_radius,
     neighbour_margins,
     tube_radii,
@@ -475,19 +476,35 @@ def initial_feasibility(
             grown[key] = params[i].body.grow(margin) if margin > 0 else params[i].body
         return grown[key]
 
+    R_m = [grown_radii(q.body, q.m) for q in params]
+    R_s = [grown_radii(q.body, q.s) for q in params]
     for i, p in enumerate(params):
-        worst, where = np.inf, ""
+        # lower bounds of every slack from bounding discs; exact distances only where they can set the minimum
+        cands: list[tuple[float, str, int, int]] = []
         for k in range(1, N + 1):
-            Di = body(i, p.m[k]).transform(states[i, k, :2], states[i, k, 2])
-            for oid, O in obstacles:
-                dist = polygon_distance(Di, O) - d_min
-                if dist < worst:
-                    worst, where = dist, f"obstacle {oid} at k={k}"
+            for o, (_, O) in enumerate(obstacles):
+                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - R_m[i][k] - d_min
+                cands.append((lb, "o", o, k))
             for j in nb[i]:
-                Qj = body(j, params[j].s[k]).transform(states[j, k, :2], states[j, k, 2])
+                lb = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2])) - R_m[i][k] - R_s[j][k] - d_min
+                cands.append((lb, "a", j, k))
+        cands.sort(key=lambda c: c[0])
+        worst, where = np.inf, ""
+        for lb, kind, idx, k in cands:
+            if lb >= worst:
+                break
+            Di = body(i, p.m[k]).transform(states[i, k, :2], states[i, k, 2])
+            if kind == "o":
+                dist = polygon_distance(Di, obstacles[idx][1]) - d_min
+                name = f"obstacle {obstacles[idx][0]} at k={k}"
+            else:
+                Qj = body(idx, params[idx].s[k]).transform(states[idx, k, :2], states[idx, k, 2])
                 dist = polygon_distance(Di, Qj) - d_min
-                if dist < worst:
-                    worst, where = dist, f"agent {params[j].id} at k={k}"
+                name = f"agent {params[idx].id} at k={k}"
+            if dist < worst:
+                worst, where = dist, name
+        if not cands:
+            worst, where = np.inf, "nothing to avoid"
         r = p.tube.r_p
         ws = min(
             np.min(states[i, :, 0] - (x0 + r)),
