@@ -39,6 +39,7 @@ __all__ = [
     "TerminalSpec",
     "SolverSpec",
     "ControllerSpec",
+    "NetworkSpec",
     "Scenario",
     "METHODS",
     "TUBES",
@@ -220,6 +221,25 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class NetworkSpec:
+    """Distributed runtime (``drmpc agent`` / ``drmpc launch``): how long an agent waits for its neighbours.
+
+    ``deadline``: seconds an agent waits for its neighbours' plans of a step (after publishing its own, or
+    after the step's start with a ``period``); a plan that misses it is replaced by the neighbour's last plan,
+    shifted and grown (FORMULATION §4). ``first_deadline``: the same for the start (initial plan and step 0),
+    while the peers are still joining. ``period``: wall-clock seconds per step (``None``: lockstep, every
+    step starts as soon as the previous one is done; ``period: lockstep`` in files). ``stop_steps``: a
+    neighbour whose process is lost comes to rest within this many steps of its last plan (its base's command
+    timeout); ``None`` (``never``): its reachable set keeps growing.
+    """
+
+    deadline: float = 0.5
+    first_deadline: float = 10.0
+    period: float | None = None
+    stop_steps: int | None = 1
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     name: str
     description: str = ""
@@ -235,6 +255,7 @@ class Scenario:
     communication: CommunicationSpec = field(default_factory=CommunicationSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    network: NetworkSpec = field(default_factory=NetworkSpec)
 
     @property
     def n_agents(self) -> int:
@@ -284,6 +305,7 @@ _TOP_KEYS = (
     "communication",
     "controller",
     "plant",
+    "network",
 )
 _ROBOT_KEYS = ("offset", "footprint", "v_max", "omega_max")
 _AGENT_KEYS = ("id", "start", "goal", *_ROBOT_KEYS)
@@ -600,6 +622,29 @@ def _plant(value: object, path: str) -> PlantSpec:
     if "scale" in d:
         kw["scale"] = _number(d["scale"], _join(path, "scale"), gt=0.0)
     return PlantSpec(**kw)
+
+
+def _network(value: object, path: str) -> NetworkSpec:
+    keys = ("deadline", "first_deadline", "period", "stop_steps")
+    d = _mapping(value, path, keys, what="a mapping {deadline, first_deadline, period, stop_steps}")
+    kw: dict[str, Any] = {}
+    for key in ("deadline", "first_deadline"):
+        if key in d:
+            kw[key] = _number(d[key], _join(path, key), gt=0.0, hint="a deadline in seconds must be positive")
+    if "period" in d and d["period"] != "lockstep":
+        kw["period"] = _number(d["period"], _join(path, "period"), gt=0.0, hint="seconds per step, or 'lockstep'")
+    if "stop_steps" in d and d["stop_steps"] != "never":
+        kw["stop_steps"] = _integer(d["stop_steps"], _join(path, "stop_steps"), ge=0)
+    elif "stop_steps" in d:
+        kw["stop_steps"] = None
+    net = NetworkSpec(**kw)
+    if net.period is not None and not net.deadline < net.period:
+        _fail(
+            _join(path, "deadline"),
+            f"the deadline ({net.deadline:g} s) must be shorter than the period ({net.period:g} s), or the agents "
+            "never have time to solve; lower the deadline or lengthen the period",
+        )
+    return net
 
 
 def _weights(value: object, path: str) -> WeightsSpec:
@@ -932,6 +977,8 @@ def _build(doc: object) -> Scenario:
         kw["controller"] = _controller(d["controller"], "controller")
     if "plant" in d:
         kw["plant"] = _plant(d["plant"], "plant")
+    if "network" in d:
+        kw["network"] = _network(d["network"], "network")
     scenario = Scenario(**kw)
     _check_placement(scenario.agents, scenario.obstacles, scenario.workspace)
     return scenario
@@ -1146,4 +1193,10 @@ def _scenario_document(s: Scenario) -> dict[str, Any]:
         "communication": _communication_doc(s.communication),
         "controller": _controller_doc(s.controller),
         "plant": {"integrator": s.plant.integrator, "draw": s.plant.draw, "scale": float(s.plant.scale)},
+        "network": {
+            "deadline": float(s.network.deadline),
+            "first_deadline": float(s.network.first_deadline),
+            "period": "lockstep" if s.network.period is None else float(s.network.period),
+            "stop_steps": "never" if s.network.stop_steps is None else int(s.network.stop_steps),
+        },
     }
