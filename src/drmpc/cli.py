@@ -1,4 +1,5 @@
-"""Command line: ``drmpc run | check | scenarios``.
+"""Command line: ``drmpc run | check | scenarios`` and the distributed runtime's ``agent | launch | record |
+zenoh-config | export`` (:mod:`drmpc.runtime_cli`).
 
 Exit status: 0 success (verdict safe); 1 the run's verdict is unsafe, or ``check`` found a failing
 condition; 2 invalid input (the message names the field); 130 interrupted (what was computed is written).
@@ -208,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    from .runtime_cli import add_commands  # agent | launch | record | zenoh-config | export
+
+    add_commands(sub, scenario_arg)
     return ap
 
 
