@@ -957,8 +957,16 @@ def launch(
         _terminate(procs)
         if bus is not None:
             bus.close()
-    runlog.save(out, figures=figures)
+    save_run(runlog, out, figures=figures)
     return runlog
 
 
-__all__ += ["parse_steps", "bad_messages", "Prepared"]
+def save_run(runlog: RunLog, out: str | os.PathLike[str], *, figures: bool = True) -> None:
+    """The run folder of ``drmpc run`` (:meth:`RunLog.save`) plus ``plans.csv`` (the plans applied)."""
+    from .export import write_plans_csv
+
+    runlog.save(out, figures=figures)
+    write_plans_csv(Path(out) / "plans.csv", runlog.agent_ids, runlog.plans)
+
+
+__all__ += ["parse_steps", "bad_messages", "Prepared", "save_run"]

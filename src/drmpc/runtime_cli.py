@@ -163,7 +163,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
 def cmd_record(args: argparse.Namespace) -> int:
     from .bus.zenoh import ZenohBus, require_zenoh
     from .cli import _load
-    from .runtime import Recorder, prepare_initial
+    from .runtime import Recorder, prepare_initial, save_run
 
     require_zenoh()
     sc = _load(args)
@@ -180,7 +180,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         log = rec.runlog()
     finally:
         bus.close()
-    log.save(out, figures=not args.no_figures)
+    save_run(log, out, figures=not args.no_figures)
     return _report_run(log, out)
 
 
