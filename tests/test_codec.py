@@ -139,7 +139,8 @@ def test_random_bytes_only_raise_codec_errors(data):
 @settings(max_examples=400, deadline=None)
 @given(st.integers(0, 520), st.integers(0, 255), st.booleans())
 def test_mutated_messages_only_raise_codec_errors(pos, value, tree):
-    data = bytearray(encode_tree(RECORD, FP, "a1", 2, {"x": np.ones(3), "s": "ok"}) if tree else encode_plan(_plan(), FP))
+    good = encode_tree(RECORD, FP, "a1", 2, {"x": np.ones(3), "s": "ok"}) if tree else encode_plan(_plan(), FP)
+    data = bytearray(good)
     data[pos % len(data)] = value
     try:
         if tree:
