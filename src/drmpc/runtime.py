@@ -957,6 +957,13 @@ def launch(
         _terminate(procs)
         if bus is not None:
             bus.close()
+        codes = [p.returncode for p in procs]
+        if agent_log_dir is not None or (codes and all(c == 0 for c in codes)):
+            import shutil
+
+            shutil.rmtree(work, ignore_errors=True)
+        else:
+            log(f"agent logs kept in {work}")
     save_run(runlog, out, figures=figures)
     return runlog
 

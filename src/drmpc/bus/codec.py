@@ -9,8 +9,8 @@ Every message starts with the same little-endian header::
 closed-loop step the message is for, ``send time`` the sender's wall clock (seconds since the epoch).
 
 * ``PLAN`` (an :class:`~drmpc.plan.AssumedPlan`): ``N u16 | vertices u16`` then float64 arrays: assumed states
-  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame). 43 + id + 8 (4N + 4 + 2V)
-  bytes: 523 bytes for N = 12, a four-vertex body and a two-letter id.
+  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame). 39 + id + 8 (4N + 4 + 2V)
+  bytes: 521 bytes for N = 12, a four-vertex body and a two-letter id.
 * ``RECORD`` and ``INITIAL`` (what an agent reports each step; the t = 0 plan served to the agents): a *tree*,
   ``meta length u32 | meta JSON | arrays``. The JSON holds plain values and ``{"$a": i}`` references to the
   arrays, whose dtypes (float64, int64, bool) and shapes it lists; the arrays follow as raw little-endian bytes.
