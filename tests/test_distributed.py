@@ -196,9 +196,12 @@ def test_access_control_refuses_an_agent_publishing_under_another_agents_key(tmp
         try:
             victim.subscribe("agent/*/plan", lambda topic, payload: got.append(f"{topic}={payload.decode()}"))
             victim.watch_alive(lambda name, up: alive.add(name) if up else None)
-            time.sleep(1.0)
             attacker.declare_alive("a2")
             attacker.declare_alive("a1")  # forged
+            t_end = time.time() + 4.0  # connected once the victim sees a token (never, for a rogue peer)
+            while not alive and time.time() < t_end:
+                time.sleep(0.05)
+            time.sleep(0.3)
             attacker.publish("agent/a2/plan", b"own")
             attacker.publish("agent/a1/plan", b"forged")
             attacker.publish("agent/a1/record", b"forged")
