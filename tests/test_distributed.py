@@ -121,7 +121,9 @@ def test_a_killed_agent_is_recorded_and_the_others_go_on_safely(spawn, tmp_path)
     assert code == 0, summary["_out"]  # verdict safe
     net = summary["meta"]["network"]
     assert net["lost_agents"] == ["a2"]
-    assert net["agents"]["a2"]["completed_steps"] == 10
+    # it dies right after publishing its plan of step 10: its record of step 9 may still be in flight then
+    done = net["agents"]["a2"]["completed_steps"]
+    assert done in (9, 10)
     assert summary["meta"]["agent_exit_codes"]["a2"] == -signal.SIGKILL
     for aid in ("a1", "a3", "a4"):
         assert net["agents"][aid]["completed_steps"] == 20
@@ -131,8 +133,8 @@ def test_a_killed_agent_is_recorded_and_the_others_go_on_safely(spawn, tmp_path)
     m = summary["metrics"]
     assert m["verdict"] == "safe" and m["collisions"] == 0
     traj = read_trajectory_csv(out / "trajectory.csv")
-    assert np.all(traj["states"][1, 11:] == traj["states"][1, 11])  # held where it stopped
-    assert (traj["status"][1, 10:] == "lost").all()
+    assert np.all(traj["states"][1, done + 1 :] == traj["states"][1, done])  # held where it was last recorded
+    assert (traj["status"][1, done:] == "lost").all()
 
 
 @pytest.mark.slow
