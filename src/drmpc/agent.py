@@ -431,3 +431,31 @@ class Agent:
     def warm_state(self) -> dict[str, Any]:
         """Warm-start data (plain arrays) to hand an agent to another process."""
         return {"mem": self.mem, "base_lx": self.base_lx, "base_lg": self.base_lg}
+
+
+def warm_to_tree(warm: dict[str, Any]) -> dict[str, Any]:
+    """An agent's warm-start data (:meth:`Agent.warm_state`) as plain lists and arrays, for a message."""
+    mem = warm.get("mem") or {}
+    return {
+        "mem": [
+            {"kind": kind, "idx": int(idx), "D": m.D, "LX": m.LX, "LG": m.LG} for (kind, idx), m in mem.items()
+        ],
+        "base_lx": list(warm["base_lx"]) if warm.get("base_lx") is not None else [],
+        "base_lg": list(warm["base_lg"]) if warm.get("base_lg") is not None else [],
+    }
+
+
+def warm_from_tree(tree: dict[str, Any]) -> dict[str, Any]:
+    """Inverse of :func:`warm_to_tree`: the keyword arguments of :meth:`Agent.initialise`."""
+    mem = {
+        (str(e["kind"]), int(e["idx"])): _Memory(np.asarray(e["D"], float), np.asarray(e["LX"], float),
+                                                 np.asarray(e["LG"], float))
+        for e in tree.get("mem") or []
+    }
+    lx = tree.get("base_lx") or []
+    lg = tree.get("base_lg") or []
+    return {
+        "mem": mem,
+        "base_lx": tuple(np.asarray(a, float) for a in lx) if len(lx) == 2 else None,
+        "base_lg": tuple(np.asarray(a, float) for a in lg) if len(lg) == 3 else None,
+    }

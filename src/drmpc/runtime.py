@@ -150,7 +150,9 @@ def prepare_initial(scenario: Scenario, method: str | None = None, *, force: boo
 
 def _warm_of(init: Any, i: int) -> dict[str, Any]:
     """Agent i's warm-start data of the initial plan, as plain arrays (the arguments of Agent.initialise)."""
-    return {"D": init.D[i], "lam_g": init.lam_g[i], "lam_x": init.lam_x[i]}
+    from .agent import warm_to_tree
+
+    return warm_to_tree(init.warm[i])
 
 
 def initial_message(scenario: Scenario, prepared: Prepared, i: int, start_time: float, missing: list[str]) -> bytes:
@@ -368,8 +370,9 @@ class AgentNode:
         U = np.asarray(tree["U"], float)
         if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
             raise RuntimeFailure(f"initial plan of shape {X.shape}/{U.shape}, expected {(A, N + 1, 3)}/{(N, 2)}")
-        warm = dict(tree.get("warm") or {})
-        self.agent.initialise(X[self.index], U, **warm)
+        from .agent import warm_from_tree
+
+        self.agent.initialise(X[self.index], U, **warm_from_tree(dict(tree.get("warm") or {})))
         # every agent's first announced plan is its part of the initial plan, known to all
         for nb in self.nb.values():
             p = self.params[nb.index]
