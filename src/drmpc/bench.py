@@ -185,6 +185,9 @@ def bench(
         team.close()
     build_s = team.build_s + team.pool.build_s
     step_stats = _stats(np.asarray(walls) * 1e3)
+    by_slots: dict[int, list[float]] = {}
+    for ms, sl in zip(solve_ms, slots, strict=True):
+        by_slots.setdefault(int(sl), []).append(ms)
     out: dict[str, Any] = {
         "scenario": sc.name,
         "agents": sc.n_agents,
@@ -196,6 +199,7 @@ def bench(
         "solve_ms": _stats(solve_ms),
         "iterations": {"median": float(np.median(iters)) if iters else float("nan"), "max": max(iters, default=0)},
         "slots": {"mean": float(np.mean(slots)) if slots else 0.0, "max": max(slots, default=0)},
+        "solve_ms_by_slots": {str(k): _stats(v) | {"count": len(v)} for k, v in sorted(by_slots.items())},
         "step_wall_ms": step_stats,
         "real_time_factor": {
             "median": sc.dt / (step_stats["median"] / 1e3),

@@ -266,6 +266,7 @@ def run(
     plans = np.full((A, T, N + 1, 3), np.nan)
     solve_ms = np.zeros((A, T))
     iters = np.zeros((A, T), dtype=int)
+    slots = np.zeros((A, T), dtype=int)
     status = np.full((A, T), "", dtype=object)
     events: list[dict[str, Any]] = []
     states[:, 0] = [a.start_array for a in scenario.agents]
@@ -285,6 +286,7 @@ def run(
                 plans[i, t] = r.X
                 solve_ms[i, t] = r.solve_ms
                 iters[i, t] = r.iterations
+                slots[i, t] = r.slots
                 status[i, t] = r.status
                 if r.status != "ok":
                     events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
@@ -319,6 +321,8 @@ def run(
             "iterations": init.iterations,
         },
         "fingerprint": _safe_fingerprint(scenario),
+        # avoidance slots in each agent's problem at each step (obstacles and neighbours that could matter)
+        "slots": slots[:, :done].tolist(),
     }
     return RunLog(
         scenario=scenario,

@@ -1,0 +1,96 @@
+"""drmpc speed benchmarks: writes benchmarks/results.json and prints the tables of RESULTS.md.
+
+    python benchmarks/run.py            # everything (about 10-20 minutes on 2 cores)
+    python benchmarks/run.py --quick    # paper and grid8 only
+
+Every figure is measured in this process, on this machine, in this run; ratios compare runs made here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import defaultdict
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from drmpc import load_scenario, run
+from drmpc.bench import bench, format_bench, machine
+
+HERE = Path(__file__).resolve().parent
+
+
+def circle(n: int) -> dict:
+    """n robots on a circle swapping to the antipodal points (all of them meet near the centre); the radius
+    keeps neighbouring goals 3.3 m apart so their terminal regions stay disjoint (condition 5)."""
+    radius = max(2.6, 1.65 / np.sin(np.pi / n))
+    agents = []
+    for i in range(n):
+        a = 2 * np.pi * i / n
+        s = [radius * np.cos(a), radius * np.sin(a)]
+        g = [-s[0] + 0.05 * np.sin(a), -s[1] - 0.05 * np.cos(a)]
+        agents.append({"id": f"c{i}", "start": [float(s[0]), float(s[1]), float(a + np.pi)],
+                       "goal": [float(g[0]), float(g[1])]})
+    return {
+        "name": f"circle{n}", "dt": 0.6, "horizon": 12, "steps": 30, "seed": 0,
+        "workspace": [-radius - 1.0, radius + 1.0, -radius - 1.0, radius + 1.0],
+        "disturbance": {"position": 0.005, "heading": 0.002}, "agents": agents,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=str(HERE / "results.json"))
+    args = ap.parse_args()
+    results: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "runs": {}}
+
+    def record(key: str, r: dict) -> None:
+        results["runs"][key] = r
+        print(f"\n[{key}]\n{format_bench(r)}", flush=True)
+        Path(args.out).write_text(json.dumps(results, indent=2))
+
+    paper = load_scenario("paper")
+    record("paper", bench(paper, naive_steps=paper.steps))
+    record("paper_workers2", bench(paper, workers=2))
+    teams = [8] if args.quick else [8, 16, 32, 64]
+    for n in teams:
+        sc = load_scenario(f"grid{n}")
+        record(f"grid{n}", bench(sc, steps=30))
+        record(f"grid{n}_workers2", bench(sc, steps=30, workers=2))
+    if not args.quick:
+        # horizon sweep on paper
+        for N in (10, 12, 15, 18, 24):
+            record(f"paper_N{N}", bench(replace(paper, horizon=N)))
+        # neighbour sweep: everybody meets everybody near the centre; solve time by slots in use
+        by_slots: dict[int, list[float]] = defaultdict(list)
+        for n in (2, 3, 4, 5, 6):
+            sc = load_scenario(circle(n))
+            try:
+                log = run(sc)
+            except Exception as exc:  # an infeasible team size is a result too
+                results["runs"][f"circle{n}"] = {"error": str(exc)[:300]}
+                print(f"[circle{n}] {exc}")
+                continue
+            slots = log.meta.get("slots")
+            results["runs"][f"circle{n}"] = {
+                "agents": n, "solve_ms_median": float(np.median(log.solve_ms)),
+                "solve_ms_p95": float(np.percentile(log.solve_ms, 95)), "fallbacks": log.fallbacks,
+            }
+            if slots is not None:
+                for s, ms in zip(np.asarray(slots).ravel(), log.solve_ms.ravel(), strict=True):
+                    by_slots[int(s)].append(float(ms))
+            print(f"[circle{n}] {results['runs'][f'circle{n}']}", flush=True)
+        results["solve_ms_by_slots"] = {
+            str(s): {"count": len(v), "median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
+            for s, v in sorted(by_slots.items())
+        }
+        print("\nsolve time by slots in use:", json.dumps(results["solve_ms_by_slots"], indent=1))
+    Path(args.out).write_text(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
