@@ -32,12 +32,18 @@ def circle(n: int) -> dict:
         a = 2 * np.pi * i / n
         s = [radius * np.cos(a), radius * np.sin(a)]
         g = [-s[0] + 0.05 * np.sin(a), -s[1] - 0.05 * np.cos(a)]
-        agents.append({"id": f"c{i}", "start": [float(s[0]), float(s[1]), float(a + np.pi)],
-                       "goal": [float(g[0]), float(g[1])]})
+        agents.append(
+            {"id": f"c{i}", "start": [float(s[0]), float(s[1]), float(a + np.pi)], "goal": [float(g[0]), float(g[1])]}
+        )
     return {
-        "name": f"circle{n}", "dt": 0.6, "horizon": 12, "steps": 30, "seed": 0,
+        "name": f"circle{n}",
+        "dt": 0.6,
+        "horizon": 12,
+        "steps": 30,
+        "seed": 0,
         "workspace": [-radius - 1.0, radius + 1.0, -radius - 1.0, radius + 1.0],
-        "disturbance": {"position": 0.005, "heading": 0.002}, "agents": agents,
+        "disturbance": {"position": 0.005, "heading": 0.002},
+        "agents": agents,
     }
 
 
@@ -77,8 +83,10 @@ def main() -> None:
                 continue
             slots = log.meta.get("slots")
             results["runs"][f"circle{n}"] = {
-                "agents": n, "solve_ms_median": float(np.median(log.solve_ms)),
-                "solve_ms_p95": float(np.percentile(log.solve_ms, 95)), "fallbacks": log.fallbacks,
+                "agents": n,
+                "solve_ms_median": float(np.median(log.solve_ms)),
+                "solve_ms_p95": float(np.percentile(log.solve_ms, 95)),
+                "fallbacks": log.fallbacks,
             }
             if slots is not None:
                 for s, ms in zip(np.asarray(slots).ravel(), log.solve_ms.ravel(), strict=True):

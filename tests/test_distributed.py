@@ -163,13 +163,26 @@ def test_recorder_and_agents_started_separately_as_on_several_machines(spawn, tm
     out = tmp_path / "rec"
     common = ["--steps", "4", "--run", "multi"]
     rec = spawn(
-        [sys.executable, "-m", "drmpc", "record", "paper", *common, "--zenoh", str(cfg / "recorder.json5"),
-         "--out", str(out), "--no-figures"],
+        [
+            sys.executable,
+            "-m",
+            "drmpc",
+            "record",
+            "paper",
+            *common,
+            "--zenoh",
+            str(cfg / "recorder.json5"),
+            "--out",
+            str(out),
+            "--no-figures",
+        ],
         tmp_path / "recorder.out",
     )
     agents = [
-        spawn([sys.executable, "-m", "drmpc", "agent", "paper", "--id", a, *common, "--zenoh", str(cfg / f"{a}.json5")],
-              tmp_path / f"{a}.out")
+        spawn(
+            [sys.executable, "-m", "drmpc", "agent", "paper", "--id", a, *common, "--zenoh", str(cfg / f"{a}.json5")],
+            tmp_path / f"{a}.out",
+        )
         for a in ("a1", "a2", "a3", "a4")
     ]
     assert rec.wait(timeout=LAUNCH_TIMEOUT) == 0, (tmp_path / "recorder.out").read_text()
@@ -227,9 +240,13 @@ def test_access_control_refuses_an_agent_publishing_under_another_agents_key(tmp
     files = make_pki(tmp_path / "rogue", {"a2": "127.0.0.1"})
     rogue = json.loads(json.dumps(a2))
     tls = rogue["transport"]["link"]["tls"]
-    tls.update(root_ca_certificate=str(files["ca"]["cert"]), listen_private_key=str(files["a2"]["key"]),
-               listen_certificate=str(files["a2"]["cert"]), connect_private_key=str(files["a2"]["key"]),
-               connect_certificate=str(files["a2"]["cert"]))
+    tls.update(
+        root_ca_certificate=str(files["ca"]["cert"]),
+        listen_private_key=str(files["a2"]["key"]),
+        listen_certificate=str(files["a2"]["cert"]),
+        connect_private_key=str(files["a2"]["key"]),
+        connect_certificate=str(files["a2"]["cert"]),
+    )
     got, alive = received(recorder, rogue)
     assert got == [] and alive == set()
 
@@ -246,8 +263,11 @@ def test_launch_with_mutual_tls_and_access_control_reproduces_the_simulator(spaw
 
 def test_commands_name_the_missing_extra(monkeypatch, capsys, tmp_path):
     monkeypatch.setitem(sys.modules, "zenoh", None)
-    for argv in (["agent", "paper", "--id", "a1"], ["launch", "paper", "--out", str(tmp_path / "x")],
-                 ["record", "paper", "--run", "r"]):
+    for argv in (
+        ["agent", "paper", "--id", "a1"],
+        ["launch", "paper", "--out", str(tmp_path / "x")],
+        ["record", "paper", "--run", "r"],
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert 'pip install "drmpc[zenoh]"' in err, err

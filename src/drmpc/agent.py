@@ -437,9 +437,7 @@ def warm_to_tree(warm: dict[str, Any]) -> dict[str, Any]:
     """An agent's warm-start data (:meth:`Agent.warm_state`) as plain lists and arrays, for a message."""
     mem = warm.get("mem") or {}
     return {
-        "mem": [
-            {"kind": kind, "idx": int(idx), "D": m.D, "LX": m.LX, "LG": m.LG} for (kind, idx), m in mem.items()
-        ],
+        "mem": [{"kind": kind, "idx": int(idx), "D": m.D, "LX": m.LX, "LG": m.LG} for (kind, idx), m in mem.items()],
         "base_lx": list(warm["base_lx"]) if warm.get("base_lx") is not None else [],
         "base_lg": list(warm["base_lg"]) if warm.get("base_lg") is not None else [],
     }
@@ -448,8 +446,9 @@ def warm_to_tree(warm: dict[str, Any]) -> dict[str, Any]:
 def warm_from_tree(tree: dict[str, Any]) -> dict[str, Any]:
     """Inverse of :func:`warm_to_tree`: the keyword arguments of :meth:`Agent.initialise`."""
     mem = {
-        (str(e["kind"]), int(e["idx"])): _Memory(np.asarray(e["D"], float), np.asarray(e["LX"], float),
-                                                 np.asarray(e["LG"], float))
+        (str(e["kind"]), int(e["idx"])): _Memory(
+            np.asarray(e["D"], float), np.asarray(e["LX"], float), np.asarray(e["LG"], float)
+        )
         for e in tree.get("mem") or []
     }
     lx = tree.get("base_lx") or []

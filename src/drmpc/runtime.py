@@ -227,9 +227,7 @@ class AgentNode:
         if self.faults.fail_steps:
             self.agent.force_failure(set(self.faults.fail_steps))
         self.plant = Plant(scenario)
-        self.check = PlanCheck(
-            self.fingerprint, scenario.horizon, {p.id: p.body for p in self.params}, self.steps
-        )
+        self.check = PlanCheck(self.fingerprint, scenario.horizon, {p.id: p.body for p in self.params}, self.steps)
         dist = scenario.disturbance
         self.nb: dict[str, _Neighbour] = {}
         for j in self.agent.neighbours:

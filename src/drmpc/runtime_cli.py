@@ -103,10 +103,7 @@ def _report_run(log: Any, out: Path) -> int:
     summary = metrics.summarize(log)
     net = log.meta.get("network", {})
     counts = net.get("event_counts", {})
-    print(
-        "  network: "
-        + (", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "no late, lost or bad messages")
-    )
+    print("  network: " + (", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "no late, lost or bad messages"))
     if net.get("lost_agents"):
         print(f"  lost agents: {', '.join(net['lost_agents'])}")
     _print_verdict(summary, out)
@@ -271,9 +268,7 @@ def add_commands(sub: Any, scenario_arg: Callable[[argparse.ArgumentParser], Non
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=_guard(cmd_record))
 
-    p = sub.add_parser(
-        "zenoh-config", help="write per-agent Zenoh configs (mutual TLS, access control with --tls)"
-    )
+    p = sub.add_parser("zenoh-config", help="write per-agent Zenoh configs (mutual TLS, access control with --tls)")
     p.add_argument("scenario", nargs="?", default="paper", help="scenario whose agents get configs (default paper)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--run", default="default", help="run id the access rules are written for")

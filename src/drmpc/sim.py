@@ -85,12 +85,14 @@ class Plant:
 # the distributed controller
 
 
-def _worker_main(conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any]) -> None:
+def _worker_main(
+    conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any], cull: bool = True
+) -> None:
     """A worker process: owns the agents ``indices`` and their solvers; answers step requests."""
     try:
         params, _ = derive_params(scenario, method)
         pool = SolverPool(scenario.controller.solver)
-        agents = {i: Agent(scenario, params, i, pool) for i in indices}
+        agents = {i: Agent(scenario, params, i, pool, cull=cull) for i in indices}
         for i, ag in agents.items():
             ag.initialise(init["X"][i], init["U"][i], **init["warm"][i])
         conn.send(("ready", pool.build_s))
@@ -125,6 +127,7 @@ class DistributedTeam:
         *,
         workers: int = 1,
         params: tuple[list[AgentParams], Report] | None = None,
+        cull: bool = True,
     ) -> None:
         self.scenario = scenario
         self.method = method or scenario.controller.method
@@ -132,7 +135,8 @@ class DistributedTeam:
         self.workers = max(1, int(workers))
         self.pool = SolverPool(scenario.controller.solver)
         t0 = time.perf_counter()
-        self.agents = [Agent(scenario, self.params, i, self.pool) for i in range(scenario.n_agents)]
+        self.cull = cull
+        self.agents = [Agent(scenario, self.params, i, self.pool, cull=cull) for i in range(scenario.n_agents)]
         self.build_s = time.perf_counter() - t0
         self.init: InitialPlan | None = None
         self._procs: list[Any] = []
@@ -167,7 +171,9 @@ class DistributedTeam:
             payload = {"X": init.X, "U": init.U, "warm": init.warm}
             for idx in self._assign:
                 a, b = ctx.Pipe()
-                p = ctx.Process(target=_worker_main, args=(b, self.scenario, self.method, idx, payload), daemon=True)
+                p = ctx.Process(
+                    target=_worker_main, args=(b, self.scenario, self.method, idx, payload, self.cull), daemon=True
+                )
                 p.start()
                 self._procs.append(p)
                 self._conns.append(a)

@@ -19,6 +19,30 @@ from .scenario import SolverSpec
 
 __all__ = ["SolveResult", "CompiledSolver", "solver_options", "SUCCESS_STATUSES"]
 
+#: nlpsol options that belong to CasADi itself (anything else in ``solver.options`` is an IPOPT option)
+CASADI_OPTIONS = {
+    "print_time",
+    "expand",
+    "jit",
+    "compiler",
+    "jit_options",
+    "jit_temp_suffix",
+    "jit_cleanup",
+    "record_time",
+    "bound_consistency",
+    "calc_lam_x",
+    "calc_lam_p",
+    "calc_f",
+    "calc_g",
+    "error_on_fail",
+    "verbose",
+    "detect_simple_bounds",
+    "common_options",
+    "specific_options",
+    "warn_initial_bounds",
+    "iteration_callback",
+}
+
 SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small"}
 
 
@@ -66,7 +90,7 @@ def solver_options(spec: SolverSpec, *, warm: bool) -> dict[str, Any]:
                 }
             )
         for k, v in user.items():
-            opts[k if "." in k or k in ("print_time", "expand") else f"ipopt.{k}"] = v
+            opts[k if "." in k or k in CASADI_OPTIONS else f"ipopt.{k}"] = v
         return opts
     opts = {"print_time": False}
     opts.update(user)

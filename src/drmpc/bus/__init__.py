@@ -79,9 +79,7 @@ class PlanBus(Protocol):
 
 def check_run_id(run_id: str) -> str:
     if not isinstance(run_id, str) or not _RUN.fullmatch(run_id):
-        raise ValueError(
-            f"run id {run_id!r}: use 1-64 letters, digits, '_', '.' or '-' (it becomes a Zenoh key chunk)"
-        )
+        raise ValueError(f"run id {run_id!r}: use 1-64 letters, digits, '_', '.' or '-' (it becomes a Zenoh key chunk)")
     return run_id
 
 

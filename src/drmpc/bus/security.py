@@ -294,9 +294,8 @@ def write_configs(
     paths: dict[str, Path] = {}
     for n in names:
         cfg = config_for(n, endpoints, run_id=run_id, agent_ids=agent_ids, tls_files=files)
-        head = (
-            f"// drmpc zenoh-config: {n} of run {run_id!r} (listen {endpoints[n]})\n"
-            + ("// mutual TLS; access control: this process accepts from each agent only its own keys\n" if tls else "")
+        head = f"// drmpc zenoh-config: {n} of run {run_id!r} (listen {endpoints[n]})\n" + (
+            "// mutual TLS; access control: this process accepts from each agent only its own keys\n" if tls else ""
         )
         p = d / f"{n}.json5"
         p.write_text(head + json.dumps(cfg, indent=2) + "\n", encoding="utf-8")
