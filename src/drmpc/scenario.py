@@ -38,6 +38,7 @@ __all__ = [
     "CompatibilitySpec",
     "TerminalSpec",
     "SolverSpec",
+    "CapfSpec",
     "ControllerSpec",
     "Scenario",
     "METHODS",
@@ -50,8 +51,8 @@ __all__ = [
     "builtin_scenarios",
 ]
 
-#: controller methods a scenario may name (``controller.method``)
-METHODS: tuple[str, ...] = ("robust", "nominal")
+#: controller methods a scenario may name (``controller.method``); the last two are the baselines of §10
+METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
 #: error tubes (``controller.tube``): §3 componentwise bound (default) or the generic Lipschitz bound
 TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 #: how the t = 0 plan is found (``controller.initial_plan``), §9
@@ -207,6 +208,26 @@ class SolverSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class CapfSpec:
+    """Gains of the CAPF baseline (FORMULATION §10, ``controller.capf``), used only by ``method: capf``.
+
+    Head-point velocity command ``-k_a (p_i - p_ri) - sum_j a_ij k_c ((p_i - p_j) - (p_ri - p_rj))`` plus, for
+    every obstacle and agent whose exact polygon distance d to the robot's body is below ``influence`` D, the
+    push ``k_r (D - d) (n + swirl n_cw)``: n is the unit vector between the closest points (away from the
+    other set), ``k_r (D - d) n`` minus the gradient of the potential ``k_r/2 (D - d)^2``, and ``n_cw`` is n
+    turned 90 degrees clockwise (a vortex term against the deadlocks of a pure gradient field; 0 turns it
+    off). Units: k_a, k_c, k_r [1/s], influence [m], swirl [-]. The defaults were tuned on ``paper`` (see
+    :mod:`drmpc.baselines.capf`).
+    """
+
+    k_a: float = 0.1
+    k_c: float = 0.01
+    k_r: float = 1.5
+    influence: float = 1.4
+    swirl: float = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
 class ControllerSpec:
     method: str = "robust"
     d_min: float = 0.05
@@ -217,6 +238,7 @@ class ControllerSpec:
     initial_plan: str = "joint"  # or "sequential", "stationary"
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
     solver: SolverSpec = field(default_factory=SolverSpec)
+    capf: CapfSpec = field(default_factory=CapfSpec)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -297,6 +319,7 @@ _CONTROLLER_KEYS = (
     "initial_plan",
     "require_guarantees",
     "solver",
+    "capf",
 )
 
 _repr = reprlib.Repr()
@@ -705,6 +728,20 @@ def _solver(value: object, path: str) -> SolverSpec:
     return SolverSpec(**kw)
 
 
+def _capf(value: object, path: str) -> CapfSpec:
+    keys = ("k_a", "k_c", "k_r", "influence", "swirl")
+    d = _mapping(value, path, keys, what="a mapping {k_a, k_c, k_r, influence, swirl}")
+    kw: dict[str, Any] = {}
+    if "k_a" in d:
+        kw["k_a"] = _number(d["k_a"], _join(path, "k_a"), gt=0.0, hint="the attraction gain must be positive")
+    for key in ("k_c", "k_r", "swirl"):
+        if key in d:
+            kw[key] = _number(d[key], _join(path, key), ge=0.0)
+    if "influence" in d:
+        kw["influence"] = _number(d["influence"], _join(path, "influence"), gt=0.0)
+    return CapfSpec(**kw)
+
+
 def _controller(value: object, path: str) -> ControllerSpec:
     d = _mapping(value, path, _CONTROLLER_KEYS, what="a mapping of controller settings")
     kw: dict[str, Any] = {}
@@ -728,6 +765,8 @@ def _controller(value: object, path: str) -> ControllerSpec:
         kw["require_guarantees"] = _boolean(d["require_guarantees"], _join(path, "require_guarantees"))
     if "solver" in d:
         kw["solver"] = _solver(d["solver"], _join(path, "solver"))
+    if "capf" in d:
+        kw["capf"] = _capf(d["capf"], _join(path, "capf"))
     return ControllerSpec(**kw)
 
 
@@ -1119,6 +1158,7 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
             "warm_start": bool(s.warm_start),
             "options": {str(k): _plain(v) for k, v in s.options},
         },
+        "capf": {k: float(getattr(c.capf, k)) for k in ("k_a", "k_c", "k_r", "influence", "swirl")},
     }
 
 

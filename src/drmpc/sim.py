@@ -223,6 +223,10 @@ def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) 
     method = method or scenario.controller.method
     if method in ("robust", "nominal"):
         return DistributedTeam(scenario, method, workers=workers)
+    if method == "capf":
+        from .baselines.capf import CapfTeam
+
+        return CapfTeam(scenario)
     raise ScenarioError("controller.method", f"unknown method {method!r}")
 
 
