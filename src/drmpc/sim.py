@@ -227,6 +227,10 @@ def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) 
         from .baselines.capf import CapfTeam
 
         return CapfTeam(scenario)
+    if method == "centralized":
+        from .baselines.centralized import CentralizedTeam
+
+        return CentralizedTeam(scenario)
     raise ScenarioError("controller.method", f"unknown method {method!r}")
 
 
