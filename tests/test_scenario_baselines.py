@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from test_scenario import assert_plain, doc, raises_at, with_value
 
 from drmpc.scenario import METHODS, CapfSpec, load_scenario
+from test_scenario import assert_plain, doc, raises_at, with_value
 
 
 def test_baseline_methods_are_known():

@@ -1,4 +1,4 @@
-"""Command line: ``drmpc run | check | scenarios``.
+"""Command line: ``drmpc run | compare | check | scenarios``.
 
 Exit status: 0 success (verdict safe); 1 the run's verdict is unsafe, or ``check`` found a failing
 condition; 2 invalid input (the message names the field); 130 interrupted (what was computed is written).
@@ -163,6 +163,34 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0 if ctrl.report.all_pass else 1
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare, parse_methods, print_progress
+
+    sc = _load(args)
+    methods = parse_methods(args.methods)
+    out = Path(args.out) if args.out else Path("runs") / f"compare-{sc.name}"
+    print(
+        f"drmpc compare: scenario '{sc.name}', methods {', '.join(methods)}, {args.seeds} seed(s) from "
+        f"{sc.seed}, disturbance scale {args.disturbance_scale:g}, {args.workers} worker(s)"
+    )
+    command = "drmpc compare " + " ".join(sys.argv[2:] if args.argv is None else args.argv)
+    res = compare(
+        sc,
+        methods,
+        seeds=args.seeds,
+        out=out,
+        workers=args.workers,
+        disturbance_scale=args.disturbance_scale,
+        force=args.force,
+        figures=not args.no_figures,
+        progress=None if args.quiet else print_progress,
+        command=command,
+    )
+    print((out / "table1.md").read_text(encoding="utf-8"))
+    print(f"  outputs in {out}/ ({res.wall_s:.1f} s)")
+    return 0 if all(r["status"] == "ok" for r in res.rows) else 1
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
     items = builtin_scenarios()
     width = max((len(k) for k in items), default=0)
@@ -201,6 +229,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser(
+        "compare",
+        help="run several methods on the same disturbance realisations and write the paper's Table 1",
+    )
+    p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+    p.add_argument(
+        "--methods",
+        default="robust,nominal,capf,centralized",
+        help="comma-separated methods (default: robust,nominal,capf,centralized)",
+    )
+    p.add_argument("--out", help="output folder (default: runs/compare-<scenario name>)")
+    p.add_argument("--seeds", type=int, default=1, help="K disturbance realisations: seeds S..S+K-1 (default 1)")
+    p.add_argument("--seed", type=int, help="first seed S (default: the scenario's)")
+    p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
+    p.add_argument("--workers", type=int, default=1, help="run the (method, seed) runs in W processes")
+    p.add_argument(
+        "--disturbance-scale",
+        type=float,
+        default=1.0,
+        help="scale the disturbance bound W: the plant's draws and the controllers' assumed bound together",
+    )
+    p.add_argument("--force", action="store_true", help="run robust even when the §8 conditions fail")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures of the run folders")
+    p.add_argument("--quiet", action="store_true", help="no line per finished run")
+    p.set_defaults(func=cmd_compare)
+
     p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")
     scenario_arg(p)
     p.add_argument("--no-initial", action="store_true", help="skip the initial-plan solve (condition 6)")
@@ -218,6 +272,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    args.argv = None if argv is None else list(argv)[1:]
     # SIGTERM (kill, a job scheduler) ends a command like Ctrl-C; run() writes the steps computed so far
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _interrupt)
