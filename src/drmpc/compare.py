@@ -107,6 +107,7 @@ class CompareResult:
     out: Path | None = None
     command: str = ""
     wall_s: float = 0.0
+    workers: int = 1
     folders: dict[str, Path] = field(default_factory=dict)
 
 
@@ -289,6 +290,7 @@ def compare(
         out=out_path,
         command=command,
         wall_s=time.perf_counter() - t0,
+        workers=int(workers),
     )
     if out_path is not None:
         res.folders = {m: out_path / m for m in methods}
@@ -385,12 +387,14 @@ def table_markdown(res: CompareResult) -> str:
         "",
         "Total cost: Σ_t Σ_i (‖p_i − p_ri‖²_Q + ‖u_i‖²_R) over the closed loop. Distances: exact polygon distances "
         "between the bodies (and to the obstacles) at the sampling instants; an instant counts as a collision at "
-        "distance ≤ 0 and as a d_min violation below d_min (counts are totals over the runs). Workspace violation: "
+        "distance ≤ 0 and as a d_min violation below d_min, collisions included (counts are totals over the runs; "
+        "'min' is the worst run). Workspace violation: "
         "how far a head point left the workspace. Input-bound violation: max(0, |v| − v̄, |ω| − ω̄). Steps to goal: "
         "first step from which every agent stays within the robust controller's terminal radius α_i (the same "
         "radius for every method). Solve time per agent-step: each agent's own solve (robust, nominal), the "
-        "field evaluation (capf), the whole joint solve (centralized, recorded for every agent). Every method "
-        "ran on the same disturbance sequence per seed.",
+        "field evaluation (capf), the whole joint solve (centralized, recorded for every agent), wall time with "
+        f"{res.workers} run(s) in parallel on the machine that produced this table. Every method ran on the same "
+        "disturbance sequence per seed.",
     ]
     failed = [r for r in res.rows if r["status"] != "ok"]
     if failed:

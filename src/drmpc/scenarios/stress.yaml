@@ -1,0 +1,31 @@
+name: stress
+description: >-
+  Why robustness matters: the paper scenario with the paper's own safe distance d_min = 1e-4 m and a 1.6 x
+  larger disturbance (8 mm, 3.2 mrad per step); the nominal MPC's plans touch d_min and the disturbance pushes
+  the bodies into each other or an obstacle, while the robust MPC's margins keep them apart.
+dt: 0.6
+horizon: 12
+steps: 40
+seed: 0
+workspace: [-1.0, 5.5, -1.0, 5.5]
+disturbance: {position: 0.008, heading: 0.0032}   # 1.6 x paper
+robot:
+  offset: 0.2
+  footprint: {box: {length: 0.4, width: 0.3, center: [-0.15, 0.0]}}
+  v_max: 1.0
+  omega_max: 1.5
+agents:
+  - {id: a1, start: [0.0, 0.0, 0.785], goal: [4.5, 4.5]}
+  - {id: a2, start: [4.5, 0.0, 2.356], goal: [0.0, 4.5]}
+  - {id: a3, start: [4.5, 4.5, -2.356], goal: [0.0, 0.0]}
+  - {id: a4, start: [0.0, 4.5, -0.785], goal: [4.5, 0.0]}
+obstacles:
+  - {id: O1, vertices: [[1.1, 2.7], [1.9, 2.7], [1.9, 3.2], [1.1, 3.2]]}
+  - {id: O2, vertices: [[2.6, 1.3], [3.4, 1.3], [3.4, 1.8], [2.6, 1.8]]}
+communication: complete
+controller:
+  method: robust
+  d_min: 1.0e-4                     # the paper's own safe distance
+  weights: {Q: 1.0, R: [0.1, 0.1], P: auto}
+  compatibility: auto
+  terminal: auto
