@@ -14,17 +14,19 @@ optimiser's dual form), ``n_iX`` the unit vector from the closest point of X to 
 no notion of the input set, so its violations of |v| <= v_max and |omega| <= omega_max are part of the
 comparison (Figs. 8-10), and nothing downstream clips them (the plant integrates whatever input it receives).
 
-Choices, made by measurement on ``paper`` (40 steps, seeds 0-19; the sweep is in the README):
+Choices, made by measurement on ``paper`` (40 steps; the numbers are in the README):
 
 * the potential: the classical ``1/2 k_r (1/d - 1/D)^2`` has an unbounded gradient, and with the paper's
   sample time (0.6 s) a robot that gets close is thrown metres away in one step (collisions and workspace
-  exits on every seed tried); the quadratic one has the bounded stiffness k_r, stable for dt k_r < 2;
+  exits with each of the 5 gain sets tried); the quadratic one has the bounded stiffness k_r, stable for
+  dt k_r < 2;
 * the vortex term (``swirl``): with the pure gradient (swirl 0) the head-on pairs a1/a3 and a2/a4 stop in
-  front of each other and in front of the obstacles (nobody reached its goal in 80 steps); swirl 1 turns
-  the push 45 degrees clockwise, so agents pass each other on the same side and slide round obstacles;
+  front of each other and in front of the obstacles (with none of the 5 gain sets tried did every robot
+  reach its goal in 80 steps); swirl 1 turns the push 45 degrees clockwise, so agents pass each other on the
+  same side and slide round obstacles;
 * the gains: k_a + 4 k_c = 0.14 keeps the goal-seeking part of the command inside v_max at the start
   (||p - p_r|| = 6.4 m), so CAPF's input violations come from its avoidance terms, not from a fast approach;
-  k_r = 1.5 and D = 1.4 m are in the middle of the region without collisions (k_r 1.25-1.75, D 1.2-1.4).
+  k_r = 1.5 and D = 1.4 m are inside the region without collisions on 10 seeds (k_r 1.25-1.75, D 1.2-1.4).
 
 The gains are ``controller.capf`` of the scenario (:class:`drmpc.scenario.CapfSpec`). CAPF has no terminal
 ingredients of its own; ``params`` are the robust controller's (so metrics and figures show the same terminal
