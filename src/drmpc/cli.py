@@ -1,7 +1,8 @@
 """Command line: ``drmpc run | compare | check | scenarios``.
 
 Exit status: 0 success (verdict safe); 1 the run's verdict is unsafe, or ``check`` found a failing
-condition; 2 invalid input (the message names the field); 130 interrupted (what was computed is written).
+condition, or a ``compare`` run could not complete; 2 invalid input (the message names the field); 130
+interrupted (what was computed is written).
 """
 
 from __future__ import annotations
