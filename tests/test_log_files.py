@@ -169,3 +169,16 @@ def test_save_leaves_no_half_file_when_a_step_fails(tmp_path, monkeypatch):
     # the trajectory (written first) is complete; nothing half-written is left behind
     assert [p.name for p in tmp_path.iterdir()] == ["trajectory.csv"]
     assert read_trajectory_csv(tmp_path / "trajectory.csv")["states"].shape == (4, 3, 3)
+
+
+def test_saved_files_get_ordinary_permissions(tmp_path):
+    import os
+
+    from drmpc._io import write_text_atomic
+
+    mask = os.umask(0o022)
+    try:
+        f = write_text_atomic(tmp_path / "x.txt", "hello")
+    finally:
+        os.umask(mask)
+    assert (f.stat().st_mode & 0o777) == 0o644
