@@ -100,6 +100,8 @@ class Agent:
         self.obstacles = [o.polytope.padded(o.polytope.n_faces) for o in scenario.obstacles]
         self.weights = (self.p.q, self.p.r_v, self.p.r_w, self.p.p_f)
         self._force_fail: set[int] = set()
+        #: True between initialise() and the first shift: the assumed plan is then the t = 0 plan itself
+        self._fresh = False
         # assumed trajectory xi_hat(.|t), u_hat(.|t) and shifted duals; set by initialise()
         self.Xhat = np.zeros((N + 1, 3))
         self.Uhat = np.zeros((N, 2))
@@ -133,6 +135,7 @@ class Agent:
         if D is not None:
             self.Dhat = np.array(D, float)
         self.lam_g, self.lam_x = lam_g, lam_x
+        self._fresh = True
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
@@ -141,13 +144,17 @@ class Agent:
         return kappa_np(xi, self.p.goal, self.p.k_f, self.p.ell)
 
     def candidate(self, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The shifted plan from the measured state: u_hat(0..N-2), then kappa (FORMULATION §8)."""
+        """The shifted plan from the measured state: u_hat(0..N-2), then kappa (FORMULATION §8).
+
+        Before the first step the assumed plan is the feasible t = 0 plan itself (not a shifted one), so the
+        candidate is that plan, its last input included.
+        """
         N = self.N
         X = np.empty((N + 1, 3))
         U = np.empty((N, 2))
         X[0] = measured
         for k in range(N):
-            U[k] = self.Uhat[k] if k < N - 1 else self.kappa(X[k])
+            U[k] = self.Uhat[k] if (k < N - 1 or self._fresh) else self.kappa(X[k])
             X[k + 1] = euler_np(X[k], U[k], self.p.ell, self.scenario.dt)
         return X, U
 
@@ -276,3 +283,4 @@ class Agent:
         self.Xhat = np.vstack([X[1:], euler_np(X[-1], uN, self.p.ell, self.scenario.dt)])
         self.Uhat = np.vstack([U[1:], uN])
         self.Dhat = np.vstack([D[1:], D[-1:]])
+        self._fresh = False
