@@ -300,6 +300,13 @@ def run(
     except KeyboardInterrupt:
         interrupted = True
         events.append({"step": done, "agent": None, "kind": "interrupted", "detail": "KeyboardInterrupt"})
+    except Exception as exc:
+        # a signal that arrives inside CasADi's C code can surface as another exception (SystemError
+        # "returned a result with an exception set"): it is still the interrupt, not a failure
+        if not stop.raised:
+            raise
+        interrupted = True
+        events.append({"step": done, "agent": None, "kind": "interrupted", "detail": type(exc).__name__})
     finally:
         stop.restore()
         ctrl.close()
