@@ -61,7 +61,7 @@ TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
 #: plant integrators (``plant.integrator``)
 INTEGRATORS: tuple[str, ...] = ("euler", "rk4")
 #: how the plant draws the disturbance from W (``plant.draw``)
-DRAWS: tuple[str, ...] = ("uniform", "bound")
+DRAWS: tuple[str, ...] = ("uniform", "bound", "adversarial")
 
 
 class ScenarioError(ValueError):
@@ -139,14 +139,18 @@ class PlantSpec:
     """How the simulated plant moves.
 
     ``integrator``: ``euler`` (the nominal model plus w) or ``rk4`` (exact unicycle under zero-order hold;
-    the model mismatch then counts against W). ``draw``: ``uniform`` in W or ``bound`` (always on the
-    boundary of W). ``scale`` multiplies the bounds the plant draws from (``> 1`` means a disturbance larger
-    than the controller assumes: the guarantees then do not hold and the report says so).
+    the model mismatch then counts against W). ``draw``: ``uniform`` in W, ``bound`` (always on the
+    boundary of W) or ``adversarial`` (on the boundary, pushing each robot toward its nearest obstacle,
+    neighbour or wall, see :func:`drmpc.robust.adversarial_disturbance`). ``jitter`` [degrees] turns the
+    adversarial push by a random angle in ``[-jitter, jitter]`` (seeded; 0: deterministic). ``scale``
+    multiplies the bounds the plant draws from (``> 1`` means a disturbance larger than the controller
+    assumes: the guarantees then do not hold and the report says so).
     """
 
     integrator: str = "euler"
     draw: str = "uniform"
     scale: float = 1.0
+    jitter: float = 15.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -591,7 +595,8 @@ def _disturbance(value: object, path: str) -> DisturbanceSpec:
 
 
 def _plant(value: object, path: str) -> PlantSpec:
-    d = _mapping(value, path, ("integrator", "draw", "scale"), what="a mapping {integrator, draw, scale}")
+    keys = ("integrator", "draw", "scale", "jitter")
+    d = _mapping(value, path, keys, what="a mapping {integrator, draw, scale, jitter}")
     kw: dict[str, Any] = {}
     if "integrator" in d:
         kw["integrator"] = _choice(d["integrator"], _join(path, "integrator"), INTEGRATORS, "integrator")
@@ -599,6 +604,11 @@ def _plant(value: object, path: str) -> PlantSpec:
         kw["draw"] = _choice(d["draw"], _join(path, "draw"), DRAWS, "disturbance draw")
     if "scale" in d:
         kw["scale"] = _number(d["scale"], _join(path, "scale"), gt=0.0)
+    if "jitter" in d:
+        jp = _join(path, "jitter")
+        kw["jitter"] = _number(d["jitter"], jp, ge=0.0, hint="the jitter is an angle in degrees >= 0")
+        if kw["jitter"] > 180.0:
+            _fail(jp, f"expected an angle in degrees in [0, 180], found {kw['jitter']!r}; use at most 180")
     return PlantSpec(**kw)
 
 
@@ -1145,5 +1155,10 @@ def _scenario_document(s: Scenario) -> dict[str, Any]:
         "obstacles": [{"id": o.id, "vertices": _points_doc(o.vertices)} for o in s.obstacles],
         "communication": _communication_doc(s.communication),
         "controller": _controller_doc(s.controller),
-        "plant": {"integrator": s.plant.integrator, "draw": s.plant.draw, "scale": float(s.plant.scale)},
+        "plant": {
+            "integrator": s.plant.integrator,
+            "draw": s.plant.draw,
+            "scale": float(s.plant.scale),
+            "jitter": float(s.plant.jitter),
+        },
     }

@@ -29,11 +29,19 @@ from .initial import InitialPlan, InitialPlanError, initial_plan
 from .log import RunLog
 from .model import euler_np, rk4_np
 from .plan import AssumedPlan
-from .robust import sample_disturbance
+from .robust import adversarial_disturbance, sample_disturbance
 from .scenario import Scenario, ScenarioError
 from .terminal import AgentParams, Report, derive_params, format_report, initial_feasibility
 
-__all__ = ["run", "GuaranteeError", "DistributedTeam", "TeamController", "agent_rng", "Plant", "prepare"]
+__all__ = [
+    "run",
+    "GuaranteeError",
+    "DistributedTeam",
+    "TeamController",
+    "agent_rng",
+    "Plant",
+    "prepare",
+]
 
 
 class GuaranteeError(ScenarioError):
@@ -59,26 +67,64 @@ def agent_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
 
 
 class Plant:
-    """The disturbed robots: xi(t+1) = f(xi(t), u(t)) + w(t), w drawn from scale x W."""
+    """The disturbed robots: xi(t+1) = f(xi(t), u(t)) + w(t), w drawn from scale x W.
+
+    ``uniform`` and ``bound`` draws use one stream per agent (:func:`agent_rng`), so :meth:`step` gives a
+    robot in its own process exactly what :meth:`step_all` gives it here. The ``adversarial`` draw depends
+    on every robot's pose and is only available through :meth:`step_all`.
+    """
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self.rngs = [agent_rng(scenario, a.id) for a in scenario.agents]
         self.ells = [a.robot.offset for a in scenario.agents]
+        self.bodies = [a.body for a in scenario.agents]
+        self.obstacles = [o.polytope for o in scenario.obstacles]
 
     def disturbance(self, i: int) -> np.ndarray:
         sc = self.scenario
         w = sample_disturbance(self.rngs[i], sc.disturbance.position, sc.disturbance.heading, sc.plant.draw)
         return w * sc.plant.scale
 
-    def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def nominal(self, i: int, xi: np.ndarray, u: np.ndarray) -> np.ndarray:
         sc = self.scenario
         if sc.plant.integrator == "rk4":
-            nxt = rk4_np(xi, u, self.ells[i], sc.dt)
-        else:
-            nxt = euler_np(xi, u, self.ells[i], sc.dt)
+            return rk4_np(xi, u, self.ells[i], sc.dt)
+        return euler_np(xi, u, self.ells[i], sc.dt)
+
+    def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nxt = self.nominal(i, xi, u)
         w = self.disturbance(i)
         return nxt + w, w
+
+    def step_all(self, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot one step: ``(next states (A, 3), disturbances (A, 3))``.
+
+        The adversarial draw looks at the nominal next poses of all robots and pushes each toward its
+        nearest threat (:func:`drmpc.robust.adversarial_disturbance`).
+        """
+        sc = self.scenario
+        A = len(self.rngs)
+        if sc.plant.draw != "adversarial":
+            out = [self.step(i, states[i], inputs[i]) for i in range(A)]
+            return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+        nominal = np.array([self.nominal(i, states[i], inputs[i]) for i in range(A)])
+        w = np.zeros((A, 3))
+        for i in range(A):
+            w[i], _ = adversarial_disturbance(
+                i,
+                nominal,
+                self.bodies,
+                self.obstacles,
+                sc.workspace,
+                sc.controller.d_min,
+                sc.disturbance.position,
+                sc.disturbance.heading,
+                self.rngs[i],
+                jitter=np.deg2rad(sc.plant.jitter),
+            )
+        w *= sc.plant.scale
+        return nominal + w, w
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -293,7 +339,7 @@ def run(
                 status[i, t] = r.status
                 if r.status != "ok":
                     events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
-                states[i, t + 1], dist[i, t] = plant.step(i, states[i, t], r.u)
+            states[:, t + 1], dist[:, t] = plant.step_all(states[:, t], inputs[:, t])
             done = t + 1
             if progress is not None:
                 progress(done, T, res)
