@@ -33,6 +33,7 @@ __all__ = [
     "ObstacleSpec",
     "DisturbanceSpec",
     "PlantSpec",
+    "FaultSpec",
     "CommunicationSpec",
     "WeightsSpec",
     "CompatibilitySpec",
@@ -48,6 +49,8 @@ __all__ = [
     "DRAWS",
     "load_scenario",
     "builtin_scenarios",
+    "parse_failure",
+    "format_failure",
 ]
 
 #: controller methods a scenario may name (``controller.method``)
@@ -154,6 +157,19 @@ class PlantSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class FaultSpec:
+    """Injected solver failures (testing the fallback of FORMULATION §9).
+
+    ``fail``: ``(agent id, first step, last step)`` ranges at which that agent's solve is forced to fail;
+    ``probability``: every other solve also fails with this probability, drawn from a seeded stream per agent
+    (scenario seed and agent id), so a run is reproducible.
+    """
+
+    fail: tuple[tuple[str, int, int], ...] = ()
+    probability: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
 class CommunicationSpec:
     """``complete`` graph, an explicit undirected ``edges`` list, or every pair within ``radius``."""
 
@@ -239,6 +255,7 @@ class Scenario:
     communication: CommunicationSpec = field(default_factory=CommunicationSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    faults: FaultSpec = field(default_factory=FaultSpec)
 
     @property
     def n_agents(self) -> int:
@@ -288,6 +305,7 @@ _TOP_KEYS = (
     "communication",
     "controller",
     "plant",
+    "faults",
 )
 _ROBOT_KEYS = ("offset", "footprint", "v_max", "omega_max")
 _AGENT_KEYS = ("id", "start", "goal", *_ROBOT_KEYS)
@@ -610,6 +628,48 @@ def _plant(value: object, path: str) -> PlantSpec:
         if kw["jitter"] > 180.0:
             _fail(jp, f"expected an angle in degrees in [0, 180], found {kw['jitter']!r}; use at most 180")
     return PlantSpec(**kw)
+
+
+_FAIL_PATTERN = re.compile(r"\s*([A-Za-z0-9_.-]+)\s*@\s*([0-9]{1,9})\s*(?:-\s*([0-9]{1,9})\s*)?")
+_FAIL_TEXT = "'ID@STEP' or 'ID@FIRST-LAST' (e.g. 'a1@3', 'a2@4-6'; steps count from 0)"
+
+
+def parse_failure(value: object, path: str, ids: tuple[str, ...]) -> tuple[str, int, int]:
+    """``'a2@4-6'`` -> ``('a2', 4, 6)``: an injected-failure range, with the agent id checked."""
+    if not isinstance(value, str):
+        _fail(path, f"expected {_FAIL_TEXT}, found {_found(value)}")
+    m = _FAIL_PATTERN.fullmatch(value)
+    if m is None:
+        _fail(path, f"expected {_FAIL_TEXT}, found {_found(value)}")
+    aid, lo = m.group(1), int(m.group(2))
+    hi = int(m.group(3)) if m.group(3) is not None else lo
+    if aid not in ids:
+        _fail(path, f"unknown agent id {aid!r}; {_suggest(aid, ids)}the agents are {', '.join(ids)}")
+    if hi < lo:
+        _fail(path, f"the range {lo}-{hi} is empty; write FIRST-LAST with FIRST <= LAST")
+    return aid, lo, hi
+
+
+def format_failure(item: tuple[str, int, int]) -> str:
+    """``('a2', 4, 6)`` -> ``'a2@4-6'`` (the inverse of :func:`parse_failure`)."""
+    aid, lo, hi = item
+    return f"{aid}@{lo}" if lo == hi else f"{aid}@{lo}-{hi}"
+
+
+def _faults(value: object, path: str, ids: tuple[str, ...]) -> FaultSpec:
+    d = _mapping(value, path, ("fail", "probability"), what="a mapping {fail, probability}")
+    kw: dict[str, Any] = {}
+    if "fail" in d:
+        fp = _join(path, "fail")
+        kw["fail"] = tuple(
+            parse_failure(x, f"{fp}[{k}]", ids) for k, x in enumerate(_list(d["fail"], fp, f"a list of {_FAIL_TEXT}"))
+        )
+    if "probability" in d:
+        pp = _join(path, "probability")
+        kw["probability"] = _number(d["probability"], pp, ge=0.0, hint="a probability is in [0, 1]")
+        if kw["probability"] > 1.0:
+            _fail(pp, f"expected a probability in [0, 1], found {kw['probability']!r}; use at most 1")
+    return FaultSpec(**kw)
 
 
 def _weights(value: object, path: str) -> WeightsSpec:
@@ -942,6 +1002,8 @@ def _build(doc: object) -> Scenario:
         kw["controller"] = _controller(d["controller"], "controller")
     if "plant" in d:
         kw["plant"] = _plant(d["plant"], "plant")
+    if "faults" in d:
+        kw["faults"] = _faults(d["faults"], "faults", tuple(a.id for a in agents))
     scenario = Scenario(**kw)
     _check_placement(scenario.agents, scenario.obstacles, scenario.workspace)
     return scenario
@@ -1161,4 +1223,5 @@ def _scenario_document(s: Scenario) -> dict[str, Any]:
             "scale": float(s.plant.scale),
             "jitter": float(s.plant.jitter),
         },
+        "faults": {"fail": [format_failure(f) for f in s.faults.fail], "probability": float(s.faults.probability)},
     }

@@ -39,6 +39,8 @@ __all__ = [
     "DistributedTeam",
     "TeamController",
     "agent_rng",
+    "fault_rng",
+    "failure_steps",
     "Plant",
     "prepare",
 ]
@@ -64,6 +66,33 @@ def agent_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
     """The disturbance stream of one agent: seeded by the scenario seed and the agent's id only, so a robot
     running in its own process draws exactly what the simulator draws for it."""
     return np.random.default_rng([int(scenario.seed), zlib.crc32(agent_id.encode())])
+
+
+#: tag of the injected-failure streams (kept apart from the disturbance streams)
+_FAULT_STREAM = 0xFA17
+
+
+def fault_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
+    """The injected-failure stream of one agent (``faults.probability``): scenario seed and agent id only."""
+    return np.random.default_rng([int(scenario.seed), zlib.crc32(agent_id.encode()), _FAULT_STREAM])
+
+
+def failure_steps(
+    scenario: Scenario, steps: int, extra: dict[str, set[int]] | None = None
+) -> dict[str, set[int]]:
+    """Steps (< ``steps``) at which each agent's solve is forced to fail: the scenario's ``faults.fail``
+    ranges, one Bernoulli(``faults.probability``) draw per step from :func:`fault_rng`, and ``extra``."""
+    out: dict[str, set[int]] = {}
+    for aid, lo, hi in scenario.faults.fail:
+        out.setdefault(aid, set()).update(range(lo, min(hi, steps - 1) + 1))
+    p = float(scenario.faults.probability)
+    if p > 0.0:
+        for a in scenario.agents:
+            hits = np.flatnonzero(fault_rng(scenario, a.id).random(steps) < p)
+            out.setdefault(a.id, set()).update(int(k) for k in hits)
+    for aid, st in (extra or {}).items():
+        out.setdefault(aid, set()).update(int(k) for k in st if k < steps)
+    return {aid: st for aid, st in out.items() if st}
 
 
 class Plant:
@@ -288,6 +317,10 @@ def run(
     Raises :class:`GuaranteeError` before any closed-loop step when a §8 condition fails for the robust
     method, unless ``force`` (or ``controller.require_guarantees: false``). Ctrl-C (KeyboardInterrupt) ends
     the loop early and returns the steps completed so far with ``interrupted = True``.
+
+    ``failures`` (agent id -> steps) forces those solves to fail, on top of the scenario's ``faults``
+    (:func:`failure_steps`); the agents then apply their fallback (FORMULATION §9) and the events say
+    ``"injected failure"``.
     """
     t_start = time.perf_counter()
     ctrl = controller or prepare(scenario, method, workers=workers)
@@ -302,6 +335,7 @@ def run(
             "conditions below or run anyway with --force (require_guarantees: false)\n"
             + format_report(ctrl.report),
         )
+    failures = failure_steps(scenario, T, failures)
     if isinstance(ctrl, DistributedTeam):
         ctrl.plan_initial()
         if failures:
