@@ -1,4 +1,4 @@
-"""Command line: ``drmpc run | check | scenarios``.
+"""Command line: ``drmpc run | montecarlo | check | scenarios``.
 
 Exit status: 0 success (verdict safe); 1 the run's verdict is unsafe, or ``check`` found a failing
 condition; 2 invalid input (the message names the field); 130 interrupted (what was computed is written).
@@ -7,6 +7,8 @@ condition; 2 invalid input (the message names the field); 130 interrupted (what 
 from __future__ import annotations
 
 import argparse
+import os
+import shlex
 import signal
 import sys
 import threading
@@ -16,7 +18,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
+from .scenario import (
+    DRAWS,
+    FaultSpec,
+    Scenario,
+    ScenarioError,
+    builtin_scenarios,
+    load_scenario,
+    parse_failure,
+)
 
 __all__ = ["main"]
 
@@ -71,7 +81,54 @@ def _load(args: argparse.Namespace) -> Scenario:
         sc = load_scenario(
             {**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}}
         )
+    return _plant_and_faults(sc, args)
+
+
+def _plant_and_faults(sc: Scenario, args: argparse.Namespace) -> Scenario:
+    """Apply --disturbance, --disturbance-scale, --fail and --fail-prob (each checked like the file keys)."""
+    plant: dict[str, Any] = {}
+    if getattr(args, "disturbance", None):
+        plant["draw"] = args.disturbance
+    if getattr(args, "disturbance_scale", None) is not None:
+        if not args.disturbance_scale > 0:
+            raise ScenarioError("--disturbance-scale", f"must be a number > 0, got {args.disturbance_scale}")
+        plant["scale"] = float(args.disturbance_scale)
+    if plant:
+        sc = replace(sc, plant=replace(sc.plant, **plant))
+    fails = [parse_failure(x, "--fail", sc.agent_ids) for x in getattr(args, "fail", None) or []]
+    prob = getattr(args, "fail_prob", None)
+    if prob is not None and not 0.0 <= prob <= 1.0:
+        raise ScenarioError("--fail-prob", f"must be a probability in [0, 1], got {prob}")
+    if fails or prob is not None:
+        sc = replace(
+            sc,
+            faults=FaultSpec(
+                fail=sc.faults.fail + tuple(fails),
+                probability=sc.faults.probability if prob is None else float(prob),
+            ),
+        )
     return sc
+
+
+def _run_flags(args: argparse.Namespace) -> list[str]:
+    """The flags of ``drmpc run`` that reproduce this scenario (for the commands a summary prints)."""
+    out: list[str] = []
+    for flag, key in (
+        ("--steps", "steps"),
+        ("--method", "method"),
+        ("--disturbance", "disturbance"),
+        ("--disturbance-scale", "disturbance_scale"),
+    ):
+        v = getattr(args, key, None)
+        if v is not None:
+            out += [flag, str(v)]
+    for f in getattr(args, "fail", None) or []:
+        out += ["--fail", f]
+    if getattr(args, "fail_prob", None) is not None:
+        out += ["--fail-prob", str(args.fail_prob)]
+    if getattr(args, "force", False):
+        out.append("--force")
+    return out
 
 
 def _print_verdict(summary: dict[str, Any], out: Path | None) -> None:
@@ -95,7 +152,8 @@ def _print_verdict(summary: dict[str, Any], out: Path | None) -> None:
     print(
         f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}"
     )
-    print(f"  fallbacks: {m.get('fallbacks')}")
+    inj = m.get("injected_failures")
+    print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({inj} injected failures)"))
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
     print(
@@ -121,6 +179,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
     log = run(sc, workers=args.workers, force=args.force, progress=prog)
+    if log.events and any(e.get("detail") == "injected failure" for e in log.events):
+        hits = [f"{e['agent']}@{e['step']}" for e in log.events if e.get("detail") == "injected failure"]
+        print(f"  injected solver failures ({len(hits)}): {', '.join(hits)}; the fallback of §9 ran each time")
     rep = log.report
     fails = [c for c in rep["conditions"] if not c["pass"]]
     if fails:
@@ -131,11 +192,55 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  interrupted after {log.n_steps} steps; writing what was computed")
     paths = log.save(out, figures=not args.no_figures, animate=args.animate)
     summary = metrics.summarize(log)
+    summary["injected_failures"] = sum(e.get("detail") == "injected failure" for e in log.events)
     _print_verdict(summary, out)
+    _print_iss(sc, summary)
     del paths
     if log.interrupted:
         return 130
     return 0 if summary.get("verdict") == "safe" else 1
+
+
+def _print_iss(sc: Scenario, summary: dict[str, Any]) -> None:
+    from .guarantees import iss_regions
+    from .terminal import derive_params
+
+    params, _ = derive_params(sc)
+    fg = summary.get("final_goal_distance") or {}
+    parts = []
+    for reg in iss_regions(sc, params):
+        e = fg.get(reg.agent)
+        flag = "" if e is None or e <= reg.upsilon else " OUTSIDE"
+        parts.append(f"{reg.agent} {reg.upsilon:.3g} m{flag}")
+    print("  ISS region Upsilon (docs/theory.md): " + ", ".join(parts))
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from .montecarlo import batch_progress, format_summary, run_batch
+
+    sc = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / "montecarlo" / f"{sc.name}-{sc.plant.draw}"
+    workers = args.workers if args.workers is not None else min(os.cpu_count() or 1, args.seeds)
+    if workers < 1:
+        raise ScenarioError("--workers", f"must be a positive integer, got {workers}")
+    flags = [shlex.quote(f) for f in _run_flags(args)]
+    reproduce = " ".join(["drmpc", "run", shlex.quote(args.scenario), "--seed", "{seed}", *flags])
+    print(
+        f"drmpc montecarlo: scenario '{sc.name}', seeds {sc.seed}..{sc.seed + args.seeds - 1}, disturbance "
+        f"{sc.plant.draw} x {sc.plant.scale:g}, {workers} workers, output {out}/"
+    )
+    prog = batch_progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
+    res = run_batch(
+        sc, args.seeds, out, workers=workers, resume=args.resume, force=args.force, reproduce=reproduce, progress=prog
+    )
+    if res.interrupted:
+        sys.stderr.write("\n")
+    print(format_summary(res.summary))
+    print(f"  outputs in {out}/ (runs.csv, summary.json, seeds/)")
+    if res.interrupted:
+        print(f"  interrupted: {len(res.rows)} seeds finished and kept; complete the batch with --resume")
+        return 130
+    return 0 if res.summary["check"] == "PASS" else 1
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -159,6 +264,13 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(
             f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
             f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
+        )
+    from .guarantees import iss_regions
+
+    for reg in iss_regions(sc, list(ctrl.params)):
+        print(
+            f"  {reg.agent}: ISS region Upsilon = {reg.upsilon:.4g} m (b = {reg.b:.3g}, lambda = {reg.lam:.4g}, "
+            f"V_inf = {reg.V_inf:.4g}; docs/theory.md)"
         )
     return 0 if ctrl.report.all_pass else 1
 
@@ -186,11 +298,27 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
         p.add_argument("--method", help="override controller.method")
 
+    def plant_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--disturbance", choices=DRAWS, help="override plant.draw (how w is drawn from W)")
+        p.add_argument(
+            "--disturbance-scale", type=float, help="override plant.scale (> 1: beyond W, needs --force)"
+        )
+        p.add_argument(
+            "--fail",
+            action="append",
+            metavar="ID@STEP[-LAST]",
+            help="force an agent's solves to fail at these steps (repeatable), e.g. a1@3 or a2@4-6",
+        )
+        p.add_argument(
+            "--fail-prob", type=float, metavar="P", help="every solve fails with probability P (seeded per agent)"
+        )
+
     p = sub.add_parser(
         "run", help="run a scenario in closed loop and write trajectories, metrics and figures"
     )
     scenario_arg(p)
     p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
+    plant_args(p)
     p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
     p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
     p.add_argument("--animate", action="store_true", help="also write animation.gif")
@@ -201,8 +329,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser(
+        "montecarlo", help="many closed-loop runs under independent disturbances; table, summary, guarantee check"
+    )
+    scenario_arg(p)
+    plant_args(p)
+    p.add_argument("--seeds", type=int, required=True, help="number of runs K (seeds: scenario seed + 0..K-1)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the number of CPUs)")
+    p.add_argument("--out", help="output folder (default: runs/montecarlo/<scenario>-<draw>)")
+    p.add_argument("--resume", action="store_true", help="keep the finished seeds in --out, run the missing ones")
+    p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--progress", action="store_true", help="show the progress bar even when not on a terminal"
+    )
+    p.set_defaults(func=cmd_montecarlo)
+
     p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")
     scenario_arg(p)
+    plant_args(p)
     p.add_argument("--no-initial", action="store_true", help="skip the initial-plan solve (condition 6)")
     p.set_defaults(func=cmd_check)
 
