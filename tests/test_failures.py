@@ -48,8 +48,13 @@ def _assert_safe_with_fallbacks(log, expected):
         assert {int(t) for t in np.flatnonzero(status[i] == "fallback")} == set(expected.get(aid, ()))
     chk = check_run(log, PARAMS)
     assert chk["counts"]["injected"] == s["fallbacks"] and chk["counts"]["infeasible"] == 0
-    # the ISS argument treats a fallback as the candidate: its cost bound still holds
-    assert chk["counts"]["candidate_bound"] == 0
+    # the ISS argument treats a fallback as the candidate: its cost bound still holds, A2 is not claimed there
+    assert chk["counts"]["candidate_bound"] == chk["counts"]["solver_optimality"] == 0
+    assert chk["counts"]["upper_bound"] == 0
+    for aid, a in chk["agents"].items():
+        steps = sorted(expected.get(aid, ()))
+        runs = max((len(r) for r in np.split(steps, np.flatnonzero(np.diff(steps) != 1) + 1)), default=0)
+        assert a["max_consecutive_fallbacks"] == (runs if steps else 0)
 
 
 @pytest.mark.parametrize(

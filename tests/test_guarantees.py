@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drmpc import load_scenario, run
-from drmpc.guarantees import _candidate, check_run, iss_region, plan_cost, recover_inputs
+from drmpc.guarantees import _candidate, check_run, iss_region, longest_run, plan_cost, recover_inputs
 from drmpc.model import rollout_np
 from drmpc.scenario import PlantSpec
 from drmpc.terminal import derive_params
@@ -33,6 +33,30 @@ def test_upsilon_formula_for_the_paper_scenario():
     assert reg.upsilon <= v_inf / math.sqrt(p.q)
     big = replace(PAPER, disturbance=replace(PAPER.disturbance, position=2 * gp, heading=2 * gt))
     assert iss_region(big, p).upsilon > 1.9 * reg.upsilon
+
+
+def test_fallback_runs_widen_the_region_linearly():
+    reg = iss_region(PAPER, PARAMS[0])
+    assert reg.upsilon_with(0) == reg.upsilon
+    for m in (1, 2, 5):
+        assert reg.upsilon_with(m) == pytest.approx((m + 1) * reg.V_inf / math.sqrt(reg.q))
+        assert reg.level_with(m) == pytest.approx(((m + 1) * reg.V_inf) ** 2)
+    assert longest_run(np.array([0, 1, 1, 0, 1, 1, 1, 0], bool)) == 3 and longest_run(np.zeros(4, bool)) == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.booleans(), min_size=1, max_size=60), st.floats(0.0, 1.0))
+def test_the_fallback_envelope_is_invariant(pattern, start):
+    """Any sequence obeying V+ <= lam V + sqrt(b) (solved) and V+ <= V + sqrt(b) (fallback), with runs of at
+    most m fallbacks, stays below (m+1) V_inf once a solved step starts there (docs/theory.md)."""
+    reg = iss_region(PAPER, PARAMS[0])
+    fb = np.array([False, *pattern])
+    m = longest_run(fb)
+    top = (m + 1) * reg.V_inf
+    V = top * start
+    for f in fb:  # the worst case: every inequality holds with equality
+        V = (V if f else reg.lam * V) + math.sqrt(reg.b)
+        assert V <= top * (1 + 1e-12)
 
 
 def test_recovered_inputs_reproduce_an_euler_plan(rng):

@@ -89,7 +89,7 @@ def test_beyond_w_is_refused_unless_forced_and_then_reports_what_breaks_first(tm
     code = main([*args, "--force", "--workers", "1", "--out", str(tmp_path / "b"), "--quiet"])
     text = capsys.readouterr().out
     assert code == 1
-    assert "FAIL (forced run)" in text and "guarantee check: FAIL" in text
+    assert "FAIL (the guarantees are not expected to hold)" in text and "guarantee check: FAIL" in text
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     first = summary["first"]
     assert first["metric"] == "d_min" and first["first_seed"] == 0 and first["step"] > 0

@@ -14,8 +14,10 @@ It rests on three inequalities, which :func:`check_run` verifies step by step on
 
 * (C) candidate bound, a theorem once w is in W: J(candidate at t+1) <= (sqrt(J(t) - l(t)) + sqrt(b))^2;
 * (A1) the solver returns no more than the candidate's cost: J(t+1) <= J(candidate at t+1);
-* (A2) near the goal (inside the level set J <= V_inf^2) J(t) <= p_f ||e(t)||^2, which holds when the
-  terminal controller's rollout from the measured state is feasible (then it costs at most p_f ||e||^2).
+* (A2) near the goal (inside the level set J <= V_inf^2) J(t) <= p_f ||e(t)||^2 on every solved step, which
+  holds when the terminal controller's rollout from the measured state is feasible (then it costs at most
+  p_f ||e||^2). On a fallback step A2 is not claimed; runs of up to m consecutive fallbacks widen the
+  region to ``ISSRegion.upsilon_with(m)`` = (m+1) V_inf / sqrt(q).
 
 J(t) is the cost (FORMULATION §6) of the plan the agent applied at t (the optimum, or the shifted candidate
 on a fallback), l(t) its first stage cost, e(t) = p(t) - p_r the measured goal error.
@@ -81,6 +83,19 @@ class ISSRegion:
     def level(self) -> float:
         """V_inf^2: the invariant level of J."""
         return self.V_inf**2
+
+    def level_with(self, m: int) -> float:
+        """The invariant level of J when runs of at most ``m`` consecutive fallbacks occur: ((m+1) V_inf)^2."""
+        return ((m + 1) * self.V_inf) ** 2
+
+    def upsilon_with(self, m: int) -> float:
+        """Upsilon for runs of at most ``m`` consecutive fallbacks (``m = 0``: :attr:`upsilon`).
+
+        A fallback step applies the shifted candidate, not an optimum, so A2 does not hold there and the
+        argument only has V(t+1) <= V(t) + sqrt(b); the level (m+1) V_inf is then invariant from the first
+        solved step inside it, and ||e|| <= (m+1) V_inf / sqrt(q) (docs/theory.md, "Fallback steps").
+        """
+        return self.upsilon if m <= 0 else (m + 1) * self.V_inf / math.sqrt(self.q)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -183,6 +198,15 @@ def cost_series(log: RunLog, params: list[AgentParams], plan_inputs: np.ndarray 
     return {"J": J, "stage": stage, "J_cand": J_cand, "err": err}
 
 
+def longest_run(flags: np.ndarray) -> int:
+    """Length of the longest run of True in a 1-d boolean array."""
+    best = cur = 0
+    for f in np.asarray(flags, bool):
+        cur = cur + 1 if f else 0
+        best = max(best, cur)
+    return best
+
+
 def _le(a: float, b: float) -> bool:
     return a <= b + COST_ATOL + COST_RTOL * max(abs(a), abs(b))
 
@@ -263,14 +287,23 @@ def check_run(
     # --- the ISS argument, inequality by inequality --------------------------------------------------
     tail_from = max(0, int(math.ceil((1.0 - TAIL_FRACTION) * T)))
     agents: dict[str, Any] = {}
-    counts = {"candidate_bound": 0, "solver_optimality": 0, "upper_bound": 0, "upper_bound_checked": 0}
+    counts = {
+        "candidate_bound": 0,
+        "solver_optimality": 0,
+        "upper_bound": 0,
+        "upper_bound_checked": 0,
+        "fallbacks_in_level_set": 0,
+    }
     iss_ok = True
     for i, (p, reg) in enumerate(zip(params, regions, strict=True)):
         sb = math.sqrt(reg.b)
         worst_ratio = 0.0
         entry: int | None = None
+        fallback = status[i] == "fallback"
+        m = longest_run(fallback)
+        level, upsilon = reg.level_with(m), reg.upsilon_with(m)
         for t in range(T):
-            if entry is None and J[i, t] <= reg.level:
+            if entry is None and J[i, t] <= level and not fallback[t]:
                 entry = t
             if t + 1 < T:
                 bound = (math.sqrt(max(J[i, t] - stage[i, t], 0.0)) + sb) ** 2
@@ -289,7 +322,9 @@ def check_run(
                         t + 1,
                         f"{p.id}: solver cost {J[i, t + 1]:.6g} > candidate cost {J_cand[i, t + 1]:.6g}",
                     )
-            if J[i, t] <= reg.level:
+            if J[i, t] <= level and fallback[t]:
+                counts["fallbacks_in_level_set"] += 1  # A2 is not claimed there (see ISSRegion.upsilon_with)
+            elif J[i, t] <= level:
                 counts["upper_bound_checked"] += 1
                 e2 = float(err[i, t]) ** 2
                 if e2 > 0:
@@ -303,15 +338,17 @@ def check_run(
                     )
         final = float(err[i, -1])
         tail = float(np.max(err[i, tail_from:])) if T else final
-        ok = final <= reg.upsilon and tail <= reg.upsilon and entry is not None
+        ok = final <= upsilon and tail <= upsilon and entry is not None
         if not ok:
             iss_ok = False
-            beyond = [t for t in range(tail_from, T + 1) if err[i, t] > reg.upsilon]
+            beyond = [t for t in range(tail_from, T + 1) if err[i, t] > upsilon]
             step = beyond[0] if beyond else T
-            why = "never entered the level set J <= V_inf^2" if entry is None else f"||e|| = {err[i, step]:.4g} m"
-            hit("iss", step, f"{p.id}: {why} > Upsilon = {reg.upsilon:.4g} m" if beyond else f"{p.id}: {why}")
+            why = "never entered the level set of J" if entry is None else f"||e|| = {err[i, step]:.4g} m"
+            hit("iss", step, f"{p.id}: {why} > Upsilon = {upsilon:.4g} m" if beyond else f"{p.id}: {why}")
         agents[p.id] = {
-            "upsilon": reg.upsilon,
+            "upsilon": upsilon,
+            "upsilon_no_fallback": reg.upsilon,
+            "max_consecutive_fallbacks": m,
             "final_error": final,
             "tail_max_error": tail,
             "tail_from_step": tail_from,

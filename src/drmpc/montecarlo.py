@@ -350,20 +350,30 @@ def summarize_batch(
         up = regions[aid].upsilon
         f_max = max(fin) if fin else (None, None)
         t_max = max(tail) if tail else (None, None)
+        runs = [records[s]["check"]["agents"][aid].get("max_consecutive_fallbacks", 0) for s in sorted(records)]
+        m = max(runs, default=0)
         iss[aid] = {
             "upsilon": up,
+            "max_consecutive_fallbacks": m,
+            "upsilon_with_fallbacks": regions[aid].upsilon_with(m),
             "max_final_error": f_max[0],
             "max_final_error_seed": f_max[1],
             "max_tail_error": t_max[0],
             "max_tail_error_seed": t_max[1],
             "latest_entry_step": None if not entry or None in entry else max(entry),
             "max_J_over_pf_e2": max(ratio) if ratio else None,
-            "ok": bool(fin) and f_max[0] <= up and t_max[0] <= up and None not in entry,
+            "ok": bool(fin) and all(records[s]["check"]["agents"][aid]["iss_ok"] for s in records),
             "region": regions[aid].as_dict(),
         }
     assumptions = {
-        k: int(sum(records[s]["check"]["counts"][k] for s in records))
-        for k in ("candidate_bound", "solver_optimality", "upper_bound", "upper_bound_checked")
+        k: int(sum(records[s]["check"]["counts"].get(k, 0) for s in records))
+        for k in (
+            "candidate_bound",
+            "solver_optimality",
+            "upper_bound",
+            "upper_bound_checked",
+            "fallbacks_in_level_set",
+        )
     }
     first_break: dict[str, Any] = {}
     for metric in BREAK_ORDER:
@@ -451,7 +461,11 @@ def format_summary(s: dict[str, Any]) -> str:
         f"({s['seeds']['first']}..{s['seeds']['last']}), disturbance {draw} x {d['scale']:g}, "
         f"{s['steps']} steps, {s['workers']} workers, {s['wall_s']:.1f} s",
         "  §8 conditions: "
-        + ("PASS (guarantees expected to hold)" if s["guarantees_expected"] else "FAIL (forced run)"),
+        + (
+            "PASS (guarantees expected to hold)"
+            if s["guarantees_expected"]
+            else "FAIL (the guarantees are not expected to hold)"
+        ),
         f"  verdicts: {c['safe']} safe, {c['unsafe']} unsafe",
         f"  collisions: {c['collisions']} (in {c['seeds_with_collisions']} seeds); d_min violations: "
         f"{c['d_min_violations']} (in {c['seeds_with_d_min_violations']} seeds)",
@@ -479,8 +493,14 @@ def format_summary(s: dict[str, Any]) -> str:
             lines.append(f"  {label}: {fmt(v['value'])} (seed {v['seed']}): {v['reproduce']}")
     lines.append("  ISS region (docs/theory.md) vs observed goal errors:")
     for aid, v in s["iss"].items():
+        extra = ""
+        if v.get("max_consecutive_fallbacks"):
+            extra = (
+                f" ({fmt(v['upsilon_with_fallbacks'])} m with up to {v['max_consecutive_fallbacks']} fallbacks in "
+                "a row)"
+            )
         lines.append(
-            f"    {'PASS' if v['ok'] else 'FAIL'} {aid}: Upsilon = {fmt(v['upsilon'])} m; final error max "
+            f"    {'PASS' if v['ok'] else 'FAIL'} {aid}: Upsilon = {fmt(v['upsilon'])} m{extra}; final error max "
             f"{fmt(v['max_final_error'])} m (seed {v['max_final_error_seed']}); last-quarter max "
             f"{fmt(v['max_tail_error'])} m (seed {v['max_tail_error_seed']}); in the level set from step "
             f"{v['latest_entry_step']}"
@@ -489,7 +509,12 @@ def format_summary(s: dict[str, Any]) -> str:
     lines.append(
         f"  theory checks: candidate bound (C) violated {a['candidate_bound']}x, solver above candidate (A1) "
         f"{a['solver_optimality']}x, J > p_f||e||^2 in the level set (A2) {a['upper_bound']}x of "
-        f"{a['upper_bound_checked']}"
+        f"{a['upper_bound_checked']} solved steps"
+        + (
+            f" ({a['fallbacks_in_level_set']} fallback steps there, where A2 is not claimed)"
+            if a.get("fallbacks_in_level_set")
+            else ""
+        )
     )
     for key, label in (("first", "breaks first"), ("first_theory", "first gap in the ISS argument")):
         f = s.get(key)
