@@ -16,8 +16,9 @@ It rests on three inequalities, which :func:`check_run` verifies step by step on
 * (A1) the solver returns no more than the candidate's cost: J(t+1) <= J(candidate at t+1);
 * (A2) near the goal (inside the level set J <= V_inf^2) J(t) <= p_f ||e(t)||^2 on every solved step, which
   holds when the terminal controller's rollout from the measured state is feasible (then it costs at most
-  p_f ||e||^2). On a fallback step A2 is not claimed; runs of up to m consecutive fallbacks widen the
-  region to ``ISSRegion.upsilon_with(m)`` = (m+1) V_inf / sqrt(q).
+  p_f ||e||^2). On a fallback step A2 is not claimed; runs of up to m consecutive steps without the
+  contraction (fallbacks, and solved steps where A2 fails) widen the region to
+  ``ISSRegion.upsilon_with(m)`` = (m+1) V_inf / sqrt(q).
 
 J(t) is the cost (FORMULATION §6) of the plan the agent applied at t (the optimum, or the shifted candidate
 on a fallback), l(t) its first stage cost, e(t) = p(t) - p_r the measured goal error.
@@ -89,11 +90,13 @@ class ISSRegion:
         return ((m + 1) * self.V_inf) ** 2
 
     def upsilon_with(self, m: int) -> float:
-        """Upsilon for runs of at most ``m`` consecutive fallbacks (``m = 0``: :attr:`upsilon`).
+        """Upsilon when the contraction is missing on runs of at most ``m`` consecutive steps (``m = 0``:
+        :attr:`upsilon`).
 
-        A fallback step applies the shifted candidate, not an optimum, so A2 does not hold there and the
-        argument only has V(t+1) <= V(t) + sqrt(b); the level (m+1) V_inf is then invariant from the first
-        solved step inside it, and ||e|| <= (m+1) V_inf / sqrt(q) (docs/theory.md, "Fallback steps").
+        A fallback step applies the shifted candidate, not an optimum, so A2 is not claimed there (nor on a
+        solved step where it fails) and the argument only has V(t+1) <= V(t) + sqrt(b); the level
+        (m+1) V_inf is then invariant from the first contracting step inside it, and
+        ||e|| <= (m+1) V_inf / sqrt(q) (docs/theory.md, "Fallback steps").
         """
         return self.upsilon if m <= 0 else (m + 1) * self.V_inf / math.sqrt(self.q)
 
@@ -300,10 +303,22 @@ def check_run(
         worst_ratio = 0.0
         entry: int | None = None
         fallback = status[i] == "fallback"
+        e2 = np.asarray(err[i, :T], float) ** 2
+        a2 = np.array([_le(J[i, t], p.p_f * e2[t]) for t in range(T)], bool)
+        # the contraction V+ <= lam V + sqrt(b) needs A2; where it is not available (fallback steps, and
+        # solved steps inside the level set where A2 fails) only V+ <= V + sqrt(b) holds. Their longest run m
+        # sets the level, which sets the steps that count: iterate to the (monotone) fixed point.
         m = longest_run(fallback)
-        level, upsilon = reg.level_with(m), reg.upsilon_with(m)
+        while True:
+            level = reg.level_with(m)
+            inside = J[i] <= level
+            slow = fallback | (inside & ~a2)
+            if longest_run(slow) <= m:
+                break
+            m = longest_run(slow)
+        upsilon = reg.upsilon_with(m)
         for t in range(T):
-            if entry is None and J[i, t] <= level and not fallback[t]:
+            if entry is None and inside[t] and not slow[t]:
                 entry = t
             if t + 1 < T:
                 bound = (math.sqrt(max(J[i, t] - stage[i, t], 0.0)) + sb) ** 2
@@ -322,20 +337,23 @@ def check_run(
                         t + 1,
                         f"{p.id}: solver cost {J[i, t + 1]:.6g} > candidate cost {J_cand[i, t + 1]:.6g}",
                     )
-            if J[i, t] <= level and fallback[t]:
+            if not inside[t]:
+                continue
+            if fallback[t]:
                 counts["fallbacks_in_level_set"] += 1  # A2 is not claimed there (see ISSRegion.upsilon_with)
-            elif J[i, t] <= level:
-                counts["upper_bound_checked"] += 1
-                e2 = float(err[i, t]) ** 2
-                if e2 > 0:
-                    worst_ratio = max(worst_ratio, J[i, t] / (p.p_f * e2))
-                if not _le(J[i, t], p.p_f * e2):
-                    counts["upper_bound"] += 1
-                    hit(
-                        "upper_bound",
-                        t,
-                        f"{p.id}: J = {J[i, t]:.4g} > p_f ||e||^2 = {p.p_f * e2:.4g} inside the level set",
-                    )
+                continue
+            counts["upper_bound_checked"] += 1
+            if e2[t] > 0:
+                worst_ratio = max(worst_ratio, J[i, t] / (p.p_f * e2[t]))
+            if not a2[t]:
+                counts["upper_bound"] += 1
+                after = bool(t > 0 and slow[t - 1])
+                hit(
+                    "upper_bound",
+                    t,
+                    f"{p.id}: J = {J[i, t]:.4g} > p_f ||e||^2 = {p.p_f * e2[t]:.4g} on a solved step inside the "
+                    "level set" + (" (right after a fallback)" if after else ""),
+                )
         final = float(err[i, -1])
         tail = float(np.max(err[i, tail_from:])) if T else final
         ok = final <= upsilon and tail <= upsilon and entry is not None
@@ -348,7 +366,9 @@ def check_run(
         agents[p.id] = {
             "upsilon": upsilon,
             "upsilon_no_fallback": reg.upsilon,
-            "max_consecutive_fallbacks": m,
+            "max_consecutive_fallbacks": longest_run(fallback),
+            "m": m,
+            "non_contracting_steps": int(np.sum(slow)),
             "final_error": final,
             "tail_max_error": tail,
             "tail_from_step": tail_from,

@@ -350,12 +350,14 @@ def summarize_batch(
         up = regions[aid].upsilon
         f_max = max(fin) if fin else (None, None)
         t_max = max(tail) if tail else (None, None)
-        runs = [records[s]["check"]["agents"][aid].get("max_consecutive_fallbacks", 0) for s in sorted(records)]
+        runs = [records[s]["check"]["agents"][aid].get("m", 0) for s in sorted(records)]
+        fbs = [records[s]["check"]["agents"][aid].get("max_consecutive_fallbacks", 0) for s in sorted(records)]
         m = max(runs, default=0)
         iss[aid] = {
             "upsilon": up,
-            "max_consecutive_fallbacks": m,
-            "upsilon_with_fallbacks": regions[aid].upsilon_with(m),
+            "max_consecutive_fallbacks": max(fbs, default=0),
+            "m": m,
+            "upsilon_with_m": regions[aid].upsilon_with(m),
             "max_final_error": f_max[0],
             "max_final_error_seed": f_max[1],
             "max_tail_error": t_max[0],
@@ -494,10 +496,11 @@ def format_summary(s: dict[str, Any]) -> str:
     lines.append("  ISS region (docs/theory.md) vs observed goal errors:")
     for aid, v in s["iss"].items():
         extra = ""
-        if v.get("max_consecutive_fallbacks"):
+        if v.get("m"):
+            fb = v["max_consecutive_fallbacks"]
             extra = (
-                f" ({fmt(v['upsilon_with_fallbacks'])} m with up to {v['max_consecutive_fallbacks']} fallbacks in "
-                "a row)"
+                f" ({fmt(v['upsilon_with_m'])} m allowing for runs of up to m = {v['m']} steps without the "
+                "contraction" + (f"; at most {fb} fallbacks in a row" if fb else "") + ")"
             )
         lines.append(
             f"    {'PASS' if v['ok'] else 'FAIL'} {aid}: Upsilon = {fmt(v['upsilon'])} m{extra}; final error max "
@@ -715,8 +718,9 @@ def _run_parallel(
                 p.kill()
         for p in started:
             p.join(timeout=10)
-        tasks.close()
-        results.close()
+        for q in (tasks, results):  # never block the exit on a queue nobody reads any more
+            q.cancel_join_thread()
+            q.close()
     if failure is not None:
         kind, seed, path, payload = failure
         if kind == "scenario_error":
