@@ -148,14 +148,17 @@ def test_centralized_initial_cost_is_no_higher_than_the_distributed_plans(paper)
     steps = cen.step(0, starts)
     assert all(s.status == "ok" for s in steps)
     cen_cost = sum(s.cost for s in steps)
-    assert cen_cost <= dist_cost * (1 + 1e-9)
+    # the initial plan is feasible for the centralised problem (s_j >= m_j), so its optimum is no higher; the
+    # comparison is at IPOPT's tolerance (1e-6 on the scaled KKT conditions): an interior-point solve started
+    # at that plan may end a hair above it (measured: 1.6e-9 relative)
+    assert cen_cost <= dist_cost * (1 + 1e-6)
     # and no higher than the distributed agents' own first solves from the same plan
     team = DistributedTeam(paper, "robust")
     team.plan_initial()
     team.start()
     first = team.step(0, starts)
     assert all(s.status == "ok" for s in first)
-    assert cen_cost <= sum(s.cost for s in first) * (1 + 1e-9)
+    assert cen_cost <= sum(s.cost for s in first) * (1 + 1e-6)  # same tolerance as above
     # every agent's plan keeps the tightened constraints: inputs in U, terminal set reached
     for i, s in enumerate(steps):
         p = cen.params[i]

@@ -131,6 +131,8 @@ class Agent:
         self._R_nb: dict[tuple[int, bytes], np.ndarray] = {}
         self.weights = (p.q, p.r_v, p.r_w, p.p_f)
         self._force_fail: set[int] = set()
+        #: True between initialise() and the first shift: the assumed plan is then the t = 0 plan itself
+        self._fresh = False
         self.Xhat = np.zeros((N + 1, 3))
         self.Uhat = np.zeros((N, 2))
         self.mem: dict[Key, _Memory] = {}
@@ -160,6 +162,7 @@ class Agent:
         self.Uhat = np.array(U, float)
         self.mem = dict(mem or {})
         self.base_lx, self.base_lg = base_lx, base_lg
+        self._fresh = True
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
@@ -168,13 +171,17 @@ class Agent:
         return kappa_np(xi, self.p.goal, self.p.k_f, self.p.ell)
 
     def candidate(self, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The shifted plan from the measured state: u_hat(0..N-2), then kappa (FORMULATION §8)."""
+        """The shifted plan from the measured state: u_hat(0..N-2), then kappa (FORMULATION §8).
+
+        Before the first step the assumed plan is the feasible t = 0 plan itself (not a shifted one), so the
+        candidate is that plan, its last input included.
+        """
         N = self.N
         X = np.empty((N + 1, 3))
         U = np.empty((N, 2))
         X[0] = measured
         for k in range(N):
-            U[k] = self.Uhat[k] if k < N - 1 else self.kappa(X[k])
+            U[k] = self.Uhat[k] if (k < N - 1 or self._fresh) else self.kappa(X[k])
             X[k + 1] = euler_np(X[k], U[k], self.p.ell, self.scenario.dt)
         return X, U
 
@@ -427,6 +434,7 @@ class Agent:
         uN = self.kappa(X[-1])
         self.Xhat = np.vstack([X[1:], euler_np(X[-1], uN, self.p.ell, self.scenario.dt)])
         self.Uhat = np.vstack([U[1:], uN])
+        self._fresh = False
 
     def warm_state(self) -> dict[str, Any]:
         """Warm-start data (plain arrays) to hand an agent to another process."""

@@ -33,6 +33,7 @@ __all__ = [
     "ObstacleSpec",
     "DisturbanceSpec",
     "PlantSpec",
+    "FaultSpec",
     "CommunicationSpec",
     "WeightsSpec",
     "CompatibilitySpec",
@@ -50,6 +51,8 @@ __all__ = [
     "DRAWS",
     "load_scenario",
     "builtin_scenarios",
+    "parse_failure",
+    "format_failure",
 ]
 
 #: controller methods a scenario may name (``controller.method``); the last two are the baselines of §10
@@ -63,7 +66,7 @@ TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
 #: plant integrators (``plant.integrator``)
 INTEGRATORS: tuple[str, ...] = ("euler", "rk4")
 #: how the plant draws the disturbance from W (``plant.draw``)
-DRAWS: tuple[str, ...] = ("uniform", "bound")
+DRAWS: tuple[str, ...] = ("uniform", "bound", "adversarial")
 
 
 class ScenarioError(ValueError):
@@ -141,14 +144,31 @@ class PlantSpec:
     """How the simulated plant moves.
 
     ``integrator``: ``euler`` (the nominal model plus w) or ``rk4`` (exact unicycle under zero-order hold;
-    the model mismatch then counts against W). ``draw``: ``uniform`` in W or ``bound`` (always on the
-    boundary of W). ``scale`` multiplies the bounds the plant draws from (``> 1`` means a disturbance larger
-    than the controller assumes: the guarantees then do not hold and the report says so).
+    the model mismatch then counts against W). ``draw``: ``uniform`` in W, ``bound`` (always on the
+    boundary of W) or ``adversarial`` (on the boundary, pushing each robot toward its nearest obstacle,
+    neighbour or wall, see :func:`drmpc.robust.adversarial_disturbance`). ``jitter`` [degrees] turns the
+    adversarial push by a random angle in ``[-jitter, jitter]`` (seeded; 0: deterministic). ``scale``
+    multiplies the bounds the plant draws from (``> 1`` means a disturbance larger than the controller
+    assumes: the guarantees then do not hold and the report says so).
     """
 
     integrator: str = "euler"
     draw: str = "uniform"
     scale: float = 1.0
+    jitter: float = 15.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultSpec:
+    """Injected solver failures (testing the fallback of FORMULATION §9).
+
+    ``fail``: ``(agent id, first step, last step)`` ranges at which that agent's solve is forced to fail;
+    ``probability``: every other solve also fails with this probability, drawn from a seeded stream per agent
+    (scenario seed and agent id), so a run is reproducible.
+    """
+
+    fail: tuple[tuple[str, int, int], ...] = ()
+    probability: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -278,6 +298,7 @@ class Scenario:
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     network: NetworkSpec = field(default_factory=NetworkSpec)
+    faults: FaultSpec = field(default_factory=FaultSpec)
 
     @property
     def n_agents(self) -> int:
@@ -328,6 +349,7 @@ _TOP_KEYS = (
     "controller",
     "plant",
     "network",
+    "faults",
 )
 _ROBOT_KEYS = ("offset", "footprint", "v_max", "omega_max")
 _AGENT_KEYS = ("id", "start", "goal", *_ROBOT_KEYS)
@@ -629,7 +651,8 @@ def _disturbance(value: object, path: str) -> DisturbanceSpec:
 
 
 def _plant(value: object, path: str) -> PlantSpec:
-    d = _mapping(value, path, ("integrator", "draw", "scale"), what="a mapping {integrator, draw, scale}")
+    keys = ("integrator", "draw", "scale", "jitter")
+    d = _mapping(value, path, keys, what="a mapping {integrator, draw, scale, jitter}")
     kw: dict[str, Any] = {}
     if "integrator" in d:
         kw["integrator"] = _choice(d["integrator"], _join(path, "integrator"), INTEGRATORS, "integrator")
@@ -637,6 +660,11 @@ def _plant(value: object, path: str) -> PlantSpec:
         kw["draw"] = _choice(d["draw"], _join(path, "draw"), DRAWS, "disturbance draw")
     if "scale" in d:
         kw["scale"] = _number(d["scale"], _join(path, "scale"), gt=0.0)
+    if "jitter" in d:
+        jp = _join(path, "jitter")
+        kw["jitter"] = _number(d["jitter"], jp, ge=0.0, hint="the jitter is an angle in degrees >= 0")
+        if kw["jitter"] > 180.0:
+            _fail(jp, f"expected an angle in degrees in [0, 180], found {kw['jitter']!r}; use at most 180")
     return PlantSpec(**kw)
 
 
@@ -661,6 +689,48 @@ def _network(value: object, path: str) -> NetworkSpec:
             "never have time to solve; lower the deadline or lengthen the period",
         )
     return net
+
+
+_FAIL_PATTERN = re.compile(r"\s*([A-Za-z0-9_.-]+)\s*@\s*([0-9]{1,9})\s*(?:-\s*([0-9]{1,9})\s*)?")
+_FAIL_TEXT = "'ID@STEP' or 'ID@FIRST-LAST' (e.g. 'a1@3', 'a2@4-6'; steps count from 0)"
+
+
+def parse_failure(value: object, path: str, ids: tuple[str, ...]) -> tuple[str, int, int]:
+    """``'a2@4-6'`` -> ``('a2', 4, 6)``: an injected-failure range, with the agent id checked."""
+    if not isinstance(value, str):
+        _fail(path, f"expected {_FAIL_TEXT}, found {_found(value)}")
+    m = _FAIL_PATTERN.fullmatch(value)
+    if m is None:
+        _fail(path, f"expected {_FAIL_TEXT}, found {_found(value)}")
+    aid, lo = m.group(1), int(m.group(2))
+    hi = int(m.group(3)) if m.group(3) is not None else lo
+    if aid not in ids:
+        _fail(path, f"unknown agent id {aid!r}; {_suggest(aid, ids)}the agents are {', '.join(ids)}")
+    if hi < lo:
+        _fail(path, f"the range {lo}-{hi} is empty; write FIRST-LAST with FIRST <= LAST")
+    return aid, lo, hi
+
+
+def format_failure(item: tuple[str, int, int]) -> str:
+    """``('a2', 4, 6)`` -> ``'a2@4-6'`` (the inverse of :func:`parse_failure`)."""
+    aid, lo, hi = item
+    return f"{aid}@{lo}" if lo == hi else f"{aid}@{lo}-{hi}"
+
+
+def _faults(value: object, path: str, ids: tuple[str, ...]) -> FaultSpec:
+    d = _mapping(value, path, ("fail", "probability"), what="a mapping {fail, probability}")
+    kw: dict[str, Any] = {}
+    if "fail" in d:
+        fp = _join(path, "fail")
+        kw["fail"] = tuple(
+            parse_failure(x, f"{fp}[{k}]", ids) for k, x in enumerate(_list(d["fail"], fp, f"a list of {_FAIL_TEXT}"))
+        )
+    if "probability" in d:
+        pp = _join(path, "probability")
+        kw["probability"] = _number(d["probability"], pp, ge=0.0, hint="a probability is in [0, 1]")
+        if kw["probability"] > 1.0:
+            _fail(pp, f"expected a probability in [0, 1], found {kw['probability']!r}; use at most 1")
+    return FaultSpec(**kw)
 
 
 def _weights(value: object, path: str) -> WeightsSpec:
@@ -998,6 +1068,8 @@ def _build(doc: object) -> Scenario:
         kw["plant"] = _plant(d["plant"], "plant")
     if "network" in d:
         kw["network"] = _network(d["network"], "network")
+    if "faults" in d:
+        kw["faults"] = _faults(d["faults"], "faults", tuple(a.id for a in agents))
     scenario = Scenario(**kw)
     _check_placement(scenario.agents, scenario.obstacles, scenario.workspace)
     return scenario
@@ -1209,11 +1281,17 @@ def _scenario_document(s: Scenario) -> dict[str, Any]:
         "obstacles": [{"id": o.id, "vertices": _points_doc(o.vertices)} for o in s.obstacles],
         "communication": _communication_doc(s.communication),
         "controller": _controller_doc(s.controller),
-        "plant": {"integrator": s.plant.integrator, "draw": s.plant.draw, "scale": float(s.plant.scale)},
         "network": {
             "deadline": float(s.network.deadline),
             "first_deadline": float(s.network.first_deadline),
             "period": "lockstep" if s.network.period is None else float(s.network.period),
             "stop_steps": "never" if s.network.stop_steps is None else int(s.network.stop_steps),
         },
+        "plant": {
+            "integrator": s.plant.integrator,
+            "draw": s.plant.draw,
+            "scale": float(s.plant.scale),
+            "jitter": float(s.plant.jitter),
+        },
+        "faults": {"fail": [format_failure(f) for f in s.faults.fail], "probability": float(s.faults.probability)},
     }

@@ -29,11 +29,21 @@ from .initial import InitialPlan, InitialPlanError, initial_plan
 from .log import RunLog
 from .model import euler_np, rk4_np
 from .plan import AssumedPlan
-from .robust import sample_disturbance
+from .robust import adversarial_disturbance, sample_disturbance
 from .scenario import Scenario, ScenarioError
 from .terminal import AgentParams, Report, derive_params, format_report, initial_feasibility
 
-__all__ = ["run", "GuaranteeError", "DistributedTeam", "TeamController", "agent_rng", "Plant", "prepare"]
+__all__ = [
+    "run",
+    "GuaranteeError",
+    "DistributedTeam",
+    "TeamController",
+    "agent_rng",
+    "fault_rng",
+    "failure_steps",
+    "Plant",
+    "prepare",
+]
 
 
 class GuaranteeError(ScenarioError):
@@ -58,27 +68,90 @@ def agent_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
     return np.random.default_rng([int(scenario.seed), zlib.crc32(agent_id.encode())])
 
 
+#: tag of the injected-failure streams (kept apart from the disturbance streams)
+_FAULT_STREAM = 0xFA17
+
+
+def fault_rng(scenario: Scenario, agent_id: str) -> np.random.Generator:
+    """The injected-failure stream of one agent (``faults.probability``): scenario seed and agent id only."""
+    return np.random.default_rng([int(scenario.seed), zlib.crc32(agent_id.encode()), _FAULT_STREAM])
+
+
+def failure_steps(scenario: Scenario, steps: int, extra: dict[str, set[int]] | None = None) -> dict[str, set[int]]:
+    """Steps (< ``steps``) at which each agent's solve is forced to fail: the scenario's ``faults.fail``
+    ranges, one Bernoulli(``faults.probability``) draw per step from :func:`fault_rng`, and ``extra``."""
+    out: dict[str, set[int]] = {}
+    for aid, lo, hi in scenario.faults.fail:
+        out.setdefault(aid, set()).update(range(lo, min(hi, steps - 1) + 1))
+    p = float(scenario.faults.probability)
+    if p > 0.0:
+        for a in scenario.agents:
+            hits = np.flatnonzero(fault_rng(scenario, a.id).random(steps) < p)
+            out.setdefault(a.id, set()).update(int(k) for k in hits)
+    for aid, st in (extra or {}).items():
+        out.setdefault(aid, set()).update(int(k) for k in st if k < steps)
+    return {aid: st for aid, st in out.items() if st}
+
+
 class Plant:
-    """The disturbed robots: xi(t+1) = f(xi(t), u(t)) + w(t), w drawn from scale x W."""
+    """The disturbed robots: xi(t+1) = f(xi(t), u(t)) + w(t), w drawn from scale x W.
+
+    ``uniform`` and ``bound`` draws use one stream per agent (:func:`agent_rng`), so :meth:`step` gives a
+    robot in its own process exactly what :meth:`step_all` gives it here. The ``adversarial`` draw depends
+    on every robot's pose and is only available through :meth:`step_all`.
+    """
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self.rngs = [agent_rng(scenario, a.id) for a in scenario.agents]
         self.ells = [a.robot.offset for a in scenario.agents]
+        self.bodies = [a.body for a in scenario.agents]
+        self.obstacles = [o.polytope for o in scenario.obstacles]
 
     def disturbance(self, i: int) -> np.ndarray:
         sc = self.scenario
         w = sample_disturbance(self.rngs[i], sc.disturbance.position, sc.disturbance.heading, sc.plant.draw)
         return w * sc.plant.scale
 
-    def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def nominal(self, i: int, xi: np.ndarray, u: np.ndarray) -> np.ndarray:
         sc = self.scenario
         if sc.plant.integrator == "rk4":
-            nxt = rk4_np(xi, u, self.ells[i], sc.dt)
-        else:
-            nxt = euler_np(xi, u, self.ells[i], sc.dt)
+            return rk4_np(xi, u, self.ells[i], sc.dt)
+        return euler_np(xi, u, self.ells[i], sc.dt)
+
+    def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nxt = self.nominal(i, xi, u)
         w = self.disturbance(i)
         return nxt + w, w
+
+    def step_all(self, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot one step: ``(next states (A, 3), disturbances (A, 3))``.
+
+        The adversarial draw looks at the nominal next poses of all robots and pushes each toward its
+        nearest threat (:func:`drmpc.robust.adversarial_disturbance`).
+        """
+        sc = self.scenario
+        A = len(self.rngs)
+        if sc.plant.draw != "adversarial":
+            out = [self.step(i, states[i], inputs[i]) for i in range(A)]
+            return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+        nominal = np.array([self.nominal(i, states[i], inputs[i]) for i in range(A)])
+        w = np.zeros((A, 3))
+        for i in range(A):
+            w[i], _ = adversarial_disturbance(
+                i,
+                nominal,
+                self.bodies,
+                self.obstacles,
+                sc.workspace,
+                sc.controller.d_min,
+                sc.disturbance.position,
+                sc.disturbance.heading,
+                self.rngs[i],
+                jitter=np.deg2rad(sc.plant.jitter),
+            )
+        w *= sc.plant.scale
+        return nominal + w, w
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -252,6 +325,10 @@ def run(
     Raises :class:`GuaranteeError` before any closed-loop step when a §8 condition fails for the robust
     method, unless ``force`` (or ``controller.require_guarantees: false``). Ctrl-C (KeyboardInterrupt) ends
     the loop early and returns the steps completed so far with ``interrupted = True``.
+
+    ``failures`` (agent id -> steps) forces those solves to fail, on top of the scenario's ``faults``
+    (:func:`failure_steps`); the agents then apply their fallback (FORMULATION §9) and the events say
+    ``"injected failure"``.
     """
     t_start = time.perf_counter()
     ctrl = controller or prepare(scenario, method, workers=workers)
@@ -265,6 +342,7 @@ def run(
             "the sufficient conditions of §8 do not hold, so the guarantees would not either; fix the failing "
             "conditions below or run anyway with --force (require_guarantees: false)\n" + format_report(ctrl.report),
         )
+    failures = failure_steps(scenario, T, failures)
     if isinstance(ctrl, DistributedTeam):
         ctrl.plan_initial()
         if failures:
@@ -304,13 +382,20 @@ def run(
                 status[i, t] = r.status
                 if r.status != "ok":
                     events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
-                states[i, t + 1], dist[i, t] = plant.step(i, states[i, t], r.u)
+            states[:, t + 1], dist[:, t] = plant.step_all(states[:, t], inputs[:, t])
             done = t + 1
             if progress is not None:
                 progress(done, T, res)
     except KeyboardInterrupt:
         interrupted = True
         events.append({"step": done, "agent": None, "kind": "interrupted", "detail": "KeyboardInterrupt"})
+    except Exception as exc:
+        # a signal that arrives inside CasADi's C code can surface as another exception (SystemError
+        # "returned a result with an exception set"): it is still the interrupt, not a failure
+        if not stop.raised:
+            raise
+        interrupted = True
+        events.append({"step": done, "agent": None, "kind": "interrupted", "detail": type(exc).__name__})
     finally:
         stop.restore()
         ctrl.close()
