@@ -19,6 +19,7 @@ import numpy as np
 
 from drmpc import load_scenario, run
 from drmpc.bench import bench, format_bench, machine
+from drmpc.scenario import TerminalSpec
 
 HERE = Path(__file__).resolve().parent
 
@@ -50,9 +51,12 @@ def circle(n: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sweeps-only", action="store_true", help="only the horizon and neighbour sweeps")
     ap.add_argument("--out", default=str(HERE / "results.json"))
     args = ap.parse_args()
     results: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "runs": {}}
+    if args.sweeps_only and Path(args.out).exists():
+        results = json.loads(Path(args.out).read_text())
 
     def record(key: str, r: dict) -> None:
         results["runs"][key] = r
@@ -60,17 +64,26 @@ def main() -> None:
         Path(args.out).write_text(json.dumps(results, indent=2))
 
     paper = load_scenario("paper")
-    record("paper", bench(paper, naive_steps=paper.steps))
-    record("paper_workers2", bench(paper, workers=2))
-    teams = [8] if args.quick else [8, 16, 32, 64]
-    for n in teams:
-        sc = load_scenario(f"grid{n}")
-        record(f"grid{n}", bench(sc, steps=30))
-        record(f"grid{n}_workers2", bench(sc, steps=30, workers=2))
+    if not args.sweeps_only:
+        record("paper", bench(paper, naive_steps=paper.steps))
+        record("paper_workers2", bench(paper, workers=2))
+        teams = [8] if args.quick else [8, 16, 32, 64]
+        for n in teams:
+            sc = load_scenario(f"grid{n}")
+            record(f"grid{n}", bench(sc, steps=30))
+            record(f"grid{n}_workers2", bench(sc, steps=30, workers=2))
     if not args.quick:
-        # horizon sweep on paper
-        for N in (10, 12, 15, 18, 24):
-            record(f"paper_N{N}", bench(replace(paper, horizon=N)))
+        # horizon sweep on paper. Strict terminal mode only works for N = 12 and 15 there: for N = 10 the goals
+        # are out of reach around the obstacles, and from N = 18 the announced margins s(N) = m(N) + N e
+        # leave no room for the terminal sets (condition 2/5 fail). The sweep therefore times the relaxed
+        # terminal mode (terminal cost only; the guarantees do not hold, as the report says) for every N.
+        relaxed = replace(paper.controller, terminal=TerminalSpec(mode="relaxed"))
+        for N in (8, 12, 16, 20, 24):
+            try:
+                record(f"paper_relaxed_N{N}", bench(replace(paper, horizon=N, controller=relaxed), force=True))
+            except Exception as exc:
+                results["runs"][f"paper_relaxed_N{N}"] = {"error": str(exc)[:300]}
+                print(f"[paper_relaxed_N{N}] {exc}")
         # neighbour sweep: everybody meets everybody near the centre; solve time by slots in use
         by_slots: dict[int, list[float]] = defaultdict(list)
         for n in (2, 3, 4, 5, 6):

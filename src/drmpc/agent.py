@@ -168,7 +168,11 @@ class Agent:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
 
     def kappa(self, xi: np.ndarray) -> np.ndarray:
-        return kappa_np(xi, self.p.goal, self.p.k_f, self.p.ell)
+        """Terminal controller, saturated to U. Inside the terminal set kappa is admissible (condition 3), so
+        the saturation only acts outside it: in the relaxed terminal mode, where far goals would otherwise
+        give the assumed trajectory a tail no input can follow."""
+        u = kappa_np(xi, self.p.goal, self.p.k_f, self.p.ell)
+        return np.clip(u, [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
 
     def candidate(self, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The shifted plan from the measured state: u_hat(0..N-2), then kappa (FORMULATION §8).

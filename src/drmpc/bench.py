@@ -139,6 +139,7 @@ def bench(
     steps: int | None = None,
     naive_steps: int = 0,
     progress: Any = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run the closed loop once, timing everything; solve the first ``naive_steps`` steps' problems also
     with :func:`naive_solve` (serial runs only; the naive solves are timed and compared, never applied)."""
@@ -146,6 +147,13 @@ def bench(
     T = sc.steps
     t0 = time.perf_counter()
     team = DistributedTeam(sc, workers=workers)
+    if not force and sc.controller.require_guarantees and not team.report.all_pass:
+        from .sim import GuaranteeError
+        from .terminal import format_report
+
+        raise GuaranteeError(
+            "controller", "the §8 conditions fail (use force=True to time it anyway)\n" + format_report(team.report)
+        )
     team.plan_initial()
     t_init = time.perf_counter() - t0
     plant = Plant(sc)
@@ -209,6 +217,7 @@ def bench(
         "solvers_built": team.pool.n_solvers,
         "initial_plan_s": t_init,
         "initial_plan": None if team.init is None else {"method": team.init.method, "status": team.init.status},
+        "guarantees": "hold" if team.report.all_pass else "do not hold",
         "fallbacks": fallbacks,
         "memory": _peak_mb(),
         "machine": machine(),

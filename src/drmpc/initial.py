@@ -38,6 +38,8 @@ PAIR_MARGIN = 1.0
 TRIES = 3
 #: priority orders tried for a group whose joint solve fails
 ORDERS = 3
+#: rounds of constraint generation: pairs found too close by the exact check are coupled and planned again
+ROUNDS = 3
 
 
 class InitialPlanError(ScenarioError):
@@ -292,61 +294,96 @@ def initial_plan(
     jspec = SolverSpec(
         name="ipopt", tol=spec.tol, max_iter=max(spec.max_iter, 1000), warm_start=False, options=(("expand", True),)
     )
-    # agents coupled (directly or through others) are planned together; the groups are independent problems
-    X = [x.copy() for x in Xs]
-    U = [u.copy() for u in Us]
-    warm: list[dict[str, Any]] = [{} for _ in agents]
-    statuses, failed_groups = [], []
-    last: tuple[Any, ...] | None = None
-    for group in _components(pairs):
-        if len(group) == 1 and not seq_fails[group[0]]:
-            continue  # alone and already planned
-        # the joint solve is local: when it fails, plan the group again in other priority orders
-        orders = [group, group[::-1]] + [group[r:] + group[:r] for r in range(1, min(len(group), ORDERS - 1))]
-        for attempt, order in enumerate(orders[:ORDERS]):
-            sub = [agents[i] for i in group]
-            if attempt > 0:
-                sx, su, _, it, sf = _sequential([agents[i] for i in order], scenario)
-                iters += it
-                for i, x, u, f in zip(order, sx, su, sf, strict=True):
-                    Xs[i], Us[i], seq_fails[i] = x, u, f
-            jp = JointProblem(sub, [a.p.s for a in sub], [pairs[i] for i in group])
-            solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
-            lbx, ubx, lbg, ubg = jp.bounds()
-            p0 = np.concatenate([a.p.start for a in sub])
-            x0 = jp.warm_start([Xs[i] for i in group], [Us[i] for i in group])
-            res = solver.solve(x0=x0, p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            iters += res.iterations
-            if res.ok:
-                break
-        statuses.append(res.status)
-        if not res.ok:
-            failed_groups.append(group)
-            last = (res, jp, solver, p0, lbg)
-            for i in group:  # keep the latest sequential plans of the failed group
-                X[i], U[i] = Xs[i].copy(), Us[i].copy()
-            continue
-        wparts, lxparts, lgparts = jp.split(res.w), jp.split(res.lam_x), jp.split_g(res.lam_g)
-        for n, i in enumerate(group):
-            prob = jp.problems[n]
-            X[i], U[i] = prob.unpack(wparts[n])
-            agents[i].remember_arrays(prob, jp.tables[n], wparts[n], lxparts[n], lgparts[n], shift=False)
-            warm[i] = agents[i].warm_state()
-    status = ", ".join(sorted(set(statuses))) or "no coupled agents"
-    # the joint problems couple only nearby pairs: every pair is checked exactly (condition 6) before use; a
-    # group whose joint solve failed keeps its sequential plans, accepted only if they pass the same check
     from .terminal import Report, initial_feasibility
 
-    rep = Report()
-    initial_feasibility(scenario, [a.p for a in agents], np.stack(X), np.stack(U), rep)
-    if rep.all_pass and not (failed_groups and any(seq_fails[i] for g in failed_groups for i in g)):
-        how = "joint" if not failed_groups else "joint/sequential"
-        groups = len(_components(pairs))
-        return InitialPlan(
-            np.stack(X), np.stack(U), warm, how, f"{status} ({groups} groups)", time.perf_counter() - t0, iters
-        )
+    last: tuple[Any, ...] | None = None
+    for _round in range(ROUNDS):
+        # agents coupled (directly or through others) are planned together; the groups are independent problems
+        X = [x.copy() for x in Xs]
+        U = [u.copy() for u in Us]
+        warm: list[dict[str, Any]] = [{} for _ in agents]
+        statuses, failed_groups = [], []
+        for group in _components(pairs):
+            if len(group) == 1 and not seq_fails[group[0]]:
+                continue  # alone and already planned
+            # the joint solve is local: when it fails, plan the group again in other priority orders
+            orders = [group, group[::-1]] + [group[r:] + group[:r] for r in range(1, min(len(group), ORDERS - 1))]
+            for attempt, order in enumerate(orders[:ORDERS]):
+                sub = [agents[i] for i in group]
+                if attempt > 0:
+                    sx, su, _, it, sf = _sequential([agents[i] for i in order], scenario)
+                    iters += it
+                    for i, x, u, f in zip(order, sx, su, sf, strict=True):
+                        Xs[i], Us[i], seq_fails[i] = x, u, f
+                jp = JointProblem(sub, [a.p.s for a in sub], [pairs[i] for i in group])
+                solver = CompiledSolver(jp.nlp, jspec, labels=jp.labels, warm=False, name="joint")
+                lbx, ubx, lbg, ubg = jp.bounds()
+                p0 = np.concatenate([a.p.start for a in sub])
+                x0 = jp.warm_start([Xs[i] for i in group], [Us[i] for i in group])
+                res = solver.solve(x0=x0, p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                iters += res.iterations
+                if res.ok:
+                    break
+            statuses.append(res.status)
+            if not res.ok:
+                failed_groups.append(group)
+                last = (res, jp, solver, p0, lbg)
+                for i in group:  # keep the latest sequential plans of the failed group
+                    X[i], U[i] = Xs[i].copy(), Us[i].copy()
+                continue
+            wparts, lxparts, lgparts = jp.split(res.w), jp.split(res.lam_x), jp.split_g(res.lam_g)
+            for n, i in enumerate(group):
+                prob = jp.problems[n]
+                X[i], U[i] = prob.unpack(wparts[n])
+                agents[i].remember_arrays(prob, jp.tables[n], wparts[n], lxparts[n], lgparts[n], shift=False)
+                warm[i] = agents[i].warm_state()
+        status = ", ".join(sorted(set(statuses))) or "no coupled agents"
+        # the joint problems couple only nearby pairs: every pair is checked exactly (condition 6) before use; a
+        # group whose joint solve failed keeps its sequential plans, accepted only if they pass the same check
+
+        rep = Report()
+        initial_feasibility(scenario, [a.p for a in agents], np.stack(X), np.stack(U), rep)
+        if rep.all_pass and not (failed_groups and any(seq_fails[i] for g in failed_groups for i in g)):
+            how = "joint" if not failed_groups else "joint/sequential"
+            groups = len(_components(pairs))
+            return InitialPlan(
+                np.stack(X), np.stack(U), warm, how, f"{status} ({groups} groups)", time.perf_counter() - t0, iters
+            )
+        # constraint generation: couple every pair the exact check found too close, and plan again
+        added = 0
+        for i, j in _violating_pairs(scenario, agents, np.stack(X)):
+            if j not in pairs[i]:
+                pairs[i].append(j)
+                added += 1
+        if not added:
+            break
+        Xs, Us = [x.copy() for x in X], [u.copy() for u in U]
     res, jp, solver, p0, lbg = last if last is not None else (None, None, None, None, None)
     raise InitialPlanError("controller.initial_plan", _diagnose(agents, scenario, seq_fails, res, jp, solver, p0, lbg))
+
+
+def _violating_pairs(
+    scenario: Scenario, agents: list[Agent], X: np.ndarray, tol: float = 1e-6
+) -> list[tuple[int, int]]:
+    """(i, j) where agent i's grown body comes closer than d_min to j's announced set at some stage
+    (exact polygon distances, bounding discs first)."""
+    from .geometry import polygon_distance
+
+    d_min = scenario.controller.d_min
+    out = []
+    for i, ag in enumerate(agents):
+        Ri = grown_radii(ag.p.body, ag.p.m)
+        for j in ag.neighbours:
+            Rj = grown_radii(agents[j].p.body, agents[j].p.s)
+            for k in range(1, ag.N + 1):
+                if np.linalg.norm(X[i, k, :2] - X[j, k, :2]) >= Ri[k] + Rj[k] + d_min:
+                    continue
+                Di = ag.p.body.grow(float(ag.p.m[k])).transform(X[i, k, :2], X[i, k, 2])
+                Qj = agents[j].p.body.grow(float(agents[j].p.s[k])).transform(X[j, k, :2], X[j, k, 2])
+                if polygon_distance(Di, Qj) < d_min - tol:
+                    out.append((i, j))
+                    break
+    return out
 
 
 def _components(pairs: list[list[int]]) -> list[list[int]]:
@@ -394,6 +431,12 @@ def _diagnose(
             "terminal: {mode: relaxed}."
         )
     for i, why in enumerate(seq_fails):
+        if why and i == 0:
+            return (
+                head + f"{agents[0].id} plans first and finds no plan ({why}), although a plan alone exists from "
+                "another start: the trip is at the edge of what the horizon allows. Shorten it, lengthen the "
+                "horizon, or move the obstacles in the way."
+            )
         if why:
             earlier = ", ".join(a.id for a in agents[:i])
             return (

@@ -300,7 +300,8 @@ class LocalProblem:
         slo[:, :, 3] = -INF
         shi[:, :, 3] = 1.0
         lbg[-1] = -INF
-        ubg[-1] = beta**2 if beta is not None else INF
+        # beta <= 0 (no room for the tightened terminal set) makes the terminal row infeasible, not vacuous
+        ubg[-1] = (beta**2 if beta > 0 else -1.0) if beta is not None else INF
         return lbx, ubx, lbg, ubg
 
     # ------------------------------------------------------------------------------------- parameters
