@@ -30,7 +30,7 @@ from .robust import grown_radii
 from .scenario import Scenario, ScenarioError, SolverSpec
 from .solve import CompiledSolver
 
-__all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "JointProblem", "PAIR_MARGIN"]
+__all__ = ["InitialPlan", "InitialPlanError", "initial_plan", "plan_and_report", "JointProblem", "PAIR_MARGIN"]
 
 #: pairs whose sequential plans stay this much farther apart than their bounding discs are not coupled
 PAIR_MARGIN = 1.0
@@ -457,3 +457,17 @@ def _diagnose(
         f"directions; the tightest coupling is {where}. Move those agents' starts or goals apart, lower the "
         "disturbance or compatibility bounds (smaller announced margins), or lengthen the horizon."
     )
+
+
+def plan_and_report(agents: list[Agent], scenario: Scenario, report: Any) -> InitialPlan:
+    """:func:`initial_plan`, with condition 6 added to ``report`` (a FAIL naming the blockers when none is
+    found, then the exception; otherwise the exact-geometry check of every agent)."""
+    from .terminal import initial_feasibility
+
+    try:
+        init = initial_plan(agents, scenario)
+    except InitialPlanError as exc:
+        report.add("6", "initial plan feasible for every agent", False, exc.message)
+        raise
+    initial_feasibility(scenario, [a.p for a in agents], init.X, init.U, report)
+    return init

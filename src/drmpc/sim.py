@@ -25,13 +25,13 @@ import casadi as ca
 import numpy as np
 
 from .agent import Agent, AgentStep, SolverPool
-from .initial import InitialPlan, InitialPlanError, initial_plan
+from .initial import InitialPlan, plan_and_report
 from .log import RunLog
 from .model import euler_np, rk4_np
 from .plan import AssumedPlan
 from .robust import adversarial_disturbance, sample_disturbance
 from .scenario import Scenario, ScenarioError
-from .terminal import AgentParams, Report, derive_params, format_report, initial_feasibility
+from .terminal import AgentParams, Report, derive_params, format_report
 
 __all__ = [
     "run",
@@ -218,12 +218,7 @@ class DistributedTeam:
         self._failures: dict[int, set[int]] = {}
 
     def plan_initial(self) -> InitialPlan:
-        try:
-            self.init = initial_plan(self.agents, self.scenario)
-        except InitialPlanError as exc:
-            self.report.add("6", "initial plan feasible for every agent", False, exc.message)
-            raise
-        initial_feasibility(self.scenario, self.params, self.init.X, self.init.U, self.report)
+        self.init = plan_and_report(self.agents, self.scenario, self.report)
         return self.init
 
     def inject_failures(self, failures: dict[str, set[int]]) -> None:

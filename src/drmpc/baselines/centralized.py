@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent, AgentStep, SolverPool
-from ..initial import InitialPlan, InitialPlanError, JointProblem, initial_plan
+from ..initial import InitialPlan, JointProblem, plan_and_report
 from ..scenario import Scenario, SolverSpec
 from ..solve import CompiledSolver
-from ..terminal import AgentParams, derive_params, initial_feasibility
+from ..terminal import AgentParams, derive_params
 
 __all__ = ["CentralizedTeam", "plan_cost"]
 
@@ -83,12 +83,7 @@ class CentralizedTeam:
 
     def plan_initial(self) -> InitialPlan:
         """The t = 0 warm start: the distributed controller's joint initial plan (condition 6 reported)."""
-        try:
-            self.init = initial_plan(self.agents, self.scenario)
-        except InitialPlanError as exc:
-            self.report.add("6", "initial plan feasible for every agent", False, exc.message)
-            raise
-        initial_feasibility(self.scenario, self.params, self.init.X, self.init.U, self.report)
+        self.init = plan_and_report(self.agents, self.scenario, self.report)
         return self.init
 
     def force_failure(self, steps: set[int]) -> None:
