@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from drmpc import load_scenario, run
 from drmpc.cli import main
@@ -60,9 +61,22 @@ def sim(steps: int):
     return _SIM[steps]
 
 
-def launch(spawn, tmp_path: Path, steps: int, *extra: str, name: str = "run") -> tuple[int, Path, dict]:
+def patient_paper(tmp_path: Path) -> str:
+    """`paper` with deadlines long enough that no plan is late on a loaded test machine: the equivalence
+    tests compare fault-free runs, and a plan late by CPU contention is a (correctly handled) fault. The
+    network keys do not change what the agents compute."""
+    doc = load_scenario("paper").to_dict()
+    doc["network"] = {**doc["network"], "deadline": 10.0, "first_deadline": 60.0}
+    path = tmp_path / "paper_patient.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+def launch(
+    spawn, tmp_path: Path, steps: int, *extra: str, name: str = "run", scenario: str = "paper"
+) -> tuple[int, Path, dict]:
     out = tmp_path / name
-    cmd = [sys.executable, "-m", "drmpc", "launch", "paper", "--steps", str(steps), "--out", str(out)]
+    cmd = [sys.executable, "-m", "drmpc", "launch", scenario, "--steps", str(steps), "--out", str(out)]
     cmd += ["--no-figures", "--logs", str(tmp_path / f"{name}-logs"), *extra]
     t0 = time.perf_counter()
     p = spawn(cmd, tmp_path / f"{name}.out")
@@ -85,7 +99,7 @@ def max_diff(out: Path, steps: int) -> float:
 
 @pytest.mark.slow
 def test_launch_reproduces_the_simulator(spawn, tmp_path):
-    code, out, summary = launch(spawn, tmp_path, 8)
+    code, out, summary = launch(spawn, tmp_path, 8, scenario=patient_paper(tmp_path))
     assert code == 0, summary["_out"]
     diff = max_diff(out, 8)
     print(f"launch vs run, 8 steps: max |diff| = {diff:.3g}; launch took {summary['_wall_s']:.1f} s")
@@ -162,13 +176,14 @@ def test_recorder_and_agents_started_separately_as_on_several_machines(spawn, tm
     write_configs(load_scenario("paper").agent_ids, cfg, run_id="multi", base_port=base)
     out = tmp_path / "rec"
     common = ["--steps", "4", "--run", "multi"]
+    scenario = patient_paper(tmp_path)
     rec = spawn(
         [
             sys.executable,
             "-m",
             "drmpc",
             "record",
-            "paper",
+            scenario,
             *common,
             "--zenoh",
             str(cfg / "recorder.json5"),
@@ -180,7 +195,7 @@ def test_recorder_and_agents_started_separately_as_on_several_machines(spawn, tm
     )
     agents = [
         spawn(
-            [sys.executable, "-m", "drmpc", "agent", "paper", "--id", a, *common, "--zenoh", str(cfg / f"{a}.json5")],
+            [sys.executable, "-m", "drmpc", "agent", scenario, "--id", a, *common, "--zenoh", str(cfg / f"{a}.json5")],
             tmp_path / f"{a}.out",
         )
         for a in ("a1", "a2", "a3", "a4")
@@ -256,7 +271,9 @@ def test_launch_with_mutual_tls_and_access_control_reproduces_the_simulator(spaw
     base = free_ports(1)[0]
     cfg = tmp_path / "tls"
     assert main(["zenoh-config", "paper", "--tls", "--out", str(cfg), "--run", "tlsrun", "--base-port", str(base)]) == 0
-    code, out, summary = launch(spawn, tmp_path, 6, "--zenoh-dir", str(cfg), "--run", "tlsrun")
+    code, out, summary = launch(
+        spawn, tmp_path, 6, "--zenoh-dir", str(cfg), "--run", "tlsrun", scenario=patient_paper(tmp_path)
+    )
     assert code == 0, summary["_out"]
     assert max_diff(out, 6) <= 1e-9
 
