@@ -139,7 +139,6 @@ class Agent:
         self.base_lx: tuple[np.ndarray, np.ndarray] | None = None  # (X part (N+1,3), U part (N,2))
         self.base_lg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (init 3, base (N,5), term 1)
         self.table: list[list[Key | None]] = []
-        self._bounds: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int) -> ProblemShape:
@@ -310,17 +309,7 @@ class Agent:
             slot_A=slot_A,
             slot_b=slot_b,
         )
-        lbx, ubx, lbg, ubg = prob.bounds(
-            v_max=p.v_max,
-            omega_max=p.omega_max,
-            workspace=self.scenario.workspace,
-            r_p=p.tube.r_p,
-            eps_p=p.eps_p if compat else np.inf,
-            eps_theta=p.eps_theta if compat else np.inf,
-            beta=p.beta if p.strict else None,
-            d_min=self.scenario.controller.d_min,
-            active=active,
-        )
+        lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat)
         w0 = prob.join_w(Xc, Uc, D)
         lam_x0 = lam_g0 = None
         if self.base_lx is not None and self.base_lg is not None:
@@ -333,6 +322,24 @@ class Agent:
             table=table,
             candidate=(Xc, Uc),
             args=dict(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0),
+        )
+
+    def bounds(
+        self, prob: LocalProblem, active: np.ndarray, *, compat: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbx, ubx, lbg, ubg) of this agent's problem ``prob`` with the slot activity ``active (slots, N)``;
+        ``compat = False`` drops the compatibility constraint."""
+        p = self.p
+        return prob.bounds(
+            v_max=p.v_max,
+            omega_max=p.omega_max,
+            workspace=self.scenario.workspace,
+            r_p=p.tube.r_p,
+            eps_p=p.eps_p if compat else np.inf,
+            eps_theta=p.eps_theta if compat else np.inf,
+            beta=p.beta if p.strict else None,
+            d_min=self.scenario.controller.d_min,
+            active=active,
         )
 
     def _dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:

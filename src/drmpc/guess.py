@@ -17,7 +17,7 @@ from .geometry import Polytope, _sat_penetration, closest_points, point_polygon_
 from .model import euler_np
 from .terminal import AgentParams
 
-__all__ = ["visibility_path", "track_path", "candidate_guesses", "ranked_guesses", "best_guess", "dual_guess"]
+__all__ = ["visibility_path", "track_path", "candidate_guesses", "ranked_guesses", "dual_guess"]
 
 
 def _segment_blocked(a: np.ndarray, b: np.ndarray, polys: list[np.ndarray]) -> bool:
@@ -184,19 +184,6 @@ def ranked_guesses(
         (clear_ones if clear > 0 else rest).append((clear, X, U))
     rest.sort(key=lambda c: -c[0])
     return [(X, U) for _, X, U in clear_ones + rest]
-
-
-def best_guess(
-    p: AgentParams,
-    others: list[tuple[AgentParams, np.ndarray]],
-    obstacles: list[Polytope],
-    N: int,
-    dt: float,
-    workspace: tuple[float, float, float, float],
-    d_min: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The first of :func:`ranked_guesses`."""
-    return ranked_guesses(p, others, obstacles, N, dt, workspace, d_min)[0]
 
 
 def _cone_coeffs(normals: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -156,20 +156,7 @@ class JointProblem:
         """Stacked (lbx, ubx, lbg, ubg); compatibility off by default (no assumed trajectory)."""
         parts = []
         for ag, prob in zip(self.agents, self.problems, strict=True):
-            p = ag.p
-            parts.append(
-                prob.bounds(
-                    v_max=p.v_max,
-                    omega_max=p.omega_max,
-                    workspace=ag.scenario.workspace,
-                    r_p=p.tube.r_p,
-                    eps_p=p.eps_p if compat else np.inf,
-                    eps_theta=p.eps_theta if compat else np.inf,
-                    beta=p.beta if p.strict else None,
-                    d_min=ag.scenario.controller.d_min,
-                    active=np.ones((prob.shape.slots, ag.N), bool),
-                )
-            )
+            parts.append(ag.bounds(prob, np.ones((prob.shape.slots, ag.N), bool), compat=compat))
         return tuple(np.concatenate([b[i] for b in parts]) for i in range(4))  # type: ignore[return-value]
 
     def warm_start(self, X: list[np.ndarray], U: list[np.ndarray]) -> np.ndarray:
