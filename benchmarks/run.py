@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drmpc import load_scenario, run
-from drmpc.bench import bench, format_bench, machine
-from drmpc.scenario import TerminalSpec
+from drmpc.run import run
+from drmpc.scenario import TerminalSpec, load_scenario
+from drmpc.studies import bench, format_bench, machine
 
 HERE = Path(__file__).resolve().parent
 

@@ -4,15 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from drmpc import geometry as geo
-from drmpc.geometry import box
-from drmpc.scenario import (
-    AgentSpec,
-    DisturbanceSpec,
-    ObstacleSpec,
-    RobotSpec,
-    Scenario,
-)
+from drmpc.core import box
+from drmpc.core import geometry as geo
+from drmpc.scenario import AgentSpec, DisturbanceSpec, ObstacleSpec, RobotSpec, Scenario
 
 ROBOT = RobotSpec(
     offset=0.2,

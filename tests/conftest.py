@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from builders import make_scenario  # noqa: E402
-from drmpc.scenario import Scenario  # noqa: E402
+from drmpc.scenario import Scenario
 
 
 @pytest.fixture

@@ -5,22 +5,27 @@ Quick start::
     import drmpc
     sc = drmpc.load_scenario("paper")
     log = drmpc.run(sc)
-    log.save("runs/paper")
+    drmpc.save_run(log, "runs/paper")
     fig = drmpc.plots.plot_trajectories(log)
 """
 
 from __future__ import annotations
 
-from . import geometry, model, robust, terminal
+from .core import geometry, model
+from .design import terminal
+from .design import tube as robust
+from .errors import DrmpcError, GuaranteeError, ScenarioError, UsageError
 from .log import RunLog
-from .scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
-from .sim import GuaranteeError, run
+from .run import run
+from .scenario import Scenario, builtin_scenarios, load_scenario
 
 __all__ = [
     "RunLog",
     "Scenario",
     "ScenarioError",
     "GuaranteeError",
+    "DrmpcError",
+    "UsageError",
     "builtin_scenarios",
     "load_scenario",
     "run",
@@ -38,5 +43,5 @@ def __getattr__(name: str) -> object:
     if name in ("plots", "metrics"):
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(f".report.{name}", __name__)
     raise AttributeError(f"module 'drmpc' has no attribute {name!r}")

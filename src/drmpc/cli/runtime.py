@@ -1,0 +1,278 @@
+"""Command line of the distributed runtime: ``drmpc agent | launch | record | zenoh-config | export``.
+
+Registered by :func:`add_commands` from :mod:`drmpc.cli`. Exit status as for ``drmpc run`` (0 safe, 1 unsafe,
+2 invalid input or a missing extra, 130 interrupted), plus 3 when the distributed run itself failed (no
+initial plan from the recorder, a peer unreachable ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..errors import ScenarioError
+from .common import error
+
+
+def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Missing extras and bus errors become clear messages with exit 2, runtime failures exit 3."""
+
+    def run(args: argparse.Namespace) -> int:
+        from ..errors import BusError, MissingExtra, RuntimeFailure
+
+        try:
+            return fn(args)
+        except MissingExtra as exc:
+            error(str(exc))
+            return 2
+        except BusError as exc:
+            error(str(exc))
+            return 2
+        except RuntimeFailure as exc:
+            error(str(exc))
+            return 3
+
+    return run
+
+
+def _pairs(items: list[str] | None, what: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition(":")
+        if not sep or not key or not value:
+            raise ScenarioError(what, f"expected AGENT:VALUE (e.g. a2:3-5), found {item!r}")
+        out[key] = value
+    return out
+
+
+# ------------------------------------------------------------------------------------------------- agent
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from ..exchange import ZenohBus, require_zenoh
+    from ..run import AgentNode, Faults, parse_steps
+    from .common import load_arg
+
+    require_zenoh()
+    sc = load_arg(args)
+    faults = Faults(
+        delay_steps=parse_steps(args.delay_steps) if args.delay_steps else frozenset(),
+        delay_s=args.delay_by,
+        crash_at=args.crash_at,
+        inject_bad=args.inject_bad,
+        fail_steps=parse_steps(args.fail_steps) if args.fail_steps else frozenset(),
+    )
+    say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
+    node = None
+    try:
+        node = AgentNode(sc, args.id, bus, steps=sc.steps, faults=faults, log=say)
+        say(f"drmpc agent {args.id}: run {args.run!r}, scenario {sc.name!r} ({sc.fingerprint()}), {sc.steps} steps")
+        node.start(local=args.initial == "local")
+        final = node.run()
+    finally:
+        if node is not None:
+            node.close()
+        else:
+            bus.close()
+    c = final["counters"]
+    say(
+        f"drmpc agent {args.id}: done; late plans {c['late_plans']}, lost neighbours {c['neighbours_lost']}, "
+        f"bad messages {c['bad_messages']} {c['bad_by_reason'] or ''}"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------ launch
+
+
+def _report_run(log: Any, out: Path) -> int:
+    from ..report import metrics
+    from .common import print_verdict
+
+    summary = metrics.summarize(log)
+    net = log.meta.get("network", {})
+    counts = net.get("event_counts", {})
+    print("  network: " + (", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "no late, lost or bad messages"))
+    if net.get("lost_agents"):
+        print(f"  lost agents: {', '.join(net['lost_agents'])}")
+    print_verdict(summary, out)
+    if log.interrupted:
+        return 130
+    return 0 if summary.get("verdict") == "safe" else 1
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    from ..report import save_run
+    from ..run import launch
+    from .common import load_arg
+
+    sc = load_arg(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-launch"
+    extra: dict[str, list[str]] = {}
+    for aid, steps in _pairs(args.delay, "--delay").items():
+        extra.setdefault(aid, []).extend(["--delay-steps", steps])
+    for aid, step in _pairs(args.kill, "--kill").items():
+        extra.setdefault(aid, []).extend(["--crash-at", step])
+    for aid, step in _pairs(args.inject_bad, "--inject-bad").items():
+        extra.setdefault(aid, []).extend(["--inject-bad", step])
+    for aid in extra:
+        if aid not in sc.agent_ids:
+            raise ScenarioError("--delay/--kill/--inject-bad", f"{aid!r} is not an agent of {sc.name!r}")
+    configs = None
+    if args.zenoh_dir:
+        d = Path(args.zenoh_dir)
+        configs = {name: str(d / f"{name}.json5") for name in ["recorder", *sc.agent_ids]}
+        for path in configs.values():
+            if not Path(path).is_file():
+                raise ScenarioError("--zenoh-dir", f"{path} is missing; generate the folder with drmpc zenoh-config")
+    print(
+        f"drmpc launch: scenario '{sc.name}' ({sc.n_agents} agents, one process each, over Zenoh on this machine), "
+        f"{sc.steps} steps, seed {sc.seed}"
+    )
+    t0 = time.perf_counter()
+    log = launch(
+        sc,
+        method=args.method,
+        force=args.force,
+        run_id=args.run,
+        agent_args=extra,
+        configs=configs,
+        timeout=args.timeout,
+        log=(lambda msg: None) if args.quiet else (lambda msg: print("  " + msg, flush=True)),
+        agent_log_dir=args.logs,
+    )
+    save_run(log, out, figures=not args.no_figures)
+    print(f"  run {log.meta.get('run_id')}: {time.perf_counter() - t0:.1f} s")
+    return _report_run(log, out)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from ..exchange import ZenohBus, require_zenoh
+    from ..report import save_run
+    from ..run import Recorder, prepare_initial
+    from .common import load_arg
+
+    require_zenoh()
+    sc = load_arg(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.run}"
+    prepared = prepare_initial(sc, args.method, force=args.force)
+    bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
+    try:
+        rec = Recorder(sc, bus, prepared, run_id=args.run, log=lambda msg: print("  " + msg, flush=True))
+        rec.start()
+        print(f"drmpc record: run {args.run!r}, scenario {sc.name!r} ({sc.fingerprint()}), waiting for the agents")
+        net = sc.network
+        limit = args.timeout or (2 * net.first_deadline + 30.0 + sc.steps * ((net.period or 0) + net.deadline + 2))
+        rec.collect(limit)
+        log = rec.runlog()
+    finally:
+        bus.close()
+    save_run(log, out, figures=not args.no_figures)
+    return _report_run(log, out)
+
+
+# ----------------------------------------------------------------------------------- zenoh-config, export
+
+
+def cmd_zenoh_config(args: argparse.Namespace) -> int:
+    from ..exchange import write_configs
+    from ..scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    hosts = _pairs(args.host, "--host")
+    paths = write_configs(
+        sc.agent_ids,
+        args.out,
+        run_id=args.run,
+        tls=args.tls,
+        hosts=hosts,
+        default_host=args.default_host,
+        base_port=args.base_port,
+    )
+    print(f"drmpc zenoh-config: {len(paths)} files in {args.out}/ for run {args.run!r}")
+    for name in sorted(paths):
+        print(f"  {paths[name]}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from ..log import export_mcap
+
+    info = export_mcap(args.run_dir, args.mcap)
+    print(f"drmpc export: {info['messages']} messages on {len(info['topics'])} topics -> {args.mcap}")
+    return 0
+
+
+# -------------------------------------------------------------------------------------------- registration
+
+
+def add_commands(sub: Any, scenario_arg: Callable[[argparse.ArgumentParser], None]) -> None:
+    def zenoh_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--zenoh", metavar="CONFIG", help="Zenoh configuration file (JSON5), e.g. from zenoh-config")
+        p.add_argument("--listen", nargs="+", metavar="ENDPOINT", help="listen endpoints (replace the config's)")
+        p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="connect endpoints (replace the config's)")
+
+    p = sub.add_parser("agent", help="run one agent as its own process (distributed runtime, zenoh extra)")
+    scenario_arg(p)
+    p.add_argument("--id", required=True, help="the agent id")
+    p.add_argument("--run", default="default", help="run id: the key prefix drmpc/<run>/ shared by the team")
+    zenoh_args(p)
+    p.add_argument(
+        "--initial",
+        choices=("recorder", "local"),
+        default="recorder",
+        help="where the t = 0 plan comes from: served by the recorder (default) or computed here",
+    )
+    p.add_argument("--delay-steps", metavar="STEPS", help="fault injection: publish these steps' plans late (3-5)")
+    p.add_argument("--delay-by", type=float, metavar="SECONDS", help="how late (default: twice the deadline)")
+    p.add_argument("--crash-at", type=int, metavar="STEP", help="fault injection: SIGKILL itself at this step")
+    p.add_argument("--inject-bad", type=int, metavar="STEP", help="fault injection: publish malformed plans")
+    p.add_argument("--fail-steps", metavar="STEPS", help="fault injection: the solver fails at these steps")
+    p.add_argument("--quiet", action="store_true", help="no per-step lines")
+    p.set_defaults(func=_guard(cmd_agent))
+
+    p = sub.add_parser(
+        "launch", help="one agent process per robot plus a recorder on this machine; writes the run folder"
+    )
+    scenario_arg(p)
+    p.add_argument("--out", help="output folder (default: runs/<scenario name>-launch)")
+    p.add_argument("--run", help="run id (default: <scenario>-<random>)")
+    p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
+    p.add_argument("--zenoh-dir", metavar="DIR", help="per-process Zenoh configs from drmpc zenoh-config")
+    p.add_argument("--delay", action="append", metavar="AGENT:STEPS", help="delay an agent's plans (a2:3-5)")
+    p.add_argument("--kill", action="append", metavar="AGENT:STEP", help="kill an agent at a step (a2:10)")
+    p.add_argument("--inject-bad", action="append", metavar="AGENT:STEP", help="malformed plans from an agent")
+    p.add_argument("--timeout", type=float, help="give up waiting for the agents after this many seconds")
+    p.add_argument("--logs", metavar="DIR", help="write each agent's output to DIR/<id>.log")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no recorder messages")
+    p.set_defaults(func=_guard(cmd_launch))
+
+    p = sub.add_parser("record", help="serve the initial plan and record a distributed run (zenoh extra)")
+    scenario_arg(p)
+    p.add_argument("--run", required=True, help="run id shared with the agents")
+    p.add_argument("--out", help="output folder (default: runs/<scenario>-<run>)")
+    zenoh_args(p)
+    p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
+    p.add_argument("--timeout", type=float, help="give up waiting for the agents after this many seconds")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=_guard(cmd_record))
+
+    p = sub.add_parser("zenoh-config", help="write per-agent Zenoh configs (mutual TLS, access control with --tls)")
+    p.add_argument("scenario", nargs="?", default="paper", help="scenario whose agents get configs (default paper)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--run", default="default", help="run id the access rules are written for")
+    p.add_argument("--tls", action="store_true", help="mutual TLS with a new CA and per-agent certificates, and ACL")
+    p.add_argument("--host", action="append", metavar="NAME:ADDRESS", help="address of an agent's machine")
+    p.add_argument("--default-host", default="127.0.0.1", help="address of every other process (loopback)")
+    p.add_argument("--base-port", type=int, default=7447, help="recorder port; agent k listens on base + k")
+    p.set_defaults(func=_guard(cmd_zenoh_config))
+
+    p = sub.add_parser("export", help="write a run folder as MCAP with ROS 2 messages (mcap extra)")
+    p.add_argument("run_dir", help="a run folder written by drmpc run or drmpc launch")
+    p.add_argument("--mcap", required=True, metavar="FILE", help="output .mcap file")
+    p.set_defaults(func=_guard(cmd_export))

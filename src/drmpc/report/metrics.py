@@ -1,0 +1,447 @@
+"""Metrics of a closed-loop run: exact distances, constraint violations, cost, solve statistics, verdict.
+
+Every function here is a pure function of a :class:`~drmpc.log.RunLog`. Distances are the exact Euclidean
+(signed) distances of :mod:`drmpc.core.geometry` between the robots' body polygons and the obstacles; nothing here
+uses the optimiser's (dual) formulation, so the verdict is an independent check of what the controller
+promised.
+
+Speed: the body-body and body-obstacle distances are first computed for every pair and instant by a
+vectorised batch of the very algorithm :func:`drmpc.core.geometry.signed_distance` uses (separating axes, then
+vertex-edge distances); every entry below ``exact_below`` metres -- everything that can matter for a minimum,
+a safe-distance violation or a collision -- is then recomputed with :func:`drmpc.core.geometry.signed_distance`
+itself. The two agree to rounding (about 1e-15 m; the tests check it), and the reported values are the
+geometry module's.
+
+Conventions: ``A`` agents, ``M`` obstacles, ``T`` steps; agents and obstacles can be named by index or id.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..core import Polytope, plain, signed_distance, stats_of
+
+if TYPE_CHECKING:
+    from ..log import RunLog
+
+
+#: entries of the distance arrays below this value [m] are computed with geometry.signed_distance itself
+EXACT_BELOW = 0.5
+#: pairs per vectorised batch (bounds the temporary memory to a few tens of MB)
+_CHUNK = 16384
+
+
+# ---------------------------------------------------------------------------------------------------------
+# helpers
+
+
+def agent_index(log: RunLog, agent: int | str) -> int:
+    """Index of an agent given by index or id (KeyError/IndexError naming the valid choices)."""
+    if isinstance(agent, str):
+        ids = list(log.agent_ids)
+        if agent not in ids:
+            raise KeyError(f"unknown agent {agent!r}; the run has agents {ids}")
+        return ids.index(agent)
+    i = int(agent)
+    if not 0 <= i < log.scenario.n_agents:
+        raise IndexError(f"agent index {i} out of range for {log.scenario.n_agents} agents")
+    return i
+
+
+def obstacle_index(log: RunLog, obstacle: int | str) -> int:
+    """Index of an obstacle given by index or id."""
+    obs = log.scenario.obstacles
+    if isinstance(obstacle, str):
+        ids = [o.id for o in obs]
+        if obstacle not in ids:
+            raise KeyError(f"unknown obstacle {obstacle!r}; the scenario has obstacles {ids}")
+        return ids.index(obstacle)
+    m = int(obstacle)
+    if not 0 <= m < len(obs):
+        raise IndexError(f"obstacle index {m} out of range for {len(obs)} obstacles")
+    return m
+
+
+def _pad(polys: list[np.ndarray]) -> np.ndarray:
+    """Stack vertex arrays of different lengths by repeating each polygon's last vertex.
+
+    The repeated vertices add zero-length edges only, which the batch kernel ignores, so the padded
+    polygon is the same set.
+    """
+    k = max((len(p) for p in polys), default=0)
+    out = np.empty((len(polys), k, 2))
+    for i, p in enumerate(polys):
+        out[i, : len(p)] = p
+        out[i, len(p) :] = p[-1]
+    return out
+
+
+def body_vertices(log: RunLog) -> np.ndarray:
+    """World-frame body polygons ``(A, T+1, K, 2)`` at every sampling instant (padded to K vertices).
+
+    At state (x, y, theta) the body is ``p + R(theta) B`` with B in the robot frame (origin at the head
+    point), the same map as :meth:`drmpc.core.geometry.Polytope.transform`.
+    """
+    local = _pad([a.body.vertices for a in log.scenario.agents])  # (A, K, 2)
+    X = np.asarray(log.states, float)
+    c, s = np.cos(X[..., 2]), np.sin(X[..., 2])  # (A, T+1)
+    lx, ly = local[:, None, :, 0], local[:, None, :, 1]  # (A, 1, K)
+    wx = X[..., 0, None] + c[..., None] * lx - s[..., None] * ly
+    wy = X[..., 1, None] + s[..., None] * lx + c[..., None] * ly
+    return np.stack([wx, wy], axis=-1)
+
+
+def _world_body(log: RunLog, i: int, t: int) -> Polytope:
+    """Agent i's body at instant t, exactly as the geometry module places it."""
+    x, y, theta = (float(v) for v in log.states[i, t])
+    return log.scenario.agents[i].body.transform((x, y), theta)
+
+
+def _sat(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Largest separation along an edge normal of either polygon, per row (batch of geometry's SAT)."""
+    best = np.full(P.shape[0], -np.inf)
+    for X in (P, Q):
+        e = np.roll(X, -1, axis=1) - X
+        length = np.hypot(e[..., 0], e[..., 1])
+        valid = length > 0.0
+        nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1) / np.where(valid, length, 1.0)[..., None]
+        pp = np.einsum("nvj,nkj->nvk", P, nrm)
+        pq = np.einsum("nvj,nkj->nvk", Q, nrm)
+        gap = np.maximum(pq.min(axis=1) - pp.max(axis=1), pp.min(axis=1) - pq.max(axis=1))
+        gap = np.where(valid, gap, -np.inf)
+        best = np.maximum(best, gap.max(axis=1))
+    return best
+
+
+def _vertex_edge(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """min over vertices of X and edges of Y of the point-segment distance, per row."""
+    ab = np.roll(Y, -1, axis=1) - Y  # (n, m, 2)
+    denom = np.einsum("nmj,nmj->nm", ab, ab)
+    d = X[:, :, None, :] - Y[:, None, :, :]  # (n, v, m, 2)
+    t = np.einsum("nvmj,nmj->nvm", d, ab) / np.where(denom > 0.0, denom, 1.0)[:, None, :]
+    t = np.where(denom[:, None, :] > 0.0, np.clip(t, 0.0, 1.0), 0.0)
+    r = d - t[..., None] * ab[:, None, :, :]
+    return np.hypot(r[..., 0], r[..., 1]).min(axis=(1, 2))
+
+
+def _batch_signed_distance(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Signed distances between the convex polygons ``P[n]`` and ``Q[n]`` (counter-clockwise, padded)."""
+    out = _sat(P, Q)
+    sep = out > 0.0
+    if np.any(sep):
+        Ps, Qs = P[sep], Q[sep]
+        out[sep] = np.minimum(_vertex_edge(Ps, Qs), _vertex_edge(Qs, Ps))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# distances
+
+
+def pairwise_distances(log: RunLog, *, exact_below: float = EXACT_BELOW) -> np.ndarray:
+    """Exact signed body-body distances ``(T+1, A, A)`` at every sampling instant.
+
+    ``D[t, i, j]`` is the distance between the bodies of agents i and j at instant t (negative: the
+    penetration depth); symmetric, ``inf`` on the diagonal. Entries below ``exact_below`` come from
+    :func:`drmpc.core.geometry.signed_distance`; pass ``exact_below=np.inf`` to compute all of them that way.
+    """
+    A = log.scenario.n_agents
+    T1 = log.states.shape[1]
+    D = np.full((T1, A, A), np.inf)
+    if A < 2 or T1 == 0:
+        return D
+    W = body_vertices(log)  # (A, T+1, K, 2)
+    ii, jj = np.triu_indices(A, k=1)
+    tt = np.repeat(np.arange(T1), len(ii))
+    ii, jj = np.tile(ii, T1), np.tile(jj, T1)
+    vals = np.empty(len(tt))
+    for lo in range(0, len(tt), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        vals[sl] = _batch_signed_distance(W[ii[sl], tt[sl]], W[jj[sl], tt[sl]])
+    for n in np.flatnonzero(vals < exact_below):
+        i, j, t = ii[n], jj[n], tt[n]
+        vals[n] = signed_distance(_world_body(log, i, t), _world_body(log, j, t))
+    D[tt, ii, jj] = vals
+    D[tt, jj, ii] = vals
+    return D
+
+
+def obstacle_distances(log: RunLog, *, exact_below: float = EXACT_BELOW) -> np.ndarray:
+    """Exact signed body-obstacle distances ``(T+1, A, M)`` (``M = 0``: an empty last axis)."""
+    A = log.scenario.n_agents
+    obs = [o.polytope.vertices for o in log.scenario.obstacles]
+    M = len(obs)
+    T1 = log.states.shape[1]
+    D = np.full((T1, A, M), np.inf)
+    if A == 0 or M == 0 or T1 == 0:
+        return D
+    W = body_vertices(log)
+    O = _pad(obs)  # noqa: E741  (M, K_o, 2)
+    tt, aa, mm = (g.ravel() for g in np.meshgrid(np.arange(T1), np.arange(A), np.arange(M), indexing="ij"))
+    vals = np.empty(len(tt))
+    for lo in range(0, len(tt), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        vals[sl] = _batch_signed_distance(W[aa[sl], tt[sl]], O[mm[sl]])
+    for n in np.flatnonzero(vals < exact_below):
+        a, t, m = aa[n], tt[n], mm[n]
+        vals[n] = signed_distance(_world_body(log, a, t), obs[m])
+    D[tt, aa, mm] = vals
+    return D
+
+
+def centre_distances(log: RunLog, i: int | str = 0) -> np.ndarray:
+    """Head-point distances ``(T+1, A)`` from agent ``i`` to every agent (``inf`` in column i itself)."""
+    i = agent_index(log, i)
+    P = np.asarray(log.states, float)[..., :2]  # (A, T+1, 2)
+    diff = P - P[i][None]
+    d = np.hypot(diff[..., 0], diff[..., 1]).T.copy()  # (T+1, A)
+    d[:, i] = np.inf
+    return d
+
+
+def vertex_distances(log: RunLog, agent: int | str = 0, obstacle: int | str = 0) -> np.ndarray:
+    """Distances ``(T+1, n_vertices)`` from the agent's head point to each vertex of the obstacle (Fig. 5)."""
+    i = agent_index(log, agent)
+    m = obstacle_index(log, obstacle)
+    V = log.scenario.obstacles[m].polytope.vertices
+    P = np.asarray(log.states, float)[i, :, :2]
+    diff = P[:, None, :] - V[None, :, :]
+    return np.hypot(diff[..., 0], diff[..., 1])
+
+
+def clearance(log: RunLog, *, exact_below: float = EXACT_BELOW) -> np.ndarray:
+    """Smallest body-body or body-obstacle distance ``(T+1,)`` at each instant (``inf``: nothing to hit)."""
+    T1 = log.states.shape[1]
+    c = np.full(T1, np.inf)
+    D = pairwise_distances(log, exact_below=exact_below)
+    if D.size:
+        c = np.minimum(c, D.reshape(T1, -1).min(axis=1))
+    O = obstacle_distances(log, exact_below=exact_below)  # noqa: E741
+    if O.size:
+        c = np.minimum(c, O.reshape(T1, -1).min(axis=1))
+    return c
+
+
+# ---------------------------------------------------------------------------------------------------------
+# constraints
+
+
+def _input_bounds(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    agents = log.scenario.agents
+    v_max = np.array([a.robot.v_max for a in agents], float)[:, None]
+    w_max = np.array([a.robot.omega_max for a in agents], float)[:, None]
+    return v_max, w_max
+
+
+def input_violation(log: RunLog) -> np.ndarray:
+    """``(A, T)``: ``max(0, |v| - v_max, |omega| - omega_max)`` with each agent's own bounds."""
+    U = np.asarray(log.inputs, float)
+    v_max, w_max = _input_bounds(log)
+    return np.maximum(0.0, np.maximum(np.abs(U[..., 0]) - v_max, np.abs(U[..., 1]) - w_max))
+
+
+def input_index(log: RunLog) -> np.ndarray:
+    """``(A, T)``: the constraint index ``max(|v| / v_max, |omega| / omega_max)``; <= 1 inside U."""
+    U = np.asarray(log.inputs, float)
+    v_max, w_max = _input_bounds(log)
+    return np.maximum(np.abs(U[..., 0]) / v_max, np.abs(U[..., 1]) / w_max)
+
+
+def state_violation(log: RunLog) -> np.ndarray:
+    """``(A, T+1)``: Euclidean distance of the head point outside the workspace box (0 inside)."""
+    x0, x1, y0, y1 = (float(v) for v in log.scenario.workspace)
+    X = np.asarray(log.states, float)
+    dx = np.maximum(0.0, np.maximum(x0 - X[..., 0], X[..., 0] - x1))
+    dy = np.maximum(0.0, np.maximum(y0 - X[..., 1], X[..., 1] - y1))
+    return np.hypot(dx, dy)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# cost
+
+
+def stage_costs(log: RunLog) -> np.ndarray:
+    """``(A, T)``: ``Q ||p_i(t) - p_ri||^2 + r_v v_i(t)^2 + r_w w_i(t)^2`` for t = 0..T-1."""
+    w = log.scenario.controller.weights
+    q, (r_v, r_w) = float(w.Q), (float(r) for r in w.R)
+    T = log.n_steps
+    goals = np.array([a.goal for a in log.scenario.agents], float).reshape(-1, 2)
+    P = np.asarray(log.states, float)[:, :T, :2]
+    U = np.asarray(log.inputs, float)
+    e = P - goals[:, None, :]
+    return q * np.sum(e * e, axis=-1) + r_v * U[..., 0] ** 2 + r_w * U[..., 1] ** 2
+
+
+def cost_per_agent(log: RunLog) -> np.ndarray:
+    """``(A,)``: each agent's closed-loop cost summed over t = 0..T-1."""
+    return stage_costs(log).sum(axis=1)
+
+
+def total_cost(log: RunLog) -> float:
+    """The paper's Table 1 cost: sum over t = 0..T-1 and agents of the stage cost."""
+    return float(stage_costs(log).sum())
+
+
+# ---------------------------------------------------------------------------------------------------------
+# parameters the controller reported (missing keys are handled: None)
+
+
+def d_min(log: RunLog) -> float:
+    """Safe distance: ``params["d_min"]`` if the controller reported it, else the scenario's."""
+    value = log.params.get("d_min") if isinstance(log.params, dict) else None
+    if value is None:
+        value = log.scenario.controller.d_min
+    return float(value)
+
+
+def _agent_params(log: RunLog, i: int) -> dict[str, Any]:
+    agents = log.params.get("agents") if isinstance(log.params, dict) else None
+    if not isinstance(agents, dict):
+        return {}
+    entry = agents.get(log.agent_ids[i])
+    return entry if isinstance(entry, dict) else {}
+
+
+def terminal_radii(log: RunLog) -> list[float | None]:
+    """Terminal radius alpha per agent, or None where the controller did not report one."""
+    out: list[float | None] = []
+    for i in range(log.scenario.n_agents):
+        alpha = _agent_params(log, i).get("alpha")
+        out.append(None if alpha is None else float(alpha))
+    return out
+
+
+def rho(log: RunLog, i: int | str) -> float:
+    """The body radius about the head point: ``params`` value if reported, else from the footprint."""
+    i = agent_index(log, i)
+    value = _agent_params(log, i).get("rho")
+    return float(value) if value is not None else float(log.scenario.agents[i].robot.rho)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# summary
+
+
+def _f(x: float) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def summarize(
+    log: RunLog,
+    *,
+    distance_tol: float = 1e-9,
+    input_tol: float = 1e-6,
+    state_tol: float = 1e-9,
+) -> dict[str, Any]:
+    """Everything a reader wants to know about a run, as JSON-able plain Python data.
+
+    ``verdict`` is ``"safe"`` iff no collision (a distance <= 0), no safe-distance violation (a distance
+    < d_min - distance_tol) and no state violation (> state_tol). Inputs are reported separately as
+    ``inputs_in_bounds`` (max violation <= input_tol, which absorbs solvers' bound relaxation), because
+    baselines such as potential fields violate them by design. ``guarantees_hold`` is the §8 report's
+    ``all_pass``.
+    """
+    sc = log.scenario
+    ids = list(log.agent_ids)
+    A, T, dt = sc.n_agents, log.n_steps, log.dt
+    T1 = log.states.shape[1]
+    dmin = d_min(log)
+
+    # distances
+    D = pairwise_distances(log)
+    O = obstacle_distances(log)  # noqa: E741
+    min_agent: dict[str, Any] = {"value": None, "step": None, "time": None, "agents": None}
+    if A >= 2 and T1 > 0:
+        t, i, j = np.unravel_index(int(np.argmin(D)), D.shape)
+        i, j = sorted((int(i), int(j)))
+        ids = log.scenario.agent_ids
+        min_agent = {
+            "value": float(D[t, i, j]),
+            "step": int(t),
+            "time": float(t * dt),
+            "agents": [ids[i], ids[j]],
+        }
+    min_obs: dict[str, Any] = {"value": None, "step": None, "time": None, "agent": None, "obstacle": None}
+    if O.size:
+        t, a, m = np.unravel_index(int(np.argmin(O)), O.shape)
+        min_obs = {
+            "value": float(O[t, a, m]),
+            "step": int(t),
+            "time": float(t * dt),
+            "agent": log.scenario.agent_ids[int(a)],
+            "obstacle": log.scenario.obstacles[int(m)].id,
+        }
+    per_step = np.full(T1, np.inf)
+    if D.size:
+        per_step = np.minimum(per_step, D.reshape(T1, -1).min(axis=1))
+    if O.size:
+        per_step = np.minimum(per_step, O.reshape(T1, -1).min(axis=1))
+    safe_viol = int(np.sum(per_step < dmin - distance_tol))
+    collisions = int(np.sum(per_step <= 0.0))
+
+    # constraints
+    iv = input_violation(log)
+    max_iv = float(iv.max()) if iv.size else 0.0
+    sv = state_violation(log)
+    max_sv = float(sv.max()) if sv.size else 0.0
+    ii = input_index(log)
+
+    # cost
+    cpa = cost_per_agent(log)
+
+    # goals
+    goals = np.array([a.goal for a in sc.agents], float).reshape(-1, 2)
+    P = np.asarray(log.states, float)[..., :2]
+    goal_dist = np.linalg.norm(P - goals[:, None, :], axis=-1) if T1 else np.zeros((A, 0))  # (A, T+1)
+    final = {ids[k]: (_f(goal_dist[k, -1]) if T1 else None) for k in range(A)}
+    alphas = terminal_radii(log)
+    within = {ids[k]: (None if alphas[k] is None or not T1 else bool(goal_dist[k, -1] <= alphas[k])) for k in range(A)}
+    steps_to_goal: int | None = None
+    if A and T1 and all(a is not None for a in alphas):
+        inside = np.all(goal_dist <= np.array(alphas, float)[:, None], axis=0)  # (T+1,)
+        if inside[-1]:
+            outside = np.flatnonzero(~inside)
+            steps_to_goal = int(outside[-1] + 1) if outside.size else 0
+
+    # solver statistics
+    status = np.asarray(log.status).astype(str)
+    solved = np.isin(status, ["ok", "fallback"])
+    solve = stats_of(np.asarray(log.solve_ms, float)[solved])
+    it = np.asarray(log.iterations, float)[solved]
+    it = it[np.isfinite(it)]
+    iterations = {"median": float(np.median(it)), "max": int(it.max())} if it.size else {"median": None, "max": None}
+
+    verdict = "safe" if (collisions == 0 and safe_viol == 0 and max_sv <= state_tol) else "unsafe"
+    report = log.report if isinstance(log.report, dict) else {}
+    return {
+        "scenario": sc.name,
+        "method": log.method,
+        "n_agents": int(A),
+        "n_obstacles": len(sc.obstacles),
+        "n_steps": int(T),
+        "dt": float(dt),
+        "d_min": dmin,
+        "min_agent_distance": min_agent,
+        "min_obstacle_distance": min_obs,
+        "safe_distance_violations": safe_viol,
+        "collisions": collisions,
+        "max_input_violation": max_iv,
+        "max_input_index": float(ii.max()) if ii.size else None,
+        "inputs_in_bounds": bool(max_iv <= input_tol),
+        "max_state_violation": max_sv,
+        "total_cost": float(cpa.sum()),
+        "cost_per_agent": {ids[k]: float(cpa[k]) for k in range(A)},
+        "final_goal_distance": final,
+        "within_terminal_radius": within,
+        "steps_to_goal": steps_to_goal,
+        "solve_ms": solve,
+        "iterations": iterations,
+        "fallbacks": int(np.sum(status == "fallback")),
+        "interrupted": bool(log.interrupted),
+        "tolerances": {"distance": distance_tol, "input": input_tol, "state": state_tol},
+        "verdict": verdict,
+        "guarantees_hold": plain(report.get("all_pass")),
+    }

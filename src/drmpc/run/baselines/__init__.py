@@ -1,0 +1,1 @@
+"""Baselines of the comparison: CAPF and the centralised MPC."""

@@ -1,0 +1,339 @@
+"""The agent's local problem (docs/formulation.md §6, "Problem 2"), described symbolically once per shape.
+
+Decision variables, stage-wise (so solvers that exploit OCP structure can see it)::
+
+    w = [ x_0 | u_0, x_1, duals_1 | u_1, x_2, duals_2 | ... | u_{N-1}, x_N, duals_N ]
+
+``duals_k`` holds, for every *avoidance slot*, the multipliers ``lambda`` (one per face of the other
+polytope) and ``mu`` (one per face of the own body). A slot is one convex polytope to keep ``d_min`` away
+from at stage k: an obstacle or a neighbour's announced set. Every slot has its own polytope *per stage*
+(parameters), so the agent decides each step which obstacles and neighbours can matter at which stage and
+packs them into the smallest prebuilt slot count that fits; unused (slot, stage) pairs are switched off.
+
+Constraints, stage-wise::
+
+    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal ]
+
+with ``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
+
+Everything that changes between steps or agents is a *parameter* (measured state, goal, assumed trajectory,
+margins, the slots' polytopes for every k, weights, body, offset, dt) or a *bound* (input box, tightened
+workspace, compatibility and terminal radii, d_min and the slot activity mask, which switches a slot's
+distance row off with ``lbg = -inf``). The symbolic problem therefore depends only on its
+:class:`ProblemShape`, and one compiled solver serves every step and every agent of that shape.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..core import euler_step
+
+INF = np.inf
+#: constraint rows per slot and stage: distance, two dual equalities, dual norm
+ROWS_PER_SLOT = 4
+#: constraint rows per stage before the slots: dynamics (3), compatibility position and heading (2)
+BASE_ROWS = 5
+
+
+def dual_avoidance(p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam: Any, mu: Any) -> tuple[Any, Any, Any]:
+    """Smooth OBCA constraints between a body at pose (p, theta) and the polytope {A y <= b}.
+
+    Returns ``(dist, eq, norm)``; the body keeps distance ``>= d_min`` from the polytope iff some
+    ``lam, mu >= 0`` satisfy ``dist >= d_min``, ``eq == 0`` (2 rows) and ``norm <= 1``::
+
+        dist = (A p - b)^T lam - g_tilde^T mu
+        eq   = G^T mu + R(theta)^T A^T lam
+        norm = ||A^T lam||^2
+    """
+    c, s = ca.cos(theta), ca.sin(theta)
+    ATl = ca.mtimes(A.T, lam)
+    dist = ca.dot(ca.mtimes(A, p) - b, lam) - ca.dot(g_tilde, mu)
+    RT_ATl = ca.vertcat(c * ATl[0] + s * ATl[1], -s * ATl[0] + c * ATl[1])
+    eq = ca.mtimes(G.T, mu) + RT_ATl
+    return dist, eq, ca.sumsqr(ATl)
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """Everything the symbolic structure depends on: horizon, body faces, slot count, faces per slot."""
+
+    N: int
+    body_faces: int
+    slots: int
+    faces: int
+
+    @property
+    def slot_vars(self) -> int:
+        """Dual variables of one slot at one stage."""
+        return self.faces + self.body_faces
+
+    @property
+    def n_dual(self) -> int:
+        """Dual variables per stage."""
+        return self.slots * self.slot_vars
+
+    def fingerprint(self, extra: dict[str, Any] | None = None) -> str:
+        doc = {"shape": asdict(self), "extra": extra or {}, "v": 2}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class Layout:
+    """Named slices of a flat vector (parameters)."""
+
+    def __init__(self) -> None:
+        self.slices: dict[str, tuple[slice, tuple[int, ...]]] = {}
+        self.size = 0
+
+    def add(self, name: str, shape: tuple[int, ...]) -> None:
+        n = int(np.prod(shape)) if shape else 1
+        self.slices[name] = (slice(self.size, self.size + n), shape)
+        self.size += n
+
+    def get(self, vec: Any, name: str) -> Any:
+        """The flat slice (row-major packing of the named array)."""
+        return vec[self.slices[name][0]]
+
+    def put(self, vec: np.ndarray, name: str, value: Any) -> None:
+        sl, shape = self.slices[name]
+        vec[sl] = np.asarray(value, float).reshape(-1)
+
+
+class LocalProblem:
+    """Symbolic Problem 2 for one shape; see the module docstring for the layout."""
+
+    def __init__(self, shape: ProblemShape) -> None:
+        self.shape = sh = shape
+        N, nG, S, F = sh.N, sh.body_faces, sh.slots, sh.faces
+        P = Layout()
+        P.add("x0", (3,))
+        P.add("goal", (2,))
+        P.add("xhat", (N + 1, 3))
+        P.add("ell", ())
+        P.add("dt", ())
+        P.add("weights", (4,))  # q, r_v, r_w, p_f
+        P.add("G", (nG, 2))
+        P.add("g", (nG,))
+        P.add("m", (N + 1,))
+        P.add("slotA", (S, N, F, 2))
+        P.add("slotb", (S, N, F))
+        self.params = P
+        p = ca.SX.sym("p", P.size)
+        self.p = p
+
+        x0 = P.get(p, "x0")
+        goal = P.get(p, "goal")
+        xhat = ca.reshape(P.get(p, "xhat"), 3, N + 1)  # column k = xhat(k)
+        ell, dt = P.get(p, "ell"), P.get(p, "dt")
+        wts = P.get(p, "weights")
+        G = ca.reshape(P.get(p, "G"), 2, nG).T
+        gvec = P.get(p, "g")
+        mvec = P.get(p, "m")
+        slotA = P.get(p, "slotA")
+        slotb = P.get(p, "slotb")
+
+        def poly(s: int, k: int) -> tuple[Any, Any]:
+            """(A, b) of slot s at stage k (1..N), from the row-major packed parameters."""
+            a0 = (s * N + (k - 1)) * F * 2
+            b0 = (s * N + (k - 1)) * F
+            A = ca.reshape(slotA[a0 : a0 + 2 * F], 2, F).T
+            return A, slotb[b0 : b0 + F]
+
+        w_parts: list[ca.SX] = []
+        X0 = ca.SX.sym("x_0", 3)
+        w_parts.append(X0)
+        Xs, Us, Ds = [X0], [], []
+        for k in range(1, N + 1):
+            Uk = ca.SX.sym(f"u_{k - 1}", 2)
+            Xk = ca.SX.sym(f"x_{k}", 3)
+            Dk = ca.SX.sym(f"d_{k}", sh.n_dual)
+            w_parts += [Uk, Xk, Dk]
+            Us.append(Uk)
+            Xs.append(Xk)
+            Ds.append(Dk)
+        w = ca.vertcat(*w_parts)
+        self.w = w
+        self.n_w = int(w.numel())
+        self.stage_w = 2 + 3 + sh.n_dual
+
+        g_parts: list[ca.SX] = [X0 - x0]
+        labels: list[str] = ["init.x", "init.y", "init.theta"]
+        for k in range(1, N + 1):
+            xk, xprev, uprev = Xs[k], Xs[k - 1], Us[k - 1]
+            g_parts.append(xk - euler_step(ca, xprev, uprev, ell, dt))
+            labels += [f"dynamics[k={k}].x", f"dynamics[k={k}].y", f"dynamics[k={k}].theta"]
+            g_parts.append(ca.sumsqr(xk[:2] - xhat[:2, k]))
+            g_parts.append(xk[2] - xhat[2, k])
+            labels += [f"compatibility[k={k}].position", f"compatibility[k={k}].heading"]
+            gt = gvec + mvec[k]
+            for s in range(S):
+                off = s * sh.slot_vars
+                lam = Ds[k - 1][off : off + F]
+                mu = Ds[k - 1][off + F : off + F + nG]
+                A, b = poly(s, k)
+                dist, eq, nrm = dual_avoidance(xk[:2], xk[2], G, gt, A, b, lam, mu)
+                g_parts += [dist, eq, nrm]
+                labels += [
+                    f"slot[{s}][k={k}].distance",
+                    f"slot[{s}][k={k}].dual_eq_x",
+                    f"slot[{s}][k={k}].dual_eq_y",
+                    f"slot[{s}][k={k}].dual_norm",
+                ]
+        g_parts.append(ca.sumsqr(Xs[N][:2] - goal))
+        labels.append("terminal")
+        self.g = ca.vertcat(*g_parts)
+        self.g_labels = labels
+        self.n_g = int(self.g.numel())
+        self.stage_g = BASE_ROWS + ROWS_PER_SLOT * S
+
+        q, rv, rw, pf = wts[0], wts[1], wts[2], wts[3]
+        J = 0
+        for k in range(N):
+            J += q * ca.sumsqr(Xs[k][:2] - goal) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
+        J += pf * ca.sumsqr(Xs[N][:2] - goal)
+        self.f = J
+
+    # ----------------------------------------------------------------------------------- index helpers
+    def x_slice(self, k: int) -> slice:
+        """Indices of x_k in w."""
+        if k == 0:
+            return slice(0, 3)
+        base = 3 + (k - 1) * self.stage_w + 2
+        return slice(base, base + 3)
+
+    def u_slice(self, k: int) -> slice:
+        base = 3 + k * self.stage_w
+        return slice(base, base + 2)
+
+    def distance_row(self, slot: int, k: int) -> int:
+        """Row of g holding the distance constraint of ``slot`` at stage ``k`` (1..N)."""
+        return 3 + (k - 1) * self.stage_g + BASE_ROWS + ROWS_PER_SLOT * slot
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States ``(N+1, 3)`` and inputs ``(N, 2)`` of a primal vector."""
+        X, U, _ = self.split_w(w)
+        return X, U
+
+    def split_w(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States ``(N+1, 3)``, inputs ``(N, 2)``, duals ``(N, slots, slot_vars)``."""
+        N, sh = self.shape.N, self.shape
+        body = np.asarray(w[3:], float).reshape(N, self.stage_w)
+        X = np.vstack([np.asarray(w[0:3], float)[None], body[:, 2:5]])
+        return X, body[:, 0:2].copy(), body[:, 5:].reshape(N, sh.slots, sh.slot_vars).copy()
+
+    def join_w(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
+        N = self.shape.N
+        body = np.empty((N, self.stage_w))
+        body[:, 0:2] = U
+        body[:, 2:5] = X[1:]
+        body[:, 5:] = np.asarray(D, float).reshape(N, -1)
+        return np.concatenate([X[0], body.reshape(-1)])
+
+    def split_lam_g(self, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), terminal (1)."""
+        N, S = self.shape.N, self.shape.slots
+        body = np.asarray(lg[3 : 3 + N * self.stage_g], float).reshape(N, self.stage_g)
+        return (
+            np.asarray(lg[:3], float),
+            body[:, :BASE_ROWS].copy(),
+            body[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT).copy(),
+            np.asarray(lg[-1:], float),
+        )
+
+    def join_lam_g(self, l0: np.ndarray, base: np.ndarray, slots: np.ndarray, term: np.ndarray) -> np.ndarray:
+        N = self.shape.N
+        body = np.concatenate([base, slots.reshape(N, -1)], axis=1)
+        return np.concatenate([l0, body.reshape(-1), term])
+
+    # ----------------------------------------------------------------------------------------- bounds
+    def bounds(
+        self,
+        *,
+        v_max: float,
+        omega_max: float,
+        workspace: tuple[float, float, float, float],
+        r_p: np.ndarray,
+        eps_p: float,
+        eps_theta: float,
+        beta: float | None,
+        d_min: float,
+        active: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
+
+        ``eps_p = inf`` disables the compatibility constraint, ``beta = None`` the terminal constraint.
+        """
+        sh = self.shape
+        N, S = sh.N, sh.slots
+        x0, x1, y0, y1 = workspace
+        lbx = np.full(self.n_w, -INF)
+        ubx = np.full(self.n_w, INF)
+        body_lo = lbx[3:].reshape(N, self.stage_w)
+        body_hi = ubx[3:].reshape(N, self.stage_w)
+        body_lo[:, 0], body_hi[:, 0] = -v_max, v_max
+        body_lo[:, 1], body_hi[:, 1] = -omega_max, omega_max
+        r = np.asarray(r_p, float)[1:]
+        body_lo[:, 2], body_hi[:, 2] = x0 + r, x1 - r
+        body_lo[:, 3], body_hi[:, 3] = y0 + r, y1 - r
+        body_lo[:, 5:] = 0.0
+        lbg = np.zeros(self.n_g)
+        ubg = np.zeros(self.n_g)
+        lo = lbg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
+        hi = ubg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
+        lo[:, 3] = -INF
+        hi[:, 3] = eps_p**2 if np.isfinite(eps_p) else INF
+        lo[:, 4] = -eps_theta if np.isfinite(eps_theta) else -INF
+        hi[:, 4] = eps_theta if np.isfinite(eps_theta) else INF
+        slo = lo[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
+        shi = hi[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
+        act = np.asarray(active, bool).T  # (N, S)
+        slo[:, :, 0] = np.where(act, d_min, -INF)
+        shi[:, :, 0] = INF
+        slo[:, :, 3] = -INF
+        shi[:, :, 3] = 1.0
+        lbg[-1] = -INF
+        # beta <= 0 (no room for the tightened terminal set) makes the terminal row infeasible, not vacuous
+        ubg[-1] = (beta**2 if beta > 0 else -1.0) if beta is not None else INF
+        return lbx, ubx, lbg, ubg
+
+    # ------------------------------------------------------------------------------------- parameters
+    def param_vector(
+        self,
+        *,
+        x0: np.ndarray,
+        goal: np.ndarray,
+        xhat: np.ndarray,
+        ell: float,
+        dt: float,
+        weights: tuple[float, float, float, float],
+        G: np.ndarray,
+        g: np.ndarray,
+        m: np.ndarray,
+        slot_A: np.ndarray,
+        slot_b: np.ndarray,
+    ) -> np.ndarray:
+        """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
+        polytopes for k = 1..N (inactive pairs: any finite values)."""
+        P = self.params
+        v = np.zeros(P.size)
+        P.put(v, "x0", x0)
+        P.put(v, "goal", goal)
+        P.put(v, "xhat", xhat)
+        P.put(v, "ell", ell)
+        P.put(v, "dt", dt)
+        P.put(v, "weights", weights)
+        P.put(v, "G", G)
+        P.put(v, "g", g)
+        P.put(v, "m", m)
+        P.put(v, "slotA", slot_A)
+        P.put(v, "slotb", slot_b)
+        return v
+
+    def nlp(self) -> dict[str, ca.SX]:
+        return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}

@@ -1,0 +1,187 @@
+"""Compiled solvers, warm starts and solve results.
+
+A failed solve is a status, not an exception (docs/architecture.md, convention 3): :class:`SolveResult` says whether
+the returned point is usable (``ok``), why not, and how long it took. A point is only ``ok`` when the solver
+reports success *and* an independent evaluation of the constraints at the returned point is within
+``feas_tol`` of the bounds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..scenario import SolverSpec
+
+#: nlpsol options that belong to CasADi itself (anything else in ``solver.options`` is an IPOPT option)
+CASADI_OPTIONS = {
+    "print_time",
+    "expand",
+    "jit",
+    "compiler",
+    "jit_options",
+    "jit_temp_suffix",
+    "jit_cleanup",
+    "record_time",
+    "bound_consistency",
+    "calc_lam_x",
+    "calc_lam_p",
+    "calc_f",
+    "calc_g",
+    "error_on_fail",
+    "verbose",
+    "detect_simple_bounds",
+    "common_options",
+    "specific_options",
+    "warn_initial_bounds",
+    "iteration_callback",
+}
+
+SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small"}
+
+
+@dataclass
+class SolveResult:
+    ok: bool
+    status: str
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    cost: float
+    iterations: int
+    time_ms: float
+    max_violation: float
+    worst_constraint: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def solver_options(spec: SolverSpec, *, warm: bool) -> dict[str, Any]:
+    """CasADi ``nlpsol`` options for ``spec`` (user ``options`` override ours)."""
+    user = spec.options_dict()
+    if spec.name == "ipopt":
+        opts: dict[str, Any] = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": spec.tol,
+            "ipopt.acceptable_tol": max(spec.tol * 100, 1e-5),
+            "ipopt.constr_viol_tol": min(spec.tol, 1e-7),
+            "ipopt.acceptable_constr_viol_tol": 1e-6,
+            "ipopt.max_iter": spec.max_iter,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.linear_solver": "mumps",
+            "ipopt.honor_original_bounds": "yes",
+        }
+        if warm:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_bound_frac": 1e-6,
+                    "ipopt.warm_start_slack_bound_push": 1e-6,
+                    "ipopt.warm_start_slack_bound_frac": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
+        for k, v in user.items():
+            opts[k if "." in k or k in CASADI_OPTIONS else f"ipopt.{k}"] = v
+        return opts
+    opts = {"print_time": False}
+    opts.update(user)
+    return opts
+
+
+class CompiledSolver:
+    """An ``nlpsol`` built once for one symbolic problem, plus a constraint evaluator for the check."""
+
+    def __init__(
+        self,
+        nlp: dict[str, Any],
+        spec: SolverSpec,
+        *,
+        labels: list[str] | None = None,
+        warm: bool | None = None,
+        name: str = "local",
+        feas_tol: float = 1e-6,
+    ) -> None:
+        t0 = time.perf_counter()
+        self.spec = spec
+        self.warm = spec.warm_start if warm is None else warm
+        self.labels = labels or []
+        self.feas_tol = feas_tol
+        opts = solver_options(spec, warm=self.warm)
+        self.solver = ca.nlpsol(name, spec.name, nlp, opts)
+        self.g_fun = ca.Function("g_eval", [nlp["x"], nlp["p"]], [nlp["g"]])
+        self.build_s = time.perf_counter() - t0
+
+    def solve(
+        self,
+        *,
+        x0: np.ndarray,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        lam_g0: np.ndarray | None = None,
+        lam_x0: np.ndarray | None = None,
+    ) -> SolveResult:
+        args: dict[str, Any] = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        if self.warm and lam_g0 is not None:
+            args["lam_g0"] = lam_g0
+        if self.warm and lam_x0 is not None:
+            args["lam_x0"] = lam_x0
+        t0 = time.perf_counter()
+        try:
+            sol = self.solver(**args)
+            err = ""
+        except RuntimeError as exc:  # CasADi raises on NaN evaluations etc.
+            sol, err = None, str(exc).splitlines()[0] if str(exc) else "solver error"
+        ms = (time.perf_counter() - t0) * 1e3
+        stats = self.solver.stats()
+        status = str(stats.get("return_status", "unknown")) if sol is not None else f"error: {err}"
+        iters = int(stats.get("iter_count", 0) or 0)
+        if sol is None:
+            n = len(x0)
+            return SolveResult(
+                False,
+                status,
+                np.asarray(x0, float),
+                np.zeros(len(lbg)),
+                np.zeros(n),
+                np.inf,
+                iters,
+                ms,
+                np.inf,
+            )
+        w = np.asarray(sol["x"], float).ravel()
+        gval = np.asarray(self.g_fun(w, p), float).ravel()
+        viol_g = np.maximum(lbg - gval, gval - ubg)
+        viol_x = np.maximum(lbx - w, w - ubx)
+        vg = float(np.max(viol_g)) if viol_g.size else 0.0
+        vx = float(np.max(viol_x)) if viol_x.size else 0.0
+        worst = ""
+        if viol_g.size and self.labels:
+            worst = self.labels[int(np.argmax(viol_g))]
+        maxv = max(vg, vx, 0.0)
+        finite = bool(np.all(np.isfinite(w)))
+        success = bool(stats.get("success", False)) or status in SUCCESS_STATUSES
+        ok = success and finite and maxv <= self.feas_tol
+        if success and not ok:
+            status = f"{status} (rejected: max violation {maxv:.2e} at {worst or 'bounds'})"
+        return SolveResult(
+            ok=ok,
+            status=status,
+            w=w,
+            lam_g=np.asarray(sol["lam_g"], float).ravel(),
+            lam_x=np.asarray(sol["lam_x"], float).ravel(),
+            cost=float(sol["f"]),
+            iterations=iters,
+            time_ms=ms,
+            max_violation=maxv,
+            worst_constraint=worst,
+        )

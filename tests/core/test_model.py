@@ -1,0 +1,52 @@
+import casadi as ca
+import numpy as np
+
+from drmpc.core import model
+
+
+def test_numpy_and_casadi_dynamics_agree(rng):
+    F = model.casadi_step()
+    for _ in range(50):
+        xi = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+        u = rng.uniform([-1, -2], [1, 2])
+        ell, dt = rng.uniform(0.05, 0.5), rng.uniform(0.05, 1.0)
+        a = model.euler_np(xi, u, ell, dt)
+        b = np.asarray(F(xi, u, ell, dt)).ravel()
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
+
+
+def test_head_point_kinematics():
+    # heading 0: v moves the head point along x, omega moves it along y at speed ell * omega
+    xi = np.array([1.0, 2.0, 0.0])
+    np.testing.assert_allclose(model.rhs_np(xi, [0.5, 0.0], 0.2), [0.5, 0.0, 0.0])
+    np.testing.assert_allclose(model.rhs_np(xi, [0.0, 1.0], 0.2), [0.0, 0.2, 1.0], atol=1e-15)
+    # B(theta) is invertible with det = ell: mapping a head velocity back gives the input
+    u = model.head_velocity_to_input(0.7, model.input_to_head_velocity(0.7, [0.3, -0.4], 0.25), 0.25)
+    np.testing.assert_allclose(u, [0.3, -0.4], atol=1e-14)
+
+
+def test_axle_midpoint_behind_head_point():
+    xi = np.array([1.0, 1.0, np.pi / 2])
+    np.testing.assert_allclose(model.axle_midpoint(xi, 0.2), [1.0, 0.8], atol=1e-15)
+
+
+def test_rk4_matches_closed_form_unicycle(rng):
+    # constant (v, w): the axle midpoint moves on a circle of radius v / w
+    for _ in range(10):
+        th, v, w, ell, dt = rng.uniform(-3, 3), rng.uniform(0.1, 1), rng.uniform(0.2, 1.5), 0.2, 0.6
+        c0 = np.array([0.3, -0.2])
+        xi = np.array([*(c0 + ell * np.array([np.cos(th), np.sin(th)])), th])
+        x1 = model.rk4_np(xi, [v, w], ell, dt, substeps=50)
+        th1 = th + w * dt
+        c1 = c0 + (v / w) * np.array([np.sin(th1) - np.sin(th), -np.cos(th1) + np.cos(th)])
+        np.testing.assert_allclose(model.axle_midpoint(x1, ell), c1, atol=1e-9)
+        assert abs(x1[2] - th1) < 1e-12
+        # the Euler step stays within the documented mismatch bound
+        e = model.euler_np(xi, [v, w], ell, dt)
+        assert np.linalg.norm(e[:2] - x1[:2]) <= model.euler_mismatch_bound(1.0, 1.5, ell, dt) + 1e-12
+
+
+def test_casadi_rhs_symbolic():
+    xi, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    expr = model.rhs(ca, xi, u, 0.3)
+    assert expr.shape == (3, 1)

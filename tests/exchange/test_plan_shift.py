@@ -1,0 +1,105 @@
+"""The sets a receiver assumes for a late or lost neighbour (docs/formulation.md §4), checked on a real closed loop:
+they contain the neighbour's true body, and they nest from one step to the next."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from drmpc.exchange import AssumedPlan, reach_per_step
+from drmpc.plant import Plant
+from drmpc.run import DistributedTeam
+from drmpc.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def loop():
+    sc = replace(load_scenario("paper"), steps=16)
+    team = DistributedTeam(sc)
+    team.plan_initial()
+    team.start()
+    plant = Plant(sc)
+    T = sc.steps
+    x = np.array([a.start_array for a in sc.agents])
+    states, announced = [x.copy()], []
+    for t in range(T):
+        announced.append(team.announced(t))
+        res = team.step(t, x)
+        x = np.array([plant.step(i, x[i], r.u)[0] for i, r in enumerate(res)])
+        states.append(x.copy())
+    team.close()
+    return sc, team.params, np.array(states), announced
+
+
+def _inside(P, vertices: np.ndarray, tol: float = 1e-9) -> bool:
+    return bool(np.all(vertices @ P.A.T <= P.b[None, :] + tol))
+
+
+def _stage_set(plan: AssumedPlan, k: int):
+    xs = plan.states[k]
+    return plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
+
+
+def _body_at(params, i: int, x: np.ndarray) -> np.ndarray:
+    return params[i].body.transform(x[:2], x[2]).vertices
+
+
+def test_shift_indexes_states_and_margins_as_formulated():
+    from drmpc.core import box
+
+    N = 5
+    X = np.arange(3 * (N + 1), dtype=float).reshape(N + 1, 3)
+    s = np.array([0.0, 0.1, 0.25, 0.4, 0.6, 0.9])
+    p = AssumedPlan("a", 4, X, s, box(0.4, 0.3))
+    q = p.shifted(2, e=0.05, reach=1.0)
+    assert q.step == 6
+    assert np.array_equal(q.states, X[[2, 3, 4, 5, 5, 5]])
+    # stage k keeps s(k), grows by n e, and by reach for every step past the horizon
+    assert np.allclose(q.margins, s + 2 * 0.05 + np.array([0, 0, 0, 0, 1, 2]) * 1.0)
+    assert p.shifted(0, 0.05) is p
+    r = p.reachable(7, reach=1.0, m1=0.01, stop_steps=4)
+    n = np.minimum(np.arange(N + 1) + 3, 4)
+    assert np.allclose(r.margins, 0.01 + n * 1.01) and np.all(r.states == X[0])
+    assert reach_per_step(0.6, 1.044, 0.38, 1.5) == pytest.approx(0.6 * (1.044 + 0.38 * 1.5))
+
+
+def test_shifted_sets_contain_the_true_body_and_nest(loop):
+    sc, params, states, announced = loop
+    T, N = len(announced), sc.horizon
+    checked = 0
+    for t in range(T):
+        for i, a in enumerate(sc.agents):
+            p = params[i]
+            reach = reach_per_step(sc.dt, p.s_bar, p.rho, p.omega_max)
+            P = announced[t][a.id]
+            for n in range(1, 5):
+                Q = P.shifted(n, p.e, reach)
+                Qn = P.shifted(n + 1, p.e, reach)
+                for k in range(1, N + 1):
+                    tau = t + n + k
+                    if tau <= T:  # the true body at t+n+k lies in the shifted set of stage k
+                        assert _inside(_stage_set(Q, k), _body_at(params, i, states[tau][i])), (t, a.id, n, k)
+                        checked += 1
+                    if k < N:  # nesting: one more missed step, one stage less, a set inside the old one
+                        assert Qn.margins[k] <= Q.margins[k + 1] + 1e-12
+                        assert np.array_equal(Qn.states[k], Q.states[k + 1])
+                        if t + n + 1 < T:  # and the plan that does arrive then lies inside it too
+                            fresh = _stage_set(announced[t + n + 1][a.id], k)
+                            assert _inside(_stage_set(Q, k + 1), fresh.vertices), (t, a.id, n, k)
+    assert checked > 1000
+
+
+def test_reachable_set_contains_the_true_body(loop):
+    sc, params, states, announced = loop
+    T, N = len(announced), sc.horizon
+    for t in range(T):
+        for i, a in enumerate(sc.agents):
+            p = params[i]
+            reach = reach_per_step(sc.dt, p.s_bar, p.rho, p.omega_max)
+            m1 = sc.disturbance.position + p.rho * sc.disturbance.heading
+            R = announced[t][a.id].reachable(t, reach, m1, stop_steps=None)
+            for k in range(0, N + 1):
+                if t + k <= T:
+                    assert _inside(_stage_set(R, k), _body_at(params, i, states[t + k][i])), (t, a.id, k)

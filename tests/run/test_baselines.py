@@ -1,0 +1,183 @@
+"""The comparison's methods: nominal is robust without margins, CAPF is unsaturated, centralized is the reference."""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+import numpy as np
+import pytest
+
+from drmpc.agents import Agent, SolverPool
+from drmpc.core import euler_np, head_velocity_to_input
+from drmpc.design import derive_params, plan_cost
+from drmpc.report import metrics
+from drmpc.run import CapfTeam, CentralizedTeam, DistributedTeam, prepare, repulsion_speed, run
+from drmpc.scenario import CapfSpec, load_scenario
+
+# fields of AgentParams that the robustness margins may change; everything else must be identical
+MARGIN_FIELDS = {"tube", "m", "s", "alpha", "beta"}
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario("paper")
+
+
+# ------------------------------------------------------------------------------------------------- nominal
+
+
+def test_nominal_differs_from_robust_only_in_the_margins(paper):
+    rob, _ = derive_params(paper, "robust")
+    nom, _ = derive_params(paper, "nominal")
+    for pr, pn in zip(rob, nom, strict=True):
+        for f in fields(pr):
+            if f.name in MARGIN_FIELDS:
+                continue
+            a, b = getattr(pr, f.name), getattr(pn, f.name)
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=f.name)
+            elif f.name == "body":
+                np.testing.assert_array_equal(a.A, b.A)
+                np.testing.assert_array_equal(a.b, b.b)
+            else:
+                assert a == b, f.name
+        assert np.all(pn.m == 0) and np.all(pn.tube.r_p == 0) and np.all(pn.tube.r_theta == 0)
+        assert np.all(pr.m[1:] > 0)
+        # announced margins: the same compatibility part k e, plus the own tube for robust only
+        np.testing.assert_allclose(pr.s - pn.s, pr.m, rtol=0, atol=1e-15)
+        assert pn.alpha == pn.beta and pr.alpha == pytest.approx(pr.beta + pr.tube.r_p[-1])
+
+
+def test_nominal_builds_the_same_problem_with_other_numbers(paper):
+    rob, _ = derive_params(paper, "robust")
+    nom, _ = derive_params(paper, "nominal")
+    pool = SolverPool(paper.controller.solver)
+    N = paper.horizon
+    table = [[("o", o)] * N for o in range(len(paper.obstacles))]  # the same slots for both
+    for i in range(paper.n_agents):
+        ar, an = Agent(paper, rob, i, pool), Agent(paper, nom, i, pool)
+        assert ar.full_shape == an.full_shape
+        x0 = paper.agents[i].start_array
+        br, bn = ar.build_inputs(x0, {}, table=table), an.build_inputs(x0, {}, table=table)
+        assert br["problem"] is bn["problem"] and br["solver"] is bn["solver"]  # one compiled structure serves both
+        prob = br["problem"]
+        ir, inn = br["args"], bn["args"]
+        # parameters: only the body margins m(k) differ
+        diff = np.flatnonzero(ir["p"] != inn["p"])
+        m_slice = prob.params.slices["m"][0]
+        assert diff.size and set(diff) <= set(range(m_slice.start, m_slice.stop))
+        # variable bounds: only the tightened workspace rows of the positions
+        pos = {prob.x_slice(k).start + c for k in range(1, paper.horizon + 1) for c in (0, 1)}
+        for key in ("lbx", "ubx"):
+            d = np.flatnonzero(ir[key] != inn[key])
+            assert d.size and set(d) <= pos, key
+        # constraint bounds: only the terminal row (beta vs alpha - r_p(N)) may differ
+        for key in ("lbg", "ubg"):
+            d = np.flatnonzero(ir[key] != inn[key])
+            assert set(d) <= {prob.n_g - 1}, key
+        # and the neighbours see the announced margins s, which differ by m
+        np.testing.assert_allclose(ar.assumed_plan(0).margins - an.assumed_plan(0).margins, rob[i].m, atol=1e-15)
+
+
+def test_prepare_knows_every_method(paper):
+    assert isinstance(prepare(paper, "nominal"), DistributedTeam)
+    assert isinstance(prepare(paper, "capf"), CapfTeam)
+    with pytest.raises(ValueError, match="unknown method"):
+        prepare(paper, "potential")
+
+
+# ---------------------------------------------------------------------------------------------------- CAPF
+
+
+def test_capf_inputs_are_unsaturated_and_flagged(paper):
+    sc = replace(paper, steps=8)
+    log = run(replace(sc, controller=replace(sc.controller, method="capf")))
+    assert log.method == "capf"
+    team = CapfTeam(sc)
+    for t in range(log.n_steps):
+        for i, a in enumerate(sc.agents):
+            pdot, _ = team.head_velocity(i, log.states[:, t])
+            u = head_velocity_to_input(log.states[i, t, 2], pdot, a.robot.offset)
+            np.testing.assert_allclose(log.inputs[i, t], u, rtol=0, atol=1e-12)  # exactly B^-1 pdot, no clipping
+            # the plant integrated that very input
+            nxt = euler_np(log.states[i, t], log.inputs[i, t], a.robot.offset, sc.dt) + log.disturbance[i, t]
+            np.testing.assert_allclose(log.states[i, t + 1], nxt, rtol=0, atol=1e-12)
+    iv = metrics.input_violation(log)
+    U = log.inputs
+    manual = np.maximum(0, np.maximum(np.abs(U[..., 0]) - 1.0, np.abs(U[..., 1]) - 1.5))
+    np.testing.assert_allclose(iv, manual)
+    m = metrics.summarize(log)
+    assert m["max_input_violation"] > 0.1 and not m["inputs_in_bounds"]
+    assert m["max_input_violation"] == pytest.approx(float(manual.max()))
+    assert log.report["all_pass"] is False  # CAPF claims no guarantee
+
+
+def test_capf_violation_is_zero_for_a_run_inside_the_bounds():
+    doc = {
+        "name": "capf-gentle",
+        "steps": 15,
+        "workspace": [-1, 4, -1, 4],
+        "agents": [{"id": "a1", "start": [0.0, 0.0, 0.785], "goal": [2.0, 2.0]}],
+        "controller": {"method": "capf", "capf": {"k_a": 0.2, "k_c": 0.0}},
+    }
+    log = run(load_scenario(doc))
+    assert log.method == "capf"
+    assert float(metrics.input_index(log).max()) < 1.0
+    assert np.all(metrics.input_violation(log) == 0.0)
+    assert metrics.summarize(log)["max_input_violation"] == 0.0
+
+
+def test_repulsion_grows_as_the_distance_falls_below_the_influence():
+    g = CapfSpec(k_r=2.0, influence=0.5)
+    assert repulsion_speed(0.5, g) == 0.0 and repulsion_speed(0.9, g) == 0.0
+    vals = [repulsion_speed(d, g) for d in (0.4, 0.2, 0.0)]
+    assert vals == sorted(vals) and vals[-1] == pytest.approx(1.0)
+
+
+# --------------------------------------------------------------------------------------------- centralized
+
+
+def test_centralized_initial_cost_is_no_higher_than_the_distributed_plans(paper):
+    cen = CentralizedTeam(paper)
+    init = cen.plan_initial()
+    dist_cost = sum(plan_cost(p, init.X[i], init.U[i]) for i, p in enumerate(cen.params))
+    cen.start()
+    starts = np.array([a.start_array for a in paper.agents])
+    steps = cen.step(0, starts)
+    assert all(s.status == "ok" for s in steps)
+    cen_cost = sum(s.cost for s in steps)
+    # the initial plan is feasible for the centralised problem (s_j >= m_j), so its optimum is no higher; the
+    # comparison is at IPOPT's tolerance (1e-6 on the scaled KKT conditions): an interior-point solve started
+    # at that plan may end a hair above it (measured: 1.6e-9 relative)
+    assert cen_cost <= dist_cost * (1 + 1e-6)
+    # and no higher than the distributed agents' own first solves from the same plan
+    team = DistributedTeam(paper, "robust")
+    team.plan_initial()
+    team.start()
+    first = team.step(0, starts)
+    assert all(s.status == "ok" for s in first)
+    assert cen_cost <= sum(s.cost for s in first) * (1 + 1e-6)  # same tolerance as above
+    # every agent's plan keeps the tightened constraints: inputs in U, terminal set reached
+    for i, s in enumerate(steps):
+        p = cen.params[i]
+        assert np.all(np.abs(s.U[:, 0]) <= p.v_max + 1e-7) and np.all(np.abs(s.U[:, 1]) <= p.omega_max + 1e-7)
+        assert np.linalg.norm(s.X[-1, :2] - p.goal) <= p.beta + 1e-6
+        assert s.solve_ms == steps[0].solve_ms  # the joint solve's time, recorded for every agent
+
+
+def test_centralized_failure_falls_back_to_the_shifted_plan_and_is_recorded(paper):
+    sc = replace(paper, steps=3)
+    cen = CentralizedTeam(sc)
+    cen.force_failure({1})
+    log = run(sc, controller=cen)
+    assert log.method == "centralized"
+    assert list(log.status[:, 1]) == ["fallback"] * sc.n_agents
+    assert list(log.status[:, 0]) == ["ok"] * sc.n_agents and list(log.status[:, 2]) == ["ok"] * sc.n_agents
+    assert [e["step"] for e in log.events if e["kind"] == "fallback"] == [1] * sc.n_agents
+    # the fallback plan is the previous plan shifted, re-simulated from the measured state: it starts there and
+    # stays within the error tube r_p(k) of the previous plan
+    for i, p in enumerate(cen.params):
+        np.testing.assert_allclose(log.plans[i, 1, 0], log.states[i, 1])
+        gap = np.linalg.norm(log.plans[i, 1, :-1, :2] - log.plans[i, 0, 1:, :2], axis=1)
+        assert np.all(gap <= p.tube.r_p[1:] + 1e-9)
+    assert metrics.summarize(log)["fallbacks"] == sc.n_agents
