@@ -50,3 +50,43 @@ def test_casadi_rhs_symbolic():
     xi, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     expr = model.rhs(ca, xi, u, 0.3)
     assert expr.shape == (3, 1)
+
+
+def test_exact_step_is_the_unicycle_under_zero_order_hold(rng):
+    """Closed form against a fine RK4 of the continuous equations, through omega = 0 and near the switch to
+    the Taylor series."""
+    for w in [0.0, 1e-9, -1e-6, 0.999e-3 / 0.6, 1.001e-3 / 0.6, *rng.uniform(-2, 2, 20)]:
+        xi = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
+        u = np.array([rng.uniform(-1, 1), w])
+        ell, dt = rng.uniform(0.05, 0.4), rng.uniform(0.05, 1.0)
+        np.testing.assert_allclose(model.exact_np(xi, u, ell, dt), model.rk4_np(xi, u, ell, dt, 400), atol=1e-11)
+
+
+def test_exact_step_numpy_and_casadi_agree_and_are_smooth(rng):
+    x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    F = ca.Function("f", [x, u], [model.exact_step(ca, x, u, 0.2, 0.6)])
+    J = ca.Function("j", [x, u], [ca.jacobian(model.exact_step(ca, x, u, 0.2, 0.6), u)])
+    for _ in range(30):
+        xi, uu = rng.uniform([-3, -3, -3], [3, 3, 3]), rng.uniform([-1, -2], [1, 2])
+        np.testing.assert_allclose(np.asarray(F(xi, uu)).ravel(), model.exact_np(xi, uu, 0.2, 0.6), atol=1e-13)
+    # the Jacobian is continuous across omega = 0 and the series switch (no jump, no NaN)
+    Js = [np.asarray(J([0.1, 0.2, 0.4], [0.8, w])) for w in (-2e-3, -1e-3 / 0.6, -1e-9, 0.0, 1e-9, 1e-3 / 0.6, 2e-3)]
+    assert all(np.all(np.isfinite(j)) for j in Js)
+    for a, b in zip(Js, Js[1:], strict=False):
+        assert np.max(np.abs(a - b)) < 1e-3
+
+
+def test_arc_poses_follow_the_exact_step(rng):
+    xi, u = np.array([0.5, -0.5, 1.0]), np.array([0.7, -1.3])
+    f = np.linspace(0.0, 1.0, 11)
+    P = model.arc_poses(xi, u, 0.2, 0.6, f)
+    for k, fk in enumerate(f):
+        np.testing.assert_allclose(P[k], model.exact_np(xi, u, 0.2, 0.6 * fk), atol=1e-14)
+    # consecutive sub-samples are no farther apart than the head-point speed bound allows
+    assert np.max(np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1)) <= model.speed_bound(1, 1.5, 0.2) * 0.06 + 1e-12
+
+
+def test_euler_is_the_exact_step_only_to_first_order():
+    xi, u = np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.5])
+    gap = np.linalg.norm(model.euler_np(xi, u, 0.2, 0.6)[:2] - model.exact_np(xi, u, 0.2, 0.6)[:2])
+    assert 0.2 < gap <= model.euler_mismatch_bound(1.0, 1.5, 0.2, 0.6)  # 0.27 m of 0.28 m: the issue's number

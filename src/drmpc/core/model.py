@@ -5,6 +5,13 @@ The head point sits at distance ``ell`` ahead of the axle midpoint, so
 
     p' = B(theta) u,   theta' = omega,   B(theta) = [[cos, -ell sin], [sin, ell cos]].
 
+Two discretisations under zero-order hold (the input held over a step of length ``dt``):
+
+* ``exact``: the closed-form solution (the axle midpoint moves on a circular arc of radius v / omega, the
+  head point rides ``ell`` ahead of it), written with sinc-type functions that are smooth through
+  ``omega = 0``. This is what a robot driven with held inputs does, and the default prediction model.
+* ``euler``: ``xi + dt * rhs(xi, u)``, the paper's model, kept for the reproduction.
+
 The functions below take a ``lib`` argument (``numpy`` or ``casadi``) and build the expressions from
 ``lib.cos``/``lib.sin`` only, so the optimiser and the simulator integrate the very same equations.
 """
@@ -47,6 +54,83 @@ def rk4_step(lib: ModuleType, xi: Any, u: Any, ell: Any, dt: Any, substeps: int 
         k4 = rhs(lib, x + h * k3, u, ell)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
+
+
+#: below this |omega dt| the sinc-type functions use their Taylor series (error < 1e-16 relative)
+_SMALL_TURN = 1e-3
+
+
+def _sinc_terms(lib: ModuleType, a: Any) -> tuple[Any, Any]:
+    """``(sin(a)/a, (1 - cos(a))/a)``, smooth and finite through ``a = 0`` (NumPy arrays or CasADi)."""
+    a2 = a * a
+    taylor_s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
+    taylor_c = a / 2.0 - a * a2 / 24.0 + a * a2 * a2 / 720.0
+    if lib is ca:
+        small = ca.fabs(a) < _SMALL_TURN
+        safe = ca.if_else(small, _SMALL_TURN, a)
+        return ca.if_else(small, taylor_s, ca.sin(safe) / safe), ca.if_else(small, taylor_c, (1 - ca.cos(safe)) / safe)
+    a = np.asarray(a, float)
+    small = np.abs(a) < _SMALL_TURN
+    safe = np.where(small, _SMALL_TURN, a)
+    return np.where(small, taylor_s, np.sin(safe) / safe), np.where(small, taylor_c, (1 - np.cos(safe)) / safe)
+
+
+def exact_step(lib: ModuleType, xi: Any, u: Any, ell: Any, dt: Any) -> Any:
+    """The unicycle's exact motion over ``dt`` with ``u`` held (zero-order hold), in closed form.
+
+    With ``a = omega dt``: the axle midpoint moves by ``v dt R(theta) (sin(a)/a, (1 - cos(a))/a)`` and the
+    heading by ``a``; the head point is the new axle midpoint plus ``ell (cos, sin)`` of the new heading.
+    """
+    th, v, w = xi[2], u[0], u[1]
+    a = w * dt
+    sa, ca_ = _sinc_terms(lib, a)
+    c, s = lib.cos(th), lib.sin(th)
+    th1 = th + a
+    dx = v * dt * (c * sa - s * ca_) + ell * (lib.cos(th1) - c)
+    dy = v * dt * (s * sa + c * ca_) + ell * (lib.sin(th1) - s)
+    return _pack(lib, [xi[0] + dx, xi[1] + dy, th1]) if lib is ca else np.array([xi[0] + dx, xi[1] + dy, th1])
+
+
+#: the prediction / plant models by name (``controller.model``, ``plant.integrator``)
+STEPS = {"exact": exact_step, "euler": euler_step}
+
+
+def model_step(lib: ModuleType, name: str, xi: Any, u: Any, ell: Any, dt: Any) -> Any:
+    """One step of the named discretisation (``exact`` or ``euler``)."""
+    try:
+        fn = STEPS[name]
+    except KeyError:
+        raise ValueError(f"unknown model {name!r}; expected one of {tuple(STEPS)}") from None
+    return fn(lib, xi, u, ell, dt)
+
+
+def exact_np(xi: np.ndarray, u: np.ndarray, ell: float, dt: float) -> np.ndarray:
+    return exact_step(np, np.asarray(xi, float), np.asarray(u, float), ell, dt)
+
+
+def step_np(name: str, xi: np.ndarray, u: np.ndarray, ell: float, dt: float) -> np.ndarray:
+    """One step of the named model in NumPy."""
+    return model_step(np, name, np.asarray(xi, float), np.asarray(u, float), ell, dt)
+
+
+def arc_poses(xi: np.ndarray, u: np.ndarray, ell: float, dt: float, fractions: np.ndarray) -> np.ndarray:
+    """Exact poses ``(len(fractions), 3)`` at times ``f dt`` into a step from ``xi`` with ``u`` held."""
+    f = np.asarray(fractions, float)
+    xi = np.asarray(xi, float)
+    u = np.asarray(u, float)
+    th, v, w = xi[2], u[0], u[1]
+    a = w * dt * f
+    sa, ca_ = _sinc_terms(np, a)
+    c, s = np.cos(th), np.sin(th)
+    th1 = th + a
+    x = xi[0] + v * dt * f * (c * sa - s * ca_) + ell * (np.cos(th1) - c)
+    y = xi[1] + v * dt * f * (s * sa + c * ca_) + ell * (np.sin(th1) - s)
+    return np.stack([x, y, th1], axis=-1)
+
+
+def body_point_speed(v_max: float, omega_max: float, ell: float, rho: float) -> float:
+    """Largest speed of any body point within ``rho`` of the head point: ``s_bar + rho omega_max``."""
+    return speed_bound(v_max, omega_max, ell) + rho * omega_max
 
 
 def rhs_np(xi: np.ndarray, u: np.ndarray, ell: float) -> np.ndarray:

@@ -6,7 +6,7 @@ import zlib
 
 import numpy as np
 
-from ..core import euler_np, rk4_np
+from ..core import rk4_np, step_np
 from ..scenario import Scenario
 from .disturbance import adversarial_disturbance, sample_disturbance
 
@@ -41,7 +41,7 @@ class Plant:
         sc = self.scenario
         if sc.plant.integrator == "rk4":
             return rk4_np(xi, u, self.ells[i], sc.dt)
-        return euler_np(xi, u, self.ells[i], sc.dt)
+        return step_np(sc.plant.integrator, xi, u, self.ells[i], sc.dt)  # "exact" (closed-form arc) or "euler"
 
     def step(self, i: int, xi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         nxt = self.nominal(i, xi, u)
