@@ -27,8 +27,9 @@ from ..errors import InitialPlanError
 from ..exchange import AssumedPlan
 from ..scenario import Scenario, SolverSpec
 from ..solve import CompiledSolver, LocalProblem
-from .agent import Agent, Key
+from .agent import Agent
 from .guess import ranked_guesses
+from .slots import Key
 
 #: pairs whose sequential plans stay this much farther apart than their bounding discs are not coupled
 PAIR_MARGIN = 1.0
@@ -161,7 +162,7 @@ class JointProblem:
             D = np.zeros((ag.N, prob.shape.slots, prob.shape.slot_vars))
             for s, key in enumerate(self.keys[i]):
                 for k in range(1, ag.N + 1):
-                    D[k - 1, s] = ag._dual_guess(X[i][k], k, key, plans)
+                    D[k - 1, s] = ag.dual_guess(X[i][k], k, key, plans)
             parts.append(prob.join_w(X[i], U[i], D))
         return np.concatenate(parts)
 
@@ -316,7 +317,7 @@ def initial_plan(
             for n, i in enumerate(group):
                 prob = jp.problems[n]
                 X[i], U[i] = prob.unpack(wparts[n])
-                agents[i].remember_arrays(prob, jp.tables[n], wparts[n], lxparts[n], lgparts[n], shift=False)
+                agents[i].warm.remember(prob, jp.tables[n], wparts[n], lxparts[n], lgparts[n], shift=False)
                 warm[i] = agents[i].warm_state()
         status = ", ".join(sorted(set(statuses))) or "no coupled agents"
         # the joint problems couple only nearby pairs: every pair is checked exactly (condition 6) before use; a
