@@ -14,6 +14,10 @@ Array conventions (docs/architecture.md, convention 5): ``A`` agents, ``T`` comp
 ``report`` is the §8 sufficient-condition report as a plain dict (see :mod:`drmpc.design.terminal`);
 ``params`` holds the derived controller parameters per agent (alpha, k_f, eps, margins ...).
 
+Both closed loops (the simulator's :func:`drmpc.run.run` and the distributed recorder) build their log with
+:meth:`RunLog.from_records` from per-agent, per-step records, so the arrays, the parameters and the provenance
+in ``meta`` are assembled in one place.
+
 Files (:meth:`RunLog.save`): ``scenario.yaml``, ``trajectory.csv`` (one row per agent per sampling instant,
 floats written with ``repr`` so they read back bit-exactly, see :func:`read_trajectory_csv`),
 ``summary.json`` (report, params, metrics, events, meta) and the figures. Every file is written atomically.
@@ -25,13 +29,16 @@ import csv
 import io
 import math
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..design import AgentParams, Report
 from ..scenario import Scenario
+from .meta import package_version, safe_fingerprint
 
 #: header of ``trajectory.csv``
 TRAJECTORY_COLUMNS: tuple[str, ...] = (
@@ -134,6 +141,86 @@ class RunLog:
     params: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     interrupted: bool = False
+
+    @classmethod
+    def from_records(
+        cls,
+        scenario: Scenario,
+        method: str,
+        records: Sequence[Mapping[int, Mapping[str, Any]]],
+        steps: int,
+        *,
+        events: list[dict[str, Any]],
+        report: Report,
+        params: Sequence[AgentParams],
+        initial_plan: Any = None,
+        meta_head: Mapping[str, Any] | None = None,
+        meta_tail: Mapping[str, Any] | None = None,
+        interrupted: bool = False,
+    ) -> RunLog:
+        """The log of ``steps`` closed-loop steps from ``records[i][t]``: what agent i did at step t.
+
+        A record holds ``u`` (applied input), ``w`` (the plant's disturbance), ``x_next`` (the state at t + 1),
+        ``X`` (the plan applied), ``solve_ms``, ``iterations`` and ``status``; other keys are ignored. A step
+        without a record holds the robot where it was last known (status ``"lost"``, zero input, no plan).
+        ``initial_plan`` (an :class:`~drmpc.agents.InitialPlan` or ``None``) and the scenario fingerprint go
+        into ``meta`` between ``meta_head`` and ``meta_tail``, after the package version.
+        """
+        sc = scenario
+        A, N, T = sc.n_agents, sc.horizon, int(steps)
+        states = np.zeros((A, T + 1, 3))
+        inputs = np.zeros((A, T, 2))
+        dist = np.zeros((A, T, 3))
+        plans = np.full((A, T, N + 1, 3), np.nan)
+        solve_ms = np.zeros((A, T))
+        iters = np.zeros((A, T), dtype=int)
+        status = np.full((A, T), "lost", dtype=object)
+        for i in range(A):
+            states[i, 0] = sc.agents[i].start_array
+            recs = records[i]
+            for t in range(T):
+                r = recs.get(t)
+                if r is None:
+                    states[i, t + 1] = states[i, t]  # no record: the robot is held where it was last known
+                    continue
+                inputs[i, t] = r["u"]
+                dist[i, t] = r["w"]
+                states[i, t + 1] = r["x_next"]
+                plans[i, t] = r["X"]
+                solve_ms[i, t] = r["solve_ms"]
+                iters[i, t] = r["iterations"]
+                status[i, t] = r["status"]
+        init = initial_plan
+        meta = {
+            "drmpc_version": package_version(),
+            **(meta_head or {}),
+            "initial_plan": None
+            if init is None
+            else {
+                "method": init.method,
+                "status": init.status,
+                "time_s": init.time_s,
+                "iterations": init.iterations,
+            },
+            "fingerprint": safe_fingerprint(sc),
+            **(meta_tail or {}),
+        }
+        return cls(
+            scenario=sc,
+            method=method,
+            states=states,
+            inputs=inputs,
+            disturbance=dist,
+            plans=plans,
+            solve_ms=solve_ms,
+            iterations=iters,
+            status=status,
+            events=events,
+            report=report.as_dict(),
+            params={"d_min": sc.controller.d_min, "agents": {p.id: p.as_dict() for p in params}},
+            meta=meta,
+            interrupted=interrupted,
+        )
 
     @property
     def agent_ids(self) -> tuple[str, ...]:

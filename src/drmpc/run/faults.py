@@ -1,11 +1,20 @@
-"""Injected solver failures: the scenario's ``faults`` and their seeded streams."""
+"""Every injected fault in one place: the simulator's solver failures and the distributed runtime's drills.
+
+* the scenario's ``faults`` (:func:`failure_steps`, seeded by :func:`fault_rng`): solves forced to fail, the
+  same in ``drmpc run`` and ``drmpc launch``;
+* the runtime's :class:`Faults` (``drmpc agent --delay-steps/--crash-at/--inject-bad``, parsed with
+  :func:`parse_steps`) and the malformed messages it publishes (:func:`bad_messages`).
+"""
 
 from __future__ import annotations
 
 import zlib
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..errors import ScenarioError
+from ..exchange import AssumedPlan, encode_plan
 from ..scenario import Scenario
 
 #: tag of the injected-failure streams (kept apart from the disturbance streams)
@@ -31,3 +40,59 @@ def failure_steps(scenario: Scenario, steps: int, extra: dict[str, set[int]] | N
     for aid, st in (extra or {}).items():
         out.setdefault(aid, set()).update(int(k) for k in st if k < steps)
     return {aid: st for aid, st in out.items() if st}
+
+
+@dataclass
+class Faults:
+    """Fault injection for tests and drills (``drmpc agent --delay-steps/--crash-at/--inject-bad``).
+
+    ``delay_steps``: the plans of these steps are published ``delay_s`` seconds late (default: twice the
+    deadline), past the neighbours' deadline. ``crash_at``: the process kills itself (SIGKILL, no clean-up)
+    right after publishing its plan of that step. ``inject_bad``: at that step the agent also publishes one
+    malformed message of each kind under its own key. ``fail_steps``: its solver fails at these steps.
+    """
+
+    delay_steps: frozenset[int] = frozenset()
+    delay_s: float | None = None
+    crash_at: int | None = None
+    inject_bad: int | None = None
+    fail_steps: frozenset[int] = frozenset()
+
+
+def parse_steps(text: str) -> frozenset[int]:
+    """``"3-5"``, ``"2,7"`` or ``"3-5,9"`` -> the set of steps."""
+    out: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        a, _, b = part.partition("-")
+        try:
+            lo, hi = int(a), int(b) if b else int(a)
+        except ValueError:
+            raise ScenarioError("--delay-steps", f"expected steps like 3-5 or 2,7, found {text!r}") from None
+        if lo < 0 or hi < lo:
+            raise ScenarioError("--delay-steps", f"expected an increasing range of steps >= 0, found {part!r}")
+        out.update(range(lo, hi + 1))
+    return frozenset(out)
+
+
+def bad_messages(plan: AssumedPlan, fingerprint: str, t: int) -> dict[str, bytes]:
+    """Malformed variants of a good plan message, one per check a receiver makes (for fault injection/tests)."""
+    good = encode_plan(plan, fingerprint)
+    other = "0123456789abcdef" if fingerprint != "0123456789abcdef" else "fedcba9876543210"
+    nan_states = plan.states.copy()
+    nan_states[3, 0] = np.nan
+    out = {
+        "garbage": b"\x00not a drmpc message\xff" * 3,
+        "truncated": good[: len(good) // 2],
+        "magic": b"XXXX" + good[4:],
+        "version": good[:4] + bytes([99]) + good[5:],
+        "fingerprint": encode_plan(plan, other),
+        "nonfinite": encode_plan(replace(plan, states=nan_states), fingerprint),
+        "shape": encode_plan(replace(plan, states=plan.states[:-1], margins=plan.margins[:-1]), fingerprint),
+        "step": encode_plan(replace(plan, step=10**6), fingerprint),
+        "sender": encode_plan(replace(plan, agent_id=plan.agent_id + "x"), fingerprint),
+        "body": encode_plan(replace(plan, body=plan.body.grow(0.05)), fingerprint),
+    }
+    return out

@@ -1,8 +1,9 @@
-"""Closed loop (docs/formulation.md §9): plant, disturbances, and all agents solving simultaneously every step.
+"""Team controllers: the shape every method's controller has, and the distributed robust (or nominal) MPC.
 
 Every controller — the distributed robust MPC, its nominal variant and the baselines — is a *team
 controller* with the same two verbs: ``start()`` once and ``step(t, states) -> list[AgentStep]`` every
-sampling instant. The plant and the log are shared, so every method drops into the same metrics and figures.
+sampling instant (:class:`TeamController`). The closed loop (:mod:`drmpc.run.loop`) shares the plant and the
+log, so every method drops into the same metrics and figures; :mod:`drmpc.run.methods` names them.
 
 The distributed controller is synchronous: at step t every agent announces its assumed trajectory
 xi_hat(.|t), receives its neighbours', solves, and applies the first input. With ``workers > 1`` the agents'
@@ -13,24 +14,15 @@ it would compute in one process, so the trajectories are identical.
 from __future__ import annotations
 
 import multiprocessing as mp
-import platform
-import signal
-import threading
 import time
-from collections.abc import Callable
 from typing import Any, Protocol
 
-import casadi as ca
 import numpy as np
 
 from ..agents import Agent, AgentStep, InitialPlan, SolverPool, plan_and_report
-from ..design import AgentParams, Report, derive_params, require_guarantees
-from ..errors import ScenarioError
+from ..design import AgentParams, Report, derive_params
 from ..exchange import AssumedPlan
-from ..log import RunLog, package_version, safe_fingerprint
-from ..plant import Plant
 from ..scenario import Scenario
-from .faults import failure_steps
 
 
 class TeamController(Protocol):
@@ -177,176 +169,3 @@ class DistributedTeam:
             if p.is_alive():
                 p.terminate()
         self._procs, self._conns = [], []
-
-
-def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) -> TeamController:
-    """The team controller for ``method`` (default: the scenario's)."""
-    method = method or scenario.controller.method
-    if method in ("robust", "nominal"):
-        return DistributedTeam(scenario, method, workers=workers)
-    if method == "capf":
-        from ..run import CapfTeam
-
-        return CapfTeam(scenario)
-    if method == "centralized":
-        from ..run import CentralizedTeam
-
-        return CentralizedTeam(scenario)
-    raise ScenarioError("controller.method", f"unknown method {method!r}")
-
-
-def run(
-    scenario: Scenario,
-    *,
-    method: str | None = None,
-    workers: int = 1,
-    force: bool = False,
-    steps: int | None = None,
-    progress: Callable[[int, int, list[AgentStep]], None] | None = None,
-    failures: dict[str, set[int]] | None = None,
-    controller: TeamController | None = None,
-) -> RunLog:
-    """Run the closed loop and return its :class:`RunLog`.
-
-    Raises :class:`GuaranteeError` before any closed-loop step when a §8 condition fails for the robust
-    method, unless ``force`` (or ``controller.require_guarantees: false``). Ctrl-C (KeyboardInterrupt) ends
-    the loop early and returns the steps completed so far with ``interrupted = True``.
-
-    ``failures`` (agent id -> steps) forces those solves to fail, on top of the scenario's ``faults``
-    (:func:`failure_steps`); the agents then apply their fallback (docs/formulation.md §9) and the events say
-    ``"injected failure"``.
-    """
-    t_start = time.perf_counter()
-    ctrl = controller or prepare(scenario, method, workers=workers)
-    method = ctrl.method
-    A, N = scenario.n_agents, scenario.horizon
-    T = int(steps if steps is not None else scenario.steps)
-    require_guarantees(scenario, method, ctrl.report, force=force)
-    failures = failure_steps(scenario, T, failures)
-    if isinstance(ctrl, DistributedTeam):
-        ctrl.plan_initial()
-        if failures:
-            ctrl.inject_failures(failures)
-        require_guarantees(scenario, method, ctrl.report, force=force, field="controller.initial_plan")
-    plant = Plant(scenario)
-    states = np.zeros((A, T + 1, 3))
-    inputs = np.zeros((A, T, 2))
-    dist = np.zeros((A, T, 3))
-    plans = np.full((A, T, N + 1, 3), np.nan)
-    solve_ms = np.zeros((A, T))
-    iters = np.zeros((A, T), dtype=int)
-    slots = np.zeros((A, T), dtype=int)
-    status = np.full((A, T), "", dtype=object)
-    events: list[dict[str, Any]] = []
-    states[:, 0] = [a.start_array for a in scenario.agents]
-    done = 0
-    interrupted = False
-    t_loop = time.perf_counter()
-    stop = _StopFlag()
-    try:
-        stop.install()
-        ctrl.start()
-        for t in range(T):
-            res = ctrl.step(t, states[:, t])
-            if stop.raised:  # the signal arrived inside a solver, which swallowed it: discard this step
-                raise KeyboardInterrupt
-            for i, r in enumerate(res):
-                inputs[i, t] = r.u
-                plans[i, t] = r.X
-                solve_ms[i, t] = r.solve_ms
-                iters[i, t] = r.iterations
-                slots[i, t] = r.slots
-                status[i, t] = r.status
-                if r.status != "ok":
-                    events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
-            states[:, t + 1], dist[:, t] = plant.step_all(states[:, t], inputs[:, t])
-            done = t + 1
-            if progress is not None:
-                progress(done, T, res)
-    except KeyboardInterrupt:
-        interrupted = True
-        events.append({"step": done, "agent": None, "kind": "interrupted", "detail": "KeyboardInterrupt"})
-    except Exception as exc:
-        # a signal that arrives inside CasADi's C code can surface as another exception (SystemError
-        # "returned a result with an exception set"): it is still the interrupt, not a failure
-        if not stop.raised:
-            raise
-        interrupted = True
-        events.append({"step": done, "agent": None, "kind": "interrupted", "detail": type(exc).__name__})
-    finally:
-        stop.restore()
-        ctrl.close()
-    loop_s = time.perf_counter() - t_loop
-    init = getattr(ctrl, "init", None)
-    meta = {
-        "drmpc_version": package_version(),
-        "casadi": ca.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-        "workers": workers,
-        "build_s": getattr(ctrl, "build_s", 0.0),
-        "loop_s": loop_s,
-        "wall_s": time.perf_counter() - t_start,
-        "initial_plan": None
-        if init is None
-        else {
-            "method": init.method,
-            "status": init.status,
-            "time_s": init.time_s,
-            "iterations": init.iterations,
-        },
-        "fingerprint": safe_fingerprint(scenario),
-        # avoidance slots in each agent's problem at each step (obstacles and neighbours that could matter)
-        "slots": slots[:, :done].tolist(),
-    }
-    return RunLog(
-        scenario=scenario,
-        method=method,
-        states=states[:, : done + 1].copy(),
-        inputs=inputs[:, :done].copy(),
-        disturbance=dist[:, :done].copy(),
-        plans=plans[:, :done].copy(),
-        solve_ms=solve_ms[:, :done].copy(),
-        iterations=iters[:, :done].copy(),
-        status=status[:, :done].copy(),
-        events=events,
-        report=ctrl.report.as_dict(),
-        params={"d_min": scenario.controller.d_min, "agents": {p.id: p.as_dict() for p in ctrl.params}},
-        meta=meta,
-        interrupted=interrupted,
-    )
-
-
-class _StopFlag:
-    """SIGINT/SIGTERM handler for the closed loop: remembers the signal and raises KeyboardInterrupt.
-
-    CasADi catches a KeyboardInterrupt raised while a solver runs (it reports a warning and a failed solve),
-    so the loop also checks the flag after every step. Handlers are only touched from the main thread, a
-    signal the process ignores (a background job's SIGINT) stays ignored, and the old handlers come back.
-    """
-
-    def __init__(self) -> None:
-        self.raised = False
-        self._old: dict[int, Any] = {}
-
-    def _handler(self, signum: int, frame: object) -> None:
-        self.raised = True
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    def install(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            old = signal.getsignal(sig)
-            if old is signal.SIG_IGN:
-                continue
-            self._old[sig] = old
-            signal.signal(sig, self._handler)
-
-    def restore(self) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
-
-

@@ -1,0 +1,28 @@
+"""The distributed runtime: one :class:`AgentNode` per robot, a :class:`Recorder`, any :class:`~drmpc.exchange.PlanBus`.
+
+``initial`` computes the joint initial plan once and serves it, ``inbox`` keeps an agent's neighbours' plans as
+they arrive (fresh, shifted, reachable), ``node`` runs one agent, ``recorder`` gathers the records into the run's
+log, ``launch`` starts one process per agent on this machine. The faults it injects are in :mod:`drmpc.run.faults`.
+"""
+
+from __future__ import annotations
+
+from .inbox import Inbox, Neighbour
+from .initial import Prepared, initial_message, own_start, prepare_initial
+from .launch import free_ports, launch
+from .node import MAX_EVENTS_PER_KIND, AgentNode
+from .recorder import Recorder
+
+__all__ = [
+    "AgentNode",
+    "Inbox",
+    "MAX_EVENTS_PER_KIND",
+    "Neighbour",
+    "Prepared",
+    "Recorder",
+    "free_ports",
+    "initial_message",
+    "launch",
+    "own_start",
+    "prepare_initial",
+]

@@ -1,0 +1,272 @@
+"""One robot of the distributed runtime: an :class:`AgentNode` on any :class:`~drmpc.exchange.PlanBus`.
+
+Same agents, other bus and clock (docs/architecture.md): an :class:`AgentNode` wraps the very
+:class:`~drmpc.agents.Agent` the simulator drives, owns its robot's plant (its own disturbance stream, so a run
+is reproducible) and, every step t:
+
+1. publishes its assumed plan xi_hat(.|t) with its announced margins (a PLAN message);
+2. waits for its neighbours' plans of step t, at most ``network.deadline`` seconds (``first_deadline`` for
+   step 0); its :class:`~drmpc.run.distributed.inbox.Inbox` replaces a late or lost plan by the neighbour's
+   newest plan, shifted and grown, and a neighbour whose process is gone by the set it can reach;
+3. solves (``Agent.step``), applies the input to its plant, and publishes a RECORD (state, input, solve
+   statistics, new events, counters) for the recorder.
+
+With no faults every agent computes exactly what the simulator computes for it, so ``drmpc launch``
+reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ...agents import Agent, SolverPool, warm_from_tree
+from ...design import derive_params
+from ...errors import RuntimeFailure, ScenarioError
+from ...exchange import (
+    INITIAL,
+    RECORD,
+    AssumedPlan,
+    CodecError,
+    PlanBus,
+    PlanCheck,
+    decode_tree,
+    encode_plan,
+    encode_tree,
+    initial_topic,
+    plan_topic,
+    record_topic,
+)
+from ...plant import Plant
+from ...scenario import Scenario
+from ..faults import Faults, bad_messages
+from .inbox import Inbox
+from .initial import own_start, prepare_initial
+
+#: keep at most this many events of one kind per agent in the log (all are counted)
+MAX_EVENTS_PER_KIND = 200
+
+
+class AgentNode:
+    """Agent ``agent_id`` of ``scenario`` on a bus. Build, then :meth:`run`."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        agent_id: str,
+        bus: PlanBus,
+        *,
+        method: str | None = None,
+        steps: int | None = None,
+        faults: Faults | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        ids = list(scenario.agent_ids)
+        if agent_id not in ids:
+            raise ScenarioError("--id", f"{agent_id!r} is not an agent of {scenario.name!r}; its agents are {ids}")
+        self.scenario = scenario
+        self.id = agent_id
+        self.index = ids.index(agent_id)
+        self.bus = bus
+        self.method = method or scenario.controller.method
+        self.steps = int(steps if steps is not None else scenario.steps)
+        self.faults = faults or Faults()
+        self.log = log or (lambda msg: None)
+        self.fingerprint = scenario.fingerprint()
+        t0 = time.perf_counter()
+        self.params, self.report = derive_params(scenario, self.method)
+        self.pool = SolverPool(scenario.controller.solver)
+        self.agent = Agent(scenario, self.params, self.index, self.pool)
+        self.build_s = time.perf_counter() - t0
+        if self.faults.fail_steps:
+            self.agent.force_failure(set(self.faults.fail_steps))
+        self.plant = Plant(scenario)
+        self.check = PlanCheck(self.fingerprint, scenario.horizon, {p.id: p.body for p in self.params}, self.steps)
+        self.events: list[dict[str, Any]] = []
+        self._new_events: list[dict[str, Any]] = []
+        self._kind_count: dict[str, int] = {}
+        self.inbox = Inbox.for_agent(scenario, self.params, self.index, self.agent.neighbours, self.check, self.event)
+        self.counters: dict[str, Any] = self.inbox.counters
+        self.start_time: float | None = None
+        self._timers: list[threading.Timer] = []
+        self.step_ms: list[float] = []
+        self.wait_ms: list[float] = []
+        self.plan_bytes = 0
+
+    # ---------------------------------------------------------------------------------------- events
+    def event(self, step: int, kind: str, detail: str, **extra: Any) -> None:
+        n = self._kind_count.get(kind, 0) + 1
+        self._kind_count[kind] = n
+        if n > MAX_EVENTS_PER_KIND:
+            return
+        ev = {"step": int(step), "agent": self.id, "kind": kind, "detail": detail, **extra}
+        self.events.append(ev)
+        self._new_events.append(ev)
+
+    # ---------------------------------------------------------------------------------------- start
+    def initialise(self, tree: dict[str, Any]) -> None:
+        """Start from an INITIAL message's content (see :func:`initial_message`)."""
+        N, A = self.scenario.horizon, self.scenario.n_agents
+        X = np.asarray(tree["X"], float)
+        U = np.asarray(tree["U"], float)
+        if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
+            raise RuntimeFailure(f"initial plan of shape {X.shape}/{U.shape}, expected {(A, N + 1, 3)}/{(N, 2)}")
+        self.agent.initialise(X[self.index], U, **warm_from_tree(dict(tree.get("warm") or {})))
+        # every agent's first announced plan is its part of the initial plan, known to all
+        self.inbox.seed(X, self.params)
+        self.start_time = float(tree.get("start_time", time.time()))
+        if self.id in tree.get("missing", []):
+            raise RuntimeFailure(f"{self.id} joined after the run had started without it")
+        for name in tree.get("missing", []):
+            if name in self.inbox.nb:
+                self.inbox.lose(name, 0, "neighbour_missing", "it was not up when the run started")
+
+    def fetch_initial(self, timeout: float) -> dict[str, Any]:
+        """Ask the recorder for this agent's INITIAL message until it answers (the start barrier)."""
+        t_end = time.time() + timeout
+        last = "no answer"
+        while time.time() < t_end:
+            data = self.bus.request(initial_topic(self.id), timeout=min(1.0, max(t_end - time.time(), 0.05)))
+            if data is not None:
+                try:
+                    tree, h = decode_tree(data, self.fingerprint, INITIAL)
+                    return tree
+                except CodecError as exc:
+                    last = str(exc)
+                    self.inbox.bad(0, exc.reason, f"initial plan: {exc}", initial_topic(self.id))
+            time.sleep(0.1)
+        raise RuntimeFailure(
+            f"{self.id}: no initial plan from the recorder within {timeout:g} s ({last}); is 'drmpc record' (or "
+            "'drmpc launch') running with the same scenario and run id, and can this agent reach it?"
+        )
+
+    def compute_initial(self) -> dict[str, Any]:
+        """The initial plan computed here (``--initial local``): deterministic on one machine."""
+        prepared = prepare_initial(self.scenario, self.method, force=True)
+        return {**own_start(prepared, self.index), "start_time": time.time()}
+
+    # ---------------------------------------------------------------------------------------- faults
+    def _publish_plan(self, t: int, payload: bytes) -> None:
+        if t in self.faults.delay_steps:
+            delay = self.faults.delay_s if self.faults.delay_s is not None else 2.0 * self.scenario.network.deadline
+            timer = threading.Timer(delay, self.bus.publish, args=(plan_topic(self.id), payload))
+            timer.daemon = True
+            timer.start()
+            self._timers.append(timer)
+            self.event(t, "delayed_plan", f"fault injection: plan of step {t} published {delay:g} s late")
+        else:
+            self.bus.publish(plan_topic(self.id), payload)
+        if self.faults.inject_bad == t:
+            self._inject_bad(t, payload)
+        if self.faults.crash_at == t:
+            self.log(f"{self.id}: fault injection: crashing at step {t}")
+            sys.stdout.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    def _inject_bad(self, t: int, good: bytes) -> None:
+        """One malformed message of each kind under this agent's own plan key (the receivers must drop them)."""
+        bad = bad_messages(self.agent.assumed_plan(t), self.fingerprint, t)
+        for payload in bad.values():
+            self.bus.publish(plan_topic(self.id), payload)
+        self.event(t, "injected_bad", f"fault injection: published {len(bad)} malformed plans: {', '.join(bad)}")
+
+    # ---------------------------------------------------------------------------------------- loop
+    def assumed_neighbours(self, t: int) -> dict[str, AssumedPlan]:
+        """The neighbours' announced sets for step t: fresh, shifted (late) or reachable (lost)."""
+        return self.inbox.assumed(t, self.agent.assumed_plan(t))
+
+    def run(self) -> dict[str, Any]:
+        """Run every step; returns the final record's content."""
+        sc, net = self.scenario, self.scenario.network
+        x = np.asarray(sc.agents[self.index].start_array, float)
+        assert self.start_time is not None, "initialise() first"
+        for t in range(self.steps):
+            t_begin = time.time()
+            if net.period is not None:
+                t_sched = self.start_time + t * net.period
+                if t_sched > t_begin:
+                    time.sleep(t_sched - t_begin)
+                elif t > 0 and t_begin - t_sched > net.period:
+                    self.event(t, "overrun", f"step {t} started {t_begin - t_sched:.3f} s behind schedule")
+                t_begin = max(t_begin, t_sched)
+            plan = self.agent.assumed_plan(t)
+            payload = encode_plan(plan, self.fingerprint)
+            self.plan_bytes = len(payload)
+            self._publish_plan(t, payload)
+            deadline = net.first_deadline if t == 0 else net.deadline
+            t_wait = time.time()
+            self.inbox.drain(t, t_begin + deadline if net.period is not None else t_wait + deadline)
+            if t == 0:
+                self.inbox.lose_unseen()
+            wait_ms = (time.time() - t_wait) * 1e3
+            plans = self.assumed_neighbours(t)
+            res = self.agent.step(t, x, plans)
+            x_next, w = self.plant.step(self.index, x, res.u)
+            if res.status != "ok":
+                self.event(t, res.status, res.detail)
+            step_ms = (time.time() - t_begin) * 1e3
+            self.step_ms.append(step_ms)
+            self.wait_ms.append(wait_ms)
+            record = {
+                "step": t,
+                "x": x,
+                "u": res.u,
+                "w": w,
+                "x_next": x_next,
+                "X": res.X,
+                "status": res.status,
+                "detail": res.detail,
+                "solve_ms": float(res.solve_ms),
+                "iterations": int(res.iterations),
+                "cost": float(res.cost),
+                "wait_ms": wait_ms,
+                "step_ms": step_ms,
+                "plan_bytes": self.plan_bytes,
+                "events": self._new_events,
+                "counters": self.counters,
+                "done": False,
+            }
+            self._new_events = []
+            self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, t, record))
+            late = [k for k, p in plans.items() if p.step != t]
+            self.log(
+                f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms, waited {wait_ms:.1f} ms"
+                + (f", not fresh: {late}" if late else "")
+            )
+            x = x_next
+        final = {
+            "step": self.steps,
+            "x": x,
+            "done": True,
+            "events": self._new_events,
+            "counters": self.counters,
+            "build_s": self.build_s,
+            "step_ms": np.asarray(self.step_ms, float),
+            "wait_ms": np.asarray(self.wait_ms, float),
+            "plan_bytes": self.plan_bytes,
+        }
+        self._new_events = []
+        self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, self.steps, final))
+        return final
+
+    def start(self, initial: dict[str, Any] | None = None, *, local: bool = False) -> None:
+        """Subscribe, announce liveliness, get the initial plan (given, computed here, or from the recorder)."""
+        self.bus.subscribe("agent/*/plan", self.inbox.on_plan)
+        self.bus.watch_alive(self.inbox.on_alive)
+        self.bus.declare_alive(self.id)
+        if initial is None:
+            initial = self.compute_initial() if local else self.fetch_initial(3 * self.scenario.network.first_deadline)
+        self.initialise(initial)
+
+    def close(self) -> None:
+        for tm in self._timers:
+            tm.join(timeout=5.0)
+        time.sleep(0.2)  # let the final record leave before the liveliness token goes
+        self.bus.close()
