@@ -1,4 +1,5 @@
-"""Core: polygon geometry (the exact distances every verdict uses), the robot model (one definition for NumPy and CasADi), atomic file writes."""
+"""Core: polygon geometry (the exact distances every verdict uses), the robot model (one definition for NumPy
+and CasADi), atomic file writes, summary statistics."""
 
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ from .model import (
     speed_bound,
     step_np,
 )
+from .stagewise import stagewise
 from .stats import STAT_KEYS, describe, stats_of
 
 __all__ = [
@@ -77,6 +79,7 @@ __all__ = [
     "segment_distance",
     "signed_distance",
     "speed_bound",
+    "stagewise",
     "stats_of",
     "step_np",
     "write_text_atomic",
