@@ -336,7 +336,7 @@ def summarize(
     input_tol: float = 1e-6,
     state_tol: float = 1e-9,
 ) -> dict[str, Any]:
-    """Everything a reader wants to know about a run, as JSON-able plain Python data.
+    """Everything a reader wants to know about a run, as JSON-able plain Python data (no numpy scalars).
 
     ``verdict`` is ``"safe"`` iff no collision (a distance <= 0), no safe-distance violation (a distance
     < d_min - distance_tol) and no state violation (> state_tol). Inputs are reported separately as
@@ -416,7 +416,7 @@ def summarize(
 
     verdict = "safe" if (collisions == 0 and safe_viol == 0 and max_sv <= state_tol) else "unsafe"
     report = log.report if isinstance(log.report, dict) else {}
-    return {
+    summary = {
         "scenario": sc.name,
         "method": log.method,
         "n_agents": int(A),
@@ -443,5 +443,6 @@ def summarize(
         "interrupted": bool(log.interrupted),
         "tolerances": {"distance": distance_tol, "input": input_tol, "state": state_tol},
         "verdict": verdict,
-        "guarantees_hold": plain(report.get("all_pass")),
+        "guarantees_hold": report.get("all_pass"),
     }
+    return plain(summary, finite=False)  # plain Python numbers, whatever the log's arrays hold
