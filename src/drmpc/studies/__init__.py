@@ -1,7 +1,29 @@
-"""Studies: the comparison, Monte Carlo batches and benchmarks."""
+"""Studies: the comparison, Monte Carlo batches (run, files, summary), benchmarks, and their progress line."""
 
 from __future__ import annotations
 
+from .batch_files import (
+    BATCH_COLUMNS,
+    FORMAT_VERSION,
+    batch_id,
+    read_seed_files,
+    seed_file,
+    table_rows,
+    write_seed,
+    write_table,
+)
+from .batch_summary import (
+    THEORY_COUNTS,
+    WORST_KEYS,
+    batch_check,
+    batch_counts,
+    first_breaks,
+    format_summary,
+    iss_per_agent,
+    summarize_batch,
+    theory_checks,
+    worst_cases,
+)
 from .bench import bench, format_bench, machine, naive_solve
 from .compare import (
     DEFAULT_METHODS,
@@ -19,21 +41,51 @@ from .compare import (
     table_markdown,
     write_outputs,
 )
-from .montecarlo import (
-    FORMAT_VERSION,
-    INPUT_TOL,
-    STATE_TOL,
-    BatchResult,
-    batch_id,
-    batch_progress,
-    format_summary,
-    read_seed_files,
-    run_batch,
-    run_seed,
-    seed_file,
-    summarize_batch,
-    table_rows,
-    write_table,
-)
+from .montecarlo import INPUT_TOL, STATE_TOL, BatchResult, batch_progress, run_batch, run_seed
+from .progress import ProgressLine
 
-__all__ = ["BatchResult", "CompareResult", "DEFAULT_METHODS", "FORMAT_VERSION", "INPUT_TOL", "METRICS", "RUN_COLUMNS", "STATE_TOL", "TABLE_COLUMNS", "aggregate", "batch_id", "batch_progress", "bench", "compare", "format_bench", "format_summary", "machine", "naive_solve", "parse_methods", "print_progress", "read_seed_files", "run_batch", "run_case", "run_seed", "scaled_scenario", "seed_file", "steps_within", "summarize_batch", "table_markdown", "table_rows", "write_outputs", "write_table"]
+__all__ = [
+    "BATCH_COLUMNS",
+    "BatchResult",
+    "CompareResult",
+    "DEFAULT_METHODS",
+    "FORMAT_VERSION",
+    "INPUT_TOL",
+    "METRICS",
+    "ProgressLine",
+    "RUN_COLUMNS",
+    "STATE_TOL",
+    "TABLE_COLUMNS",
+    "THEORY_COUNTS",
+    "WORST_KEYS",
+    "aggregate",
+    "batch_check",
+    "batch_counts",
+    "batch_id",
+    "batch_progress",
+    "bench",
+    "compare",
+    "first_breaks",
+    "format_bench",
+    "format_summary",
+    "iss_per_agent",
+    "machine",
+    "naive_solve",
+    "parse_methods",
+    "print_progress",
+    "read_seed_files",
+    "run_batch",
+    "run_case",
+    "run_seed",
+    "scaled_scenario",
+    "seed_file",
+    "steps_within",
+    "summarize_batch",
+    "table_markdown",
+    "table_rows",
+    "theory_checks",
+    "worst_cases",
+    "write_outputs",
+    "write_seed",
+    "write_table",
+]

@@ -19,7 +19,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import sys
 import time
 import zlib
 from collections.abc import Callable, Sequence
@@ -34,6 +33,7 @@ from ..core import write_text_atomic
 from ..errors import ScenarioError
 from ..report import save_run
 from ..scenario import METHODS, DisturbanceSpec, Scenario, load_scenario
+from .progress import ProgressLine
 
 DEFAULT_METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
 
@@ -413,7 +413,8 @@ def write_outputs(res: CompareResult, out: str | Path) -> dict[str, Path]:
 
 
 def print_progress(row: dict[str, Any], done: int, total: int) -> None:
-    """A line per finished run on stderr."""
+    """A line per finished run on stderr (a :class:`~drmpc.studies.progress.ProgressLine` without a bar: the
+    runs finish out of order in parallel, and each line says which one it was)."""
     what = row["status"] if row["status"] != "ok" else f"cost {_num(row['total_cost'])}, {row['verdict']}"
-    sys.stderr.write(f"  [{done}/{total}] {row['method']} seed {row['seed']}: {what} ({row['wall_s']:.1f} s)\n")
-    sys.stderr.flush()
+    text = f"{row['method']} seed {row['seed']}: {what} ({row['wall_s']:.1f} s)"
+    ProgressLine(True, bar=False).update(done, total, text)
