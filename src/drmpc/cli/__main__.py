@@ -1,3 +1,5 @@
+"""``python -m drmpc.cli`` runs the command line."""
+
 import sys
 
 from .app import main

@@ -1,20 +1,60 @@
-"""Helpers every command group shares: loading the scenario argument, messages, the verdict, progress."""
+"""Helpers every command group shares: the scenario and plant flags, loading the scenario argument, flag
+errors, messages, the verdict, progress.
+
+A bad flag raises :class:`~drmpc.errors.UsageError`; a bad scenario file raises
+:class:`~drmpc.errors.ScenarioError`. Both print as ``drmpc: error: ...`` and exit 2 (:func:`drmpc.cli.main`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import ScenarioError
-from ..scenario import FaultSpec, Scenario, load_scenario, parse_failure
+from ..errors import ScenarioError, UsageError
+from ..scenario import DRAWS, FaultSpec, Scenario, load_scenario, parse_failure
 
 
 def error(msg: str) -> None:
     print(f"drmpc: error: {msg}", file=sys.stderr)
+
+
+@contextmanager
+def flag_errors() -> Iterator[None]:
+    """Around the check of a flag's value: a :class:`ScenarioError` raised there is the flag's fault, and is
+    re-raised as a :class:`UsageError` with the same message."""
+    try:
+        yield
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """The scenario argument and the overrides every scenario command takes."""
+    p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
+    p.add_argument("--method", help="override controller.method")
+
+
+def add_plant_args(p: argparse.ArgumentParser) -> None:
+    """The plant's disturbance and the injected solver failures (:func:`plant_and_faults` applies them)."""
+    p.add_argument("--disturbance", choices=DRAWS, help="override plant.draw (how w is drawn from W)")
+    p.add_argument("--disturbance-scale", type=float, help="override plant.scale (> 1: beyond W, needs --force)")
+    p.add_argument(
+        "--fail",
+        action="append",
+        metavar="ID@STEP[-LAST]",
+        help="force an agent's solves to fail at these steps (repeatable), e.g. a1@3 or a2@4-6",
+    )
+    p.add_argument(
+        "--fail-prob", type=float, metavar="P", help="every solve fails with probability P (seeded per agent)"
+    )
 
 
 class Progress:
@@ -49,18 +89,20 @@ class Progress:
 
 
 def load_arg(args: argparse.Namespace) -> Scenario:
+    """The scenario of the command line: the file or built-in name, then the flags that override it."""
     sc = load_scenario(args.scenario)
     changes: dict[str, Any] = {}
     if getattr(args, "seed", None) is not None:
         changes["seed"] = int(args.seed)
     if getattr(args, "steps", None) is not None:
         if args.steps < 1:
-            raise ScenarioError("--steps", f"must be a positive integer, got {args.steps}")
+            raise UsageError(f"--steps: must be a positive integer, got {args.steps}")
         changes["steps"] = int(args.steps)
     if changes:
         sc = replace(sc, **changes)
     if getattr(args, "method", None):
-        sc = load_scenario({**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}})
+        with flag_errors():  # the file loaded above: what fails now is the method
+            sc = load_scenario({**sc.to_dict(), "controller": {**sc.to_dict()["controller"], "method": args.method}})
     return plant_and_faults(sc, args)
 
 
@@ -71,14 +113,15 @@ def plant_and_faults(sc: Scenario, args: argparse.Namespace) -> Scenario:
         plant["draw"] = args.disturbance
     if getattr(args, "disturbance_scale", None) is not None:
         if not args.disturbance_scale > 0:
-            raise ScenarioError("--disturbance-scale", f"must be a number > 0, got {args.disturbance_scale}")
+            raise UsageError(f"--disturbance-scale: must be a number > 0, got {args.disturbance_scale}")
         plant["scale"] = float(args.disturbance_scale)
     if plant:
         sc = replace(sc, plant=replace(sc.plant, **plant))
-    fails = [parse_failure(x, "--fail", sc.agent_ids) for x in getattr(args, "fail", None) or []]
+    with flag_errors():
+        fails = [parse_failure(x, "--fail", sc.agent_ids) for x in getattr(args, "fail", None) or []]
     prob = getattr(args, "fail_prob", None)
     if prob is not None and not 0.0 <= prob <= 1.0:
-        raise ScenarioError("--fail-prob", f"must be a probability in [0, 1], got {prob}")
+        raise UsageError(f"--fail-prob: must be a probability in [0, 1], got {prob}")
     if fails or prob is not None:
         sc = replace(
             sc,

@@ -1,6 +1,8 @@
 """Command line of the distributed runtime: ``drmpc agent | launch | record | zenoh-config | export``.
 
-Registered by :func:`add_commands` from :mod:`drmpc.cli`. Exit status as for ``drmpc run`` (0 safe, 1 unsafe,
+Registered by :func:`add_commands` from :mod:`drmpc.cli.app`. A bad flag (``--delay/--kill/--inject-bad`` pairs,
+``--zenoh-dir``, ``--run``, ``--host``, an agent id that is not the scenario's) raises
+:class:`~drmpc.errors.UsageError`. Exit status as for ``drmpc run`` (0 safe, 1 unsafe,
 2 invalid input or a missing extra, 130 interrupted), plus 3 when the distributed run itself failed (no
 initial plan from the recorder, a peer unreachable ...).
 """
@@ -13,8 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import ScenarioError
-from .common import error
+from ..errors import UsageError
+from .common import add_scenario_args, error
 
 
 def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -43,9 +45,21 @@ def _pairs(items: list[str] | None, what: str) -> dict[str, str]:
     for item in items or []:
         key, sep, value = item.partition(":")
         if not sep or not key or not value:
-            raise ScenarioError(what, f"expected AGENT:VALUE (e.g. a2:3-5), found {item!r}")
+            raise UsageError(f"{what}: expected AGENT:VALUE (e.g. a2:3-5), found {item!r}")
         out[key] = value
     return out
+
+
+def _check_run_id(run_id: str | None) -> None:
+    """``--run`` becomes a Zenoh key chunk: refuse one that cannot be, before anything starts."""
+    from ..exchange import check_run_id
+
+    if run_id is None:
+        return
+    try:
+        check_run_id(run_id)
+    except ValueError as exc:
+        raise UsageError(f"--run: {exc}") from None
 
 
 # ------------------------------------------------------------------------------------------------- agent
@@ -58,6 +72,10 @@ def cmd_agent(args: argparse.Namespace) -> int:
 
     require_zenoh()
     sc = load_arg(args)
+    ids = list(sc.agent_ids)
+    if args.id not in ids:
+        raise UsageError(f"--id: {args.id!r} is not an agent of {sc.name!r}; its agents are {ids}")
+    _check_run_id(args.run)
     faults = Faults(
         delay_steps=parse_steps(args.delay_steps) if args.delay_steps else frozenset(),
         delay_s=args.delay_by,
@@ -111,6 +129,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from .common import load_arg
 
     sc = load_arg(args)
+    _check_run_id(args.run)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-launch"
     extra: dict[str, list[str]] = {}
     for aid, steps in _pairs(args.delay, "--delay").items():
@@ -121,14 +140,14 @@ def cmd_launch(args: argparse.Namespace) -> int:
         extra.setdefault(aid, []).extend(["--inject-bad", step])
     for aid in extra:
         if aid not in sc.agent_ids:
-            raise ScenarioError("--delay/--kill/--inject-bad", f"{aid!r} is not an agent of {sc.name!r}")
+            raise UsageError(f"--delay/--kill/--inject-bad: {aid!r} is not an agent of {sc.name!r}")
     configs = None
     if args.zenoh_dir:
         d = Path(args.zenoh_dir)
         configs = {name: str(d / f"{name}.json5") for name in ["recorder", *sc.agent_ids]}
         for path in configs.values():
             if not Path(path).is_file():
-                raise ScenarioError("--zenoh-dir", f"{path} is missing; generate the folder with drmpc zenoh-config")
+                raise UsageError(f"--zenoh-dir: {path} is missing; generate the folder with drmpc zenoh-config")
     print(
         f"drmpc launch: scenario '{sc.name}' ({sc.n_agents} agents, one process each, over Zenoh on this machine), "
         f"{sc.steps} steps, seed {sc.seed}"
@@ -158,6 +177,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     require_zenoh()
     sc = load_arg(args)
+    _check_run_id(args.run)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.run}"
     prepared = prepare_initial(sc, args.method, force=args.force)
     bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
@@ -184,6 +204,11 @@ def cmd_zenoh_config(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     hosts = _pairs(args.host, "--host")
+    names = ["recorder", *sc.agent_ids]
+    for name in hosts:
+        if name not in names:
+            raise UsageError(f"--host {name}: not the recorder or an agent ({', '.join(names)})")
+    _check_run_id(args.run)
     paths = write_configs(
         sc.agent_ids,
         args.out,
@@ -210,14 +235,16 @@ def cmd_export(args: argparse.Namespace) -> int:
 # -------------------------------------------------------------------------------------------- registration
 
 
-def add_commands(sub: Any, scenario_arg: Callable[[argparse.ArgumentParser], None]) -> None:
+def add_commands(sub: Any) -> None:
+    """Register ``agent``, ``launch``, ``record``, ``zenoh-config`` and ``export`` on the sub-parsers."""
+
     def zenoh_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--zenoh", metavar="CONFIG", help="Zenoh configuration file (JSON5), e.g. from zenoh-config")
         p.add_argument("--listen", nargs="+", metavar="ENDPOINT", help="listen endpoints (replace the config's)")
         p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="connect endpoints (replace the config's)")
 
     p = sub.add_parser("agent", help="run one agent as its own process (distributed runtime, zenoh extra)")
-    scenario_arg(p)
+    add_scenario_args(p)
     p.add_argument("--id", required=True, help="the agent id")
     p.add_argument("--run", default="default", help="run id: the key prefix drmpc/<run>/ shared by the team")
     zenoh_args(p)
@@ -238,7 +265,7 @@ def add_commands(sub: Any, scenario_arg: Callable[[argparse.ArgumentParser], Non
     p = sub.add_parser(
         "launch", help="one agent process per robot plus a recorder on this machine; writes the run folder"
     )
-    scenario_arg(p)
+    add_scenario_args(p)
     p.add_argument("--out", help="output folder (default: runs/<scenario name>-launch)")
     p.add_argument("--run", help="run id (default: <scenario>-<random>)")
     p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
@@ -253,7 +280,7 @@ def add_commands(sub: Any, scenario_arg: Callable[[argparse.ArgumentParser], Non
     p.set_defaults(func=_guard(cmd_launch))
 
     p = sub.add_parser("record", help="serve the initial plan and record a distributed run (zenoh extra)")
-    scenario_arg(p)
+    add_scenario_args(p)
     p.add_argument("--run", required=True, help="run id shared with the agents")
     p.add_argument("--out", help="output folder (default: runs/<scenario>-<run>)")
     zenoh_args(p)

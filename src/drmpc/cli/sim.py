@@ -1,0 +1,125 @@
+"""The closed-loop commands: ``drmpc run`` (a scenario in closed loop, written to a run folder), ``drmpc check``
+(the scenario and its §8 report) and ``drmpc scenarios`` (the built-in ones)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import ScenarioError
+from ..report import save_run
+from ..scenario import Scenario, builtin_scenarios
+from .common import Progress, add_plant_args, add_scenario_args, error, load_arg, print_verdict
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from ..report import metrics
+    from ..run import run
+
+    sc = load_arg(args)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    print(
+        f"drmpc run: scenario '{sc.name}' ({sc.n_agents} agents, {len(sc.obstacles)} obstacles, "
+        f"dt = {sc.dt:g} s, N = {sc.horizon}, {sc.steps} steps, method {sc.controller.method}, seed {sc.seed})"
+    )
+    prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
+    log = run(sc, workers=args.workers, force=args.force, progress=prog)
+    if log.events and any(e.get("detail") == "injected failure" for e in log.events):
+        hits = [f"{e['agent']}@{e['step']}" for e in log.events if e.get("detail") == "injected failure"]
+        print(f"  injected solver failures ({len(hits)}): {', '.join(hits)}; the fallback of §9 ran each time")
+    rep = log.report
+    fails = [c for c in rep["conditions"] if not c["pass"]]
+    if fails:
+        print(f"  WARNING: guarantees do not hold ({len(fails)} failing §8 conditions; see summary.json)")
+    else:
+        print("  §8 sufficient conditions: all PASS (guarantees hold)")
+    if log.interrupted:
+        print(f"  interrupted after {log.n_steps} steps; writing what was computed")
+    save_run(log, out, figures=not args.no_figures, animate=args.animate)
+    summary = metrics.summarize(log)
+    summary["injected_failures"] = sum(e.get("detail") == "injected failure" for e in log.events)
+    print_verdict(summary, out)
+    _print_iss(sc, summary)
+    if log.interrupted:
+        return 130
+    return 0 if summary.get("verdict") == "safe" else 1
+
+
+def _print_iss(sc: Scenario, summary: dict[str, Any]) -> None:
+    from ..design import derive_params, iss_regions
+
+    params, _ = derive_params(sc)
+    fg = summary.get("final_goal_distance") or {}
+    parts = []
+    for reg in iss_regions(sc, params):
+        e = fg.get(reg.agent)
+        flag = "" if e is None or e <= reg.upsilon else " OUTSIDE"
+        parts.append(f"{reg.agent} {reg.upsilon:.3g} m{flag}")
+    print("  ISS region Upsilon (docs/theory.md): " + ", ".join(parts))
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from ..design import format_report, iss_regions
+    from ..run import prepare
+
+    sc = load_arg(args)
+    ctrl = prepare(sc)
+    print(f"drmpc check: scenario '{sc.name}' is valid ({sc.n_agents} agents, {len(sc.obstacles)} obstacles)")
+    if not args.no_initial and hasattr(ctrl, "plan_initial"):
+        try:
+            init = ctrl.plan_initial()
+            print(f"initial plan: {init.method} solve, {init.status}, {init.time_s:.2f} s")
+        except ScenarioError as exc:
+            print(format_report(ctrl.report))
+            sys.stdout.flush()
+            error(str(exc))
+            return 1
+    print(format_report(ctrl.report))
+    for p in ctrl.params:
+        print(
+            f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
+            f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
+        )
+    for reg in iss_regions(sc, list(ctrl.params)):
+        print(
+            f"  {reg.agent}: ISS region Upsilon = {reg.upsilon:.4g} m (b = {reg.b:.3g}, lambda = {reg.lam:.4g}, "
+            f"V_inf = {reg.V_inf:.4g}; docs/theory.md)"
+        )
+    return 0 if ctrl.report.all_pass else 1
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    items = builtin_scenarios()
+    width = max((len(k) for k in items), default=0)
+    for name, desc in items.items():
+        print(f"  {name.ljust(width)}  {desc}")
+    return 0
+
+
+def add_run(sub: Any) -> None:
+    p = sub.add_parser("run", help="run a scenario in closed loop and write trajectories, metrics and figures")
+    add_scenario_args(p)
+    p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
+    add_plant_args(p)
+    p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
+    p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.set_defaults(func=cmd_run)
+
+
+def add_check(sub: Any) -> None:
+    p = sub.add_parser("check", help="validate a scenario and print the §8 sufficient-condition report")
+    add_scenario_args(p)
+    add_plant_args(p)
+    p.add_argument("--no-initial", action="store_true", help="skip the initial-plan solve (condition 6)")
+    p.set_defaults(func=cmd_check)
+
+
+def add_scenarios(sub: Any) -> None:
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=cmd_scenarios)
