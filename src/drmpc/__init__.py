@@ -16,6 +16,7 @@ from .design import terminal
 from .design import tube as robust
 from .errors import DrmpcError, GuaranteeError, ScenarioError, UsageError
 from .log import RunLog
+from .report import save_run
 from .run import run
 from .scenario import Scenario, builtin_scenarios, load_scenario
 
@@ -29,6 +30,7 @@ __all__ = [
     "builtin_scenarios",
     "load_scenario",
     "run",
+    "save_run",
     "geometry",
     "model",
     "robust",
