@@ -146,7 +146,7 @@ def test_no_import_cycle():
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
-@pytest.mark.xfail(strict=True, reason="scenario/load, run/distributed and studies/montecarlo are being split")
+@pytest.mark.xfail(strict=True, reason="scenario/load.py is being split")
 def test_modules_stay_readable():
     long = {str(p.relative_to(ROOT)): n for p in modules() if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines (split where concerns meet): {long}"
@@ -165,7 +165,7 @@ LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 @pytest.mark.parametrize(
     "doc",
     [
-        pytest.param("README.md", marks=pytest.mark.xfail(strict=True, reason="in progress")),
+        "README.md",
         *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md")),
     ],
 )
@@ -182,7 +182,6 @@ def test_links_resolve_inside_the_repository(doc):
     assert not bad, f"{doc}: links that do not resolve inside the repository: {bad}"
 
 
-@pytest.mark.xfail(strict=True, reason="docs/formulation.md replaces the outside specification (in progress)")
 def test_no_reference_to_the_shared_folder():
     """Someone who clones drmpc must be able to read everything its docs and output cite."""
     hits = []

@@ -136,7 +136,6 @@ def test_interrupted_run_writes_what_was_computed(tmp_path, sig):
             "20000",
             "--out",
             str(out),
-            "--quiet",
             "--no-figures",
         ],
         stdout=subprocess.PIPE,
@@ -146,9 +145,13 @@ def test_interrupted_run_writes_what_was_computed(tmp_path, sig):
         # a background shell ignores SIGINT and the child would inherit that; Ctrl-C at a terminal does not
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(5.0)
+    # the header line is printed before the initial plan; a loaded machine may take seconds to get there
+    first = proc.stdout.readline()
+    assert first.startswith("drmpc run:"), first
+    time.sleep(4.0)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
+    stdout = first + stdout
     assert proc.returncode == 130, stderr
     assert "interrupted" in stdout
     traj = read_trajectory_csv(Path(out) / "trajectory.csv")
