@@ -25,10 +25,13 @@ from drmpc.scenario import (
     TUBES,
     CommunicationSpec,
     CompatibilitySpec,
+    ControllerSpec,
+    RobotSpec,
     Scenario,
     TerminalSpec,
     builtin_scenarios,
     load_scenario,
+    sections,
 )
 from drmpc.scenario import load as scn
 
@@ -116,7 +119,7 @@ def test_sources_name_path_str_and_dict_agree(tmp_path):
 def test_minimal_document_gets_every_default():
     s = load_scenario({"name": "m", "agents": [{"id": "a", "start": [0, 0, 0], "goal": [1, 1]}]})
     assert s.dt == 0.6 and s.horizon == 12 and s.obstacles == ()
-    assert s.agents[0].robot == scn.RobotSpec() and s.controller == scn.ControllerSpec()
+    assert s.agents[0].robot == RobotSpec() and s.controller == ControllerSpec()
     assert isinstance(s.agents[0].start[0], float)
 
 
@@ -721,9 +724,9 @@ def test_bad_communication_edges(edges, path, words):
 # properties: never any exception other than ScenarioError
 
 _SCHEMA_WORDS = [
-    *scn._TOP_KEYS,
-    *scn._AGENT_KEYS,
-    *scn._CONTROLLER_KEYS,
+    *sections._TOP_KEYS,
+    *sections._AGENT_KEYS,
+    *sections._CONTROLLER_KEYS,
     "box",
     "polygon",
     "length",

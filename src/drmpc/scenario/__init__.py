@@ -1,9 +1,16 @@
-"""Scenarios: the frozen spec, loading and validating YAML documents, placement checks, who talks to whom, the built-ins."""
+"""Scenarios: the frozen spec, loading and validating YAML documents, placement checks, who talks to whom.
+
+``spec`` holds the frozen dataclasses and constants, ``fields`` the field readers and the table machinery,
+``sections`` one table per spec class, ``placement`` the placement checks, ``load`` the sources and the
+built-ins (``builtin/*.yaml``), ``graph`` the neighbour lists.
+"""
 
 from __future__ import annotations
 
 from .graph import neighbour_graph
-from .load import (
+from .load import builtin_scenarios, load_scenario
+from .sections import parse_failure
+from .spec import (
     DRAWS,
     GOAL_TOLERANCE,
     INITIAL_PLANS,
@@ -26,10 +33,35 @@ from .load import (
     SolverSpec,
     TerminalSpec,
     WeightsSpec,
-    builtin_scenarios,
     format_failure,
-    load_scenario,
-    parse_failure,
 )
 
-__all__ = ["AgentSpec", "CapfSpec", "CommunicationSpec", "CompatibilitySpec", "ControllerSpec", "DRAWS", "DisturbanceSpec", "FaultSpec", "GOAL_TOLERANCE", "INITIAL_PLANS", "INTEGRATORS", "METHODS", "NetworkSpec", "ObstacleSpec", "PlantSpec", "RobotSpec", "Scenario", "SolverSpec", "TERMINAL_MODES", "TUBES", "TerminalSpec", "WeightsSpec", "builtin_scenarios", "format_failure", "load_scenario", "neighbour_graph", "parse_failure"]
+__all__ = [
+    "DRAWS",
+    "GOAL_TOLERANCE",
+    "INITIAL_PLANS",
+    "INTEGRATORS",
+    "METHODS",
+    "TERMINAL_MODES",
+    "TUBES",
+    "AgentSpec",
+    "CapfSpec",
+    "CommunicationSpec",
+    "CompatibilitySpec",
+    "ControllerSpec",
+    "DisturbanceSpec",
+    "FaultSpec",
+    "NetworkSpec",
+    "ObstacleSpec",
+    "PlantSpec",
+    "RobotSpec",
+    "Scenario",
+    "SolverSpec",
+    "TerminalSpec",
+    "WeightsSpec",
+    "builtin_scenarios",
+    "format_failure",
+    "load_scenario",
+    "neighbour_graph",
+    "parse_failure",
+]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .load import Scenario
+from .spec import Scenario
 
 
 def neighbour_graph(scenario: Scenario) -> list[list[int]]:
