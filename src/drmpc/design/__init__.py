@@ -1,23 +1,57 @@
-"""Design: from a scenario to the numbers every agent uses and the promises they carry (tube and margins, terminal ingredients, the §8 conditions, the ISS region)."""
+"""Design: from a scenario to the numbers every agent uses and the promises they carry.
+
+Tube and margins (:mod:`.tube`), terminal ingredients and cost (:mod:`.terminal`), the derived numbers
+(:mod:`.params`), the §8 conditions and their report (:mod:`.conditions`), the ISS region (:mod:`.iss`).
+"""
 
 from __future__ import annotations
 
-from .iss import ISSRegion, iss_region, iss_regions
-from .terminal import (
-    KF_MIN_DT,
-    ROOM_FRACTION,
-    AgentParams,
+from .conditions import (
+    ORDER,
     Condition,
     Report,
+    admissibility_condition,
+    clearance_condition,
+    communication_conditions,
+    compatibility_condition,
+    decrease_condition,
     derive_params,
+    evaluate,
     format_report,
     guarantees_required,
     initial_feasibility,
-    kappa,
-    kappa_np,
-    plan_cost,
+    invariance_condition,
+    plant_condition,
+    reach_condition,
     require_guarantees,
+    terminal_set_empty,
+    tube_condition,
 )
+from .iss import ISSRegion, iss_region, iss_regions
+from .params import (
+    FIXED_POINT_ROUNDS,
+    FIXED_POINT_TOL,
+    KF_MIN_DT,
+    ROOM_FRACTION,
+    AgentTube,
+    Derived,
+    Room,
+    TerminalChoice,
+    agent_tubes,
+    auto_gain,
+    auto_radius,
+    candidate_deviation,
+    compatibility,
+    compatibility_min,
+    derive_numbers,
+    goal_room,
+    model_mismatch,
+    terminal_fixed_point,
+    terminal_stage_bound,
+    terminal_weight_min,
+    workspace_room,
+)
+from .terminal import AgentParams, kappa, kappa_np, plan_cost
 from .tube import (
     Tube,
     body_margins,
@@ -29,4 +63,60 @@ from .tube import (
     tube_radii,
 )
 
-__all__ = ["AgentParams", "Condition", "ISSRegion", "KF_MIN_DT", "ROOM_FRACTION", "Report", "Tube", "body_margins", "compatibility_body_bound", "derive_params", "format_report", "grown_radii", "grown_radius", "guarantees_required", "initial_feasibility", "iss_region", "iss_regions", "kappa", "kappa_np", "neighbour_halfspaces", "neighbour_margins", "plan_cost", "require_guarantees", "tube_radii"]
+__all__ = [
+    "AgentParams",
+    "AgentTube",
+    "Condition",
+    "Derived",
+    "FIXED_POINT_ROUNDS",
+    "FIXED_POINT_TOL",
+    "ISSRegion",
+    "KF_MIN_DT",
+    "ORDER",
+    "ROOM_FRACTION",
+    "Report",
+    "Room",
+    "TerminalChoice",
+    "Tube",
+    "admissibility_condition",
+    "agent_tubes",
+    "auto_gain",
+    "auto_radius",
+    "body_margins",
+    "candidate_deviation",
+    "clearance_condition",
+    "communication_conditions",
+    "compatibility",
+    "compatibility_body_bound",
+    "compatibility_condition",
+    "compatibility_min",
+    "decrease_condition",
+    "derive_numbers",
+    "derive_params",
+    "evaluate",
+    "format_report",
+    "goal_room",
+    "grown_radii",
+    "grown_radius",
+    "guarantees_required",
+    "initial_feasibility",
+    "invariance_condition",
+    "iss_region",
+    "iss_regions",
+    "kappa",
+    "kappa_np",
+    "model_mismatch",
+    "neighbour_halfspaces",
+    "neighbour_margins",
+    "plan_cost",
+    "plant_condition",
+    "reach_condition",
+    "require_guarantees",
+    "terminal_fixed_point",
+    "terminal_set_empty",
+    "terminal_stage_bound",
+    "terminal_weight_min",
+    "tube_condition",
+    "tube_radii",
+    "workspace_room",
+]

@@ -113,5 +113,3 @@ def grown_radii(body: Polytope, margins: np.ndarray) -> np.ndarray:
     m = np.asarray(margins, float)
     pts = V[None, :, :] + m[:, None, None] * c[None, :, :]
     return np.max(np.linalg.norm(pts, axis=2), axis=1)
-
-

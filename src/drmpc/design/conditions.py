@@ -1,0 +1,441 @@
+"""The sufficient conditions of docs/formulation.md §8 and the report that states them.
+
+:func:`derive_params` derives the numbers (:func:`~drmpc.design.params.derive_numbers`) and evaluates on them
+conditions 1–5 (one function per condition) plus the checks on the plant and the communication graph.
+Condition 6 (initial feasibility) needs the initial plan and is added by :func:`initial_feasibility`.
+A condition that concerns the terminal set fails when that set is empty (alpha <= 0 or beta <= 0) and says
+why; a slack within the check's tolerance is reported as such, never as a negative number on a PASS line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core import Polytope, polygon_distance
+from ..errors import GuaranteeError
+from ..scenario import AgentSpec, Scenario, neighbour_graph
+from .params import Derived, derive_numbers, model_mismatch
+from .terminal import AgentParams
+from .tube import grown_radii
+
+#: the order of the conditions in :func:`format_report`
+ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
+
+
+@dataclass
+class Condition:
+    id: str
+    name: str
+    passed: bool
+    detail: str
+    agent: str | None = None
+    values: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "name": self.name,
+            "agent": self.agent,
+            "pass": bool(self.passed),
+            "detail": self.detail,
+            "values": {k: float(v) for k, v in self.values.items()},
+        }
+
+
+@dataclass
+class Report:
+    conditions: list[Condition] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def all_pass(self) -> bool:
+        return all(c.passed for c in self.conditions)
+
+    def failed(self) -> list[Condition]:
+        return [c for c in self.conditions if not c.passed]
+
+    def add(self, *args: Any, **kwargs: Any) -> None:
+        self.conditions.append(Condition(*args, **kwargs))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "all_pass": self.all_pass,
+            "guarantees": "hold" if self.all_pass else "do not hold",
+            "conditions": [c.as_dict() for c in self.conditions],
+            "notes": list(self.notes),
+        }
+
+
+# --- the conditions ---------------------------------------------------------------------------------------
+
+
+def terminal_set_empty(x: Derived) -> str | None:
+    """Why agent ``x``'s terminal set is empty (alpha <= 0 or beta <= 0), or ``None`` when it is not."""
+    p = x.params
+    if not p.terminal_empty:
+        return None
+    rN = x.r_p_N
+    if x.radius_from == "terminal.radius":
+        why = f"terminal.radius = {p.alpha:.4g} m is not wider than the tube at the horizon, r_p(N) = {rN:.4g} m"
+    elif x.radius_from == "room":
+        why = f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m)"
+    else:
+        why = (
+            "the terminal controller has no admissible radius: condition 3 admits beta <= "
+            f"min(v_max, ell omega_max) / k_f - d = {x.c_adm:.4g} / {x.k_min:.4g} - {x.d:.4g} = "
+            f"{x.admissible_beta:.4g} m"
+        )
+    if p.alpha <= 0:
+        return (
+            f"terminal set is empty: alpha = r_p(N) + beta = {rN:.4g} + ({p.beta:.4g}) = {p.alpha:.4g} <= 0 "
+            f"because {why}"
+        )
+    return (
+        f"tightened terminal set is empty: beta = alpha - r_p(N) = {p.alpha:.4g} - {rN:.4g} = {p.beta:.4g} <= 0 "
+        f"because {why}"
+    )
+
+
+def _on_terminal_set(x: Derived, cid: str, name: str, passed: bool, detail: str, values: dict[str, float]) -> Condition:
+    """A condition about the terminal set: FAIL with the reason when the set is empty."""
+    empty = terminal_set_empty(x)
+    if empty is not None:
+        return Condition(cid, name, False, empty, x.params.id, values)
+    return Condition(cid, name, passed, detail, x.params.id, values)
+
+
+def plant_condition(scenario: Scenario, agent: AgentSpec) -> Condition:
+    """0a: the plant's disturbance (scaled draw plus integrator mismatch) stays inside W."""
+    plant = scenario.plant
+    gp = float(scenario.disturbance.position)
+    mismatch = model_mismatch(scenario, agent)
+    need_p = plant.scale * gp + mismatch
+    return Condition(
+        "0a",
+        "plant disturbance inside W",
+        plant.scale <= 1.0 + 1e-12 and need_p <= gp + 1e-12,
+        f"plant draws scale {plant.scale:g} x W with {plant.integrator} integration (model mismatch "
+        f"<= {mismatch:.4g} m/step): needs {need_p:.4g} <= gamma_p = {gp:.4g}"
+        + ("" if plant.scale <= 1 else f" and scale {plant.scale:g} <= 1"),
+        agent.id,
+        {"needed_position": need_p, "gamma_p": gp, "mismatch": mismatch, "scale": plant.scale},
+    )
+
+
+def tube_condition(scenario: Scenario) -> Condition:
+    """0b (nominal method): zero margins cover the disturbance only when there is none."""
+    gp, gt = float(scenario.disturbance.position), float(scenario.disturbance.heading)
+    return Condition(
+        "0b",
+        "tube covers the disturbance",
+        gp == 0 and gt == 0,
+        "nominal method: every robustness margin is zero, so the tube does not cover W "
+        f"(gamma_p = {gp:g}, gamma_theta = {gt:g})",
+    )
+
+
+def compatibility_condition(x: Derived) -> Condition:
+    """1: the compatibility bound covers the shifted candidate's deviation."""
+    p = x.params
+    lp, lt = x.eps_p_min, x.eps_theta_min
+    return _on_terminal_set(
+        x,
+        "1",
+        "compatibility bound covers the shifted candidate",
+        p.eps_p >= lp - 1e-15 and p.eps_theta >= lt - 1e-15,
+        f"eps_p = {p.eps_p:.4g} >= d = {lp:.4g}; eps_theta = {p.eps_theta:.4g} >= "
+        f"gamma_theta + dt (k_f/ell)(d + gamma_theta (beta + d)) = {lt:.4g}",
+        {"eps_p": p.eps_p, "eps_p_min": lp, "eps_theta": p.eps_theta, "eps_theta_min": lt},
+    )
+
+
+def invariance_condition(x: Derived, dt: float) -> Condition:
+    """2: the tightened terminal set is invariant under kappa despite the candidate's deviation."""
+    p = x.params
+    beta, d, rN, a = p.beta, x.d, x.r_p_N, dt * p.k_f
+    return _on_terminal_set(
+        x,
+        "2",
+        "terminal set invariant under kappa despite the disturbance",
+        beta > 0 and 0 < a < 2 and abs(1 - a) * (beta + d) <= beta * (1 + 1e-12),
+        f"beta = alpha - r_p(N) = {p.alpha:.4g} - {rN:.4g} = {beta:.4g} > 0; dt k_f = {a:.4g} in (0, 2); "
+        f"|1 - dt k_f| (beta + d) = {abs(1 - a) * (beta + d):.4g} <= beta = {beta:.4g}",
+        {"alpha": p.alpha, "beta": beta, "dt_kf": a, "d": d},
+    )
+
+
+def admissibility_condition(x: Derived) -> Condition:
+    """3: kappa stays inside the input set on the terminal set."""
+    p = x.params
+    lhs = p.k_f * (p.beta + x.d)
+    return _on_terminal_set(
+        x,
+        "3",
+        "terminal controller admissible",
+        lhs <= x.c_adm * (1 + 1e-9),
+        f"k_f (beta + d) = {lhs:.4g} <= min(v_max, ell omega_max) = {x.c_adm:.4g}",
+        {"lhs": lhs, "bound": x.c_adm},
+    )
+
+
+def decrease_condition(x: Derived, dt: float) -> Condition:
+    """4: the terminal cost decreases along kappa by at least the stage cost."""
+    p = x.params
+    a = dt * p.k_f
+    lhs = p.p_f * (1 - (1 - a) ** 2)
+    return _on_terminal_set(
+        x,
+        "4",
+        "terminal cost decreases along kappa",
+        lhs >= x.stage_bound * (1 - 1e-12),
+        f"P (1 - (1 - dt k_f)^2) = {lhs:.4g} >= q + k_f^2 max(r_v, r_w/ell^2) = {x.stage_bound:.4g} (P = {p.p_f:.4g})",
+        {"P": p.p_f, "P_min": x.p_min},
+    )
+
+
+def clearance_condition(x: Derived) -> Condition:
+    """5: the terminal region keeps clear of obstacles, the workspace boundary and the other terminal regions."""
+    beta, room = x.params.beta, x.room.value
+    return _on_terminal_set(
+        x,
+        "5",
+        "terminal regions free of obstacles, the workspace boundary and each other",
+        beta <= room + 1e-12,
+        f"beta = {beta:.4g} <= room left by obstacles, workspace and the other agents' terminal regions = {room:.4g}",
+        {"beta": beta, "room": room},
+    )
+
+
+def reach_condition(x: Derived, scenario: Scenario) -> Condition:
+    """6a (strict terminal mode): the terminal set is within one horizon's reach of the start."""
+    p = x.params
+    trip = float(np.linalg.norm(p.goal - p.start[:2]))
+    reach = scenario.horizon * float(scenario.dt) * p.s_bar
+    return _on_terminal_set(
+        x,
+        "6a",
+        "terminal set within the horizon's reach from the start (necessary for 6)",
+        trip - p.beta <= reach,
+        f"start-goal distance {trip:.4g} m - beta {p.beta:.4g} m <= N dt s_bar = {reach:.4g} m "
+        "(the farthest the head point can move in one horizon)",
+        {"distance": trip, "beta": p.beta, "reach": reach},
+    )
+
+
+def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> list[Condition]:
+    """7: every pair of agents is linked (nothing else keeps two agents apart)."""
+    if scenario.communication.mode == "complete":
+        return []
+    neighbours = neighbour_graph(scenario)
+    return [
+        Condition(
+            "7",
+            "communication graph links every pair of agents",
+            False,
+            f"{params[i].id} and {params[j].id} are not neighbours; nothing keeps them apart",
+        )
+        for i in range(len(params))
+        for j in range(i + 1, len(params))
+        if j not in neighbours[i]
+    ]
+
+
+def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
+    """The §8 report on the derived numbers: conditions 0a, 0b, 1–5, 6a, T and 7, and the notes."""
+    dt = float(scenario.dt)
+    report = Report()
+    report.conditions.extend(plant_condition(scenario, ag) for ag in scenario.agents)
+    if method == "nominal":
+        report.conditions.append(tube_condition(scenario))
+    strict = scenario.controller.terminal.mode == "strict"
+    for x in derived:
+        report.conditions.extend(
+            [
+                compatibility_condition(x),
+                invariance_condition(x, dt),
+                admissibility_condition(x),
+                decrease_condition(x, dt),
+                clearance_condition(x),
+            ]
+        )
+        if strict:
+            report.conditions.append(reach_condition(x, scenario))
+        else:
+            report.notes.append(
+                f"{x.params.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold"
+            )
+    if not strict:
+        report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
+    report.conditions.extend(communication_conditions(scenario, [x.params for x in derived]))
+    if scenario.communication.mode == "radius":
+        report.notes.append(
+            "communication radius: neighbours are the agents whose announced sets can come within "
+            f"{scenario.communication.radius:g} m during the horizon; the guarantee needs the radius to "
+            "exceed the distance any pair can close within one horizon"
+        )
+    return report
+
+
+def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[AgentParams], Report]:
+    """Controller parameters of every agent and the §8 report (conditions 1–5 and the plant checks).
+
+    ``method``: ``robust`` (tube and margins) or ``nominal`` (every margin zero, same controller otherwise).
+    """
+    method = method or scenario.controller.method
+    derived = derive_numbers(scenario, method)
+    return [x.params for x in derived], evaluate(scenario, method, derived)
+
+
+# --- condition 6 ------------------------------------------------------------------------------------------
+
+
+def _at_least_zero(name: str, value: float, tol: float, fmt: str, unit: str = "") -> str:
+    """``name value`` of a quantity that must be >= 0; a value in [-tol, 0) reads as within the tolerance."""
+    if -tol <= value < 0:
+        return f"{name} within the tolerance {tol:g}{unit}"
+    return f"{name} {value:{fmt}}{unit}"
+
+
+def _at_most_zero(name: str, value: float, tol: float, fmt: str) -> str:
+    """``name value`` of a quantity that must be <= 0; a value in (0, tol] reads as within the tolerance."""
+    if 0 < value <= tol:
+        return f"{name} within the tolerance {tol:g}"
+    return f"{name} {value:{fmt}}"
+
+
+def initial_feasibility(
+    scenario: Scenario,
+    params: list[AgentParams],
+    states: np.ndarray,
+    inputs: np.ndarray,
+    report: Report,
+    tol: float = 1e-6,
+) -> None:
+    """Condition 6, checked with exact polygon distances (independent of the optimiser).
+
+    ``states (A, N+1, 3)`` and ``inputs (A, N, 2)`` form the t = 0 plan. Every pair must be separated by
+    d_min with margins m_i(k) + s_j(k); every body grown by m_i(k) must keep d_min from the obstacles; the
+    head points must stay in the tightened workspace, the inputs in U, the last state in the terminal set
+    (which must not be empty). Each of these may miss by ``tol``.
+    """
+    N = scenario.horizon
+    d_min = scenario.controller.d_min
+    obstacles = [(o.id, o.polytope) for o in scenario.obstacles]
+    nb = neighbour_graph(scenario)
+    x0, x1, y0, y1 = scenario.workspace
+    grown: dict[tuple[int, float], Polytope] = {}
+
+    def body(i: int, margin: float) -> Polytope:
+        key = (i, round(float(margin), 15))
+        if key not in grown:
+            grown[key] = params[i].body.grow(margin) if margin > 0 else params[i].body
+        return grown[key]
+
+    R_m = [grown_radii(q.body, q.m) for q in params]
+    R_s = [grown_radii(q.body, q.s) for q in params]
+    for i, p in enumerate(params):
+        # lower bounds of every slack from bounding discs; exact distances only where they can set the minimum
+        cands: list[tuple[float, str, int, int]] = []
+        for k in range(1, N + 1):
+            for o, (_, O) in enumerate(obstacles):
+                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - R_m[i][k] - d_min
+                cands.append((lb, "o", o, k))
+            for j in nb[i]:
+                lb = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2])) - R_m[i][k] - R_s[j][k] - d_min
+                cands.append((lb, "a", j, k))
+        cands.sort(key=lambda c: c[0])
+        worst, where = np.inf, ""
+        for lb, kind, idx, k in cands:
+            if lb >= worst:
+                break
+            Di = body(i, p.m[k]).transform(states[i, k, :2], states[i, k, 2])
+            if kind == "o":
+                dist = polygon_distance(Di, obstacles[idx][1]) - d_min
+                name = f"obstacle {obstacles[idx][0]} at k={k}"
+            else:
+                Qj = body(idx, params[idx].s[k]).transform(states[idx, k, :2], states[idx, k, 2])
+                dist = polygon_distance(Di, Qj) - d_min
+                name = f"agent {params[idx].id} at k={k}"
+            if dist < worst:
+                worst, where = dist, name
+        if not cands:
+            worst, where = np.inf, "nothing to avoid"
+        r = p.tube.r_p
+        ws = min(
+            np.min(states[i, :, 0] - (x0 + r)),
+            np.min((x1 - r) - states[i, :, 0]),
+            np.min(states[i, :, 1] - (y0 + r)),
+            np.min((y1 - r) - states[i, :, 1]),
+        )
+        uv = max(np.max(np.abs(inputs[i, :, 0])) - p.v_max, np.max(np.abs(inputs[i, :, 1])) - p.omega_max)
+        term = float(np.linalg.norm(states[i, N, :2] - p.goal)) - p.beta if p.strict else -np.inf
+        empty = p.strict and p.terminal_empty
+        ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and not empty
+        detail = (
+            f"{_at_least_zero('separation slack', worst, tol, '.4g', ' m')} (tightest: {where}); "
+            f"{_at_least_zero('workspace slack', ws, tol, '.4g')}; {_at_most_zero('input excess', uv, tol, '.3g')}"
+        )
+        if p.strict:
+            detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
+        if empty:
+            detail = f"terminal set is empty (beta = {p.beta:.4g} <= 0, see conditions 2-5); " + detail
+        report.add(
+            "6",
+            "initial plan feasible for every agent",
+            ok,
+            detail,
+            p.id,
+            {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv},
+        )
+
+
+# --- the report as text, and what it means for a run -------------------------------------------------------
+
+
+def format_report(report: dict[str, Any] | Report) -> str:
+    """Human-readable §8 report: one line per condition (and agent), PASS/FAIL with its numbers."""
+    rep = report.as_dict() if isinstance(report, Report) else report
+    lines = ["Sufficient conditions (docs/formulation.md §8):"]
+    # conditions whose outcome and numbers are the same for several agents are printed once
+    groups: dict[tuple[str, str, bool, str], list[str]] = {}
+    for c in rep["conditions"]:
+        groups.setdefault((c["id"], c["name"], bool(c["pass"]), c["detail"]), []).append(c.get("agent") or "")
+    order = {cid: k for k, cid in enumerate(ORDER)}
+    for (cid, name, ok, detail), who in sorted(groups.items(), key=lambda kv: order.get(kv[0][0], 99)):
+        names = [w for w in who if w]
+        tag = f" [{', '.join(names)}]" if names else ""
+        lines.append(f"  {'PASS' if ok else 'FAIL'}  {cid:>2}. {name}{tag}: {detail}")
+    for n in rep.get("notes", []):
+        lines.append(f"  note: {n}")
+    lines.append(
+        "Guarantees (recursive feasibility, constraint satisfaction, ISS) "
+        + ("HOLD." if rep["all_pass"] else "DO NOT HOLD for this scenario.")
+    )
+    return "\n".join(lines)
+
+
+def guarantees_required(scenario: Scenario, method: str, force: bool = False) -> bool:
+    """Whether a run must refuse to start when a §8 condition fails: the robust method, unless forced or
+    ``controller.require_guarantees: false``."""
+    return method == "robust" and bool(scenario.controller.require_guarantees) and not force
+
+
+def require_guarantees(
+    scenario: Scenario, method: str, report: Report, *, force: bool = False, field: str = "controller"
+) -> None:
+    """Raise :class:`~drmpc.errors.GuaranteeError` (with the report) when the guarantees are required and a
+    condition fails. ``field`` is ``controller`` for the parameters, ``controller.initial_plan`` for the
+    t = 0 plan (condition 6)."""
+    if not guarantees_required(scenario, method, force) or report.all_pass:
+        return
+    if field == "controller.initial_plan":
+        why = "the initial plan fails condition 6"
+    else:
+        why = (
+            "the sufficient conditions of §8 do not hold, so the guarantees would not either; fix the failing "
+            "conditions below or run anyway with --force (require_guarantees: false)"
+        )
+    raise GuaranteeError(field, why + "\n" + format_report(report))
