@@ -7,7 +7,7 @@ Tube and margins (:mod:`.tube`), terminal ingredients and cost (:mod:`.terminal`
 from __future__ import annotations
 
 from .conditions import (
-    ORDER,
+    CONDITION_ORDER,
     Condition,
     Report,
     admissibility_condition,
@@ -66,13 +66,13 @@ from .tube import (
 __all__ = [
     "AgentParams",
     "AgentTube",
+    "CONDITION_ORDER",
     "Condition",
     "Derived",
     "FIXED_POINT_ROUNDS",
     "FIXED_POINT_TOL",
     "ISSRegion",
     "KF_MIN_DT",
-    "ORDER",
     "ROOM_FRACTION",
     "Report",
     "Room",

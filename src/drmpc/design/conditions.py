@@ -22,11 +22,13 @@ from .terminal import AgentParams
 from .tube import grown_radii
 
 #: the order of the conditions in :func:`format_report`
-ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
+CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
 
 
 @dataclass
 class Condition:
+    """One line of the report: condition ``id`` for ``agent`` (None: the whole team), its outcome, the numbers."""
+
     id: str
     name: str
     passed: bool
@@ -47,6 +49,8 @@ class Condition:
 
 @dataclass
 class Report:
+    """The §8 report: every condition evaluated, and notes that qualify it."""
+
     conditions: list[Condition] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
@@ -403,7 +407,7 @@ def format_report(report: dict[str, Any] | Report) -> str:
     groups: dict[tuple[str, str, bool, str], list[str]] = {}
     for c in rep["conditions"]:
         groups.setdefault((c["id"], c["name"], bool(c["pass"]), c["detail"]), []).append(c.get("agent") or "")
-    order = {cid: k for k, cid in enumerate(ORDER)}
+    order = {cid: k for k, cid in enumerate(CONDITION_ORDER)}
     for (cid, name, ok, detail), who in sorted(groups.items(), key=lambda kv: order.get(kv[0][0], 99)):
         names = [w for w in who if w]
         tag = f" [{', '.join(names)}]" if names else ""

@@ -85,8 +85,8 @@ class Derived:
     eps_theta_min: float
     stage_bound: float  # q + k_f^2 max(r_v, r_w / ell^2): the stage cost along kappa per ||p - p_r||^2
     p_min: float  # the smallest P condition 4 admits
-    room: Room
-    radius_from: str
+    room: Room  # for the final eps of every agent (what condition 5 is checked on)
+    radius_from: str  # see TerminalChoice
     k_min: float
 
     @property
