@@ -1,4 +1,5 @@
-"""Exchange: how plans travel between agents (assumed plans, the codec, in-memory and Zenoh buses, security configuration)."""
+"""Exchange: how plans travel between agents (assumed plans, the codec, in-memory and Zenoh buses, security
+configuration)."""
 
 from __future__ import annotations
 
@@ -28,4 +29,41 @@ from .plan import AssumedPlan, reach_per_step
 from .security import MESSAGES, acl_rules, config_for, make_pki, write_configs
 from .zenoh import ZenohBus, make_config, require_zenoh
 
-__all__ = ["AssumedPlan", "CodecError", "Header", "INITIAL", "KINDS", "MAGIC", "MAX_HORIZON", "MAX_ID", "MAX_TREE_BYTES", "MAX_VERTICES", "MESSAGES", "MemoryBus", "MemoryHub", "PLAN", "PlanBus", "PlanCheck", "RECORD", "VERSION", "ZenohBus", "acl_rules", "check_run_id", "config_for", "decode_header", "decode_plan", "decode_tree", "encode_plan", "encode_tree", "initial_topic", "make_config", "make_pki", "match", "plan_topic", "reach_per_step", "record_topic", "require_zenoh", "write_configs"]
+__all__ = [
+    "AssumedPlan",
+    "CodecError",
+    "Header",
+    "INITIAL",
+    "KINDS",
+    "MAGIC",
+    "MAX_HORIZON",
+    "MAX_ID",
+    "MAX_TREE_BYTES",
+    "MAX_VERTICES",
+    "MESSAGES",
+    "MemoryBus",
+    "MemoryHub",
+    "PLAN",
+    "PlanBus",
+    "PlanCheck",
+    "RECORD",
+    "VERSION",
+    "ZenohBus",
+    "acl_rules",
+    "check_run_id",
+    "config_for",
+    "decode_header",
+    "decode_plan",
+    "decode_tree",
+    "encode_plan",
+    "encode_tree",
+    "initial_topic",
+    "make_config",
+    "make_pki",
+    "match",
+    "plan_topic",
+    "reach_per_step",
+    "record_topic",
+    "require_zenoh",
+    "write_configs",
+]

@@ -6,4 +6,15 @@ from .export import MSGDEFS, PLAN_COLUMNS, export_mcap, read_plans_csv, write_pl
 from .meta import package_version, safe_fingerprint
 from .runlog import TRAJECTORY_COLUMNS, RunLog, read_trajectory_csv
 
-__all__ = ["MSGDEFS", "PLAN_COLUMNS", "RunLog", "TRAJECTORY_COLUMNS", "export_mcap", "package_version", "read_plans_csv", "read_trajectory_csv", "safe_fingerprint", "write_plans_csv"]
+__all__ = [
+    "MSGDEFS",
+    "PLAN_COLUMNS",
+    "RunLog",
+    "TRAJECTORY_COLUMNS",
+    "export_mcap",
+    "package_version",
+    "read_plans_csv",
+    "read_trajectory_csv",
+    "safe_fingerprint",
+    "write_plans_csv",
+]
