@@ -11,14 +11,16 @@ Quick start::
 
 from __future__ import annotations
 
+from . import design
 from .core import geometry, model
-from .design import terminal
-from .design import tube as robust
 from .errors import DrmpcError, GuaranteeError, ScenarioError, UsageError
 from .log import RunLog
 from .report import save_run
 from .run import run
 from .scenario import Scenario, builtin_scenarios, load_scenario
+
+# the names of the first release: derive_params, kappa, tube_radii ... now live in drmpc.design
+robust = terminal = design
 
 __all__ = [
     "RunLog",
@@ -33,6 +35,7 @@ __all__ = [
     "save_run",
     "geometry",
     "model",
+    "design",
     "robust",
     "terminal",
     "plots",
