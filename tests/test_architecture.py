@@ -189,3 +189,14 @@ def test_no_reference_to_the_shared_folder():
         for m in re.finditer(r"\.\./shared|FORMULATION\.md|ARCHITECTURE\.md", text):
             hits.append(f"{path.relative_to(ROOT)}: {m.group(0)}")
     assert not hits, "\n".join(hits[:20])
+
+
+def test_architecture_page_names_every_module():
+    """docs/architecture.md describes every module of every folder (a new module needs a line there)."""
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    missing = [
+        str(p.relative_to(SRC))
+        for p in modules()
+        if p.stem not in ("__init__", "__main__") and p.parent != SRC and not re.search(rf"\b{p.stem}\b", page)
+    ]
+    assert not missing, f"modules docs/architecture.md does not describe: {missing}"
