@@ -453,6 +453,90 @@ def _place(shape: np.ndarray, state: np.ndarray) -> np.ndarray:
     return shape @ np.array([[c, s], [-s, c]]) + state[:2]
 
 
+def animation_timing(
+    log: RunLog, *, fps: float | None = None, every: int = 1, max_frames: int = 300, tail: float | None = 1.0
+) -> tuple[list[int], list[int]]:
+    """The instants :func:`animate` draws and each frame's duration [ms] (see there for the arguments)."""
+    T1 = log.states.shape[1]
+    if T1 == 0:
+        raise ValueError("the run has no states to animate")
+    end = T1 - 1 if tail is None else min(T1 - 1, rest_instant(log))
+    frames = list(range(0, end + 1, max(1, int(every))))
+    if frames[-1] != end:
+        frames.append(end)
+    if len(frames) > max_frames:
+        frames = sorted({frames[int(k)] for k in np.linspace(0, len(frames) - 1, max(1, int(max_frames)))})
+    if fps is not None:
+        durations = [1000.0 / float(fps)] * len(frames)
+    else:
+        durations = [1000.0 * log.dt * (b - a) for a, b in zip(frames, frames[1:], strict=False)]
+        durations.append(1000.0 * (log.dt if tail is None else float(tail)))
+    return frames, [max(20, int(round(d / 10.0)) * 10) for d in durations]  # GIF stores centiseconds
+
+
+def _animation_scene(log: RunLog, dpi: int, trail: int | None) -> tuple[Figure, Callable[[int], None]]:
+    """The animation's figure and the function that moves it to instant k."""
+    X = np.asarray(log.states, float)
+    A, T = X.shape[0], log.n_steps
+    plans = np.asarray(log.plans, float)
+    has_plans = plans.ndim == 4 and plans.shape[:2] == (A, T) and plans.shape[2] > 0
+    ax_w, ax_h = _scene_axes_size(log, 5.2)
+    fig = Figure(figsize=(ax_w + 0.9, ax_h + 0.8), dpi=dpi, layout="constrained")
+    ax = fig.add_subplot()
+    x0, x1, _, _ = _scene_limits(log)
+    _draw_static_scene(ax, log, 72.0 * ax_w / (x1 - x0))
+    _setup_scene(ax, log)
+    ax.set_title(_title(log, "Run"), fontsize=9)
+    trails, bodies, plan_lines, names, sets = [], [], [], [], []
+    shapes = [_announced_shapes(log, i) if has_plans else None for i in range(A)]
+    for i in range(A):
+        col = agent_color(i)
+        (tr,) = ax.plot([], [], color=col, lw=1.2, zorder=5, label=f"{_label(log, i)} path")
+        (pl,) = ax.plot(
+            [], [], color=col, lw=0.9, ls=(0, (3.0, 1.5)), marker=".", ms=3, alpha=0.9, zorder=6,
+            label=f"{_label(log, i)} plan",
+        )  # fmt: skip
+        body = Polygon(np.zeros((3, 2)), closed=True, fc=col, ec="k", lw=0.5, alpha=0.85, zorder=7)
+        ax.add_patch(body)
+        ann = PolyCollection([], facecolors="none", edgecolors=[col], alpha=0.45, linewidths=0.5, zorder=3)
+        ann.set_label(f"{_label(log, i)} announced set")
+        ax.add_collection(ann)
+        name = ax.text(0, 0, _label(log, i), color=col, fontsize=8, fontweight="bold", ha="left", va="bottom")
+        name.set_zorder(8)
+        trails.append(tr)
+        plan_lines.append(pl)
+        bodies.append(body)
+        sets.append(ann)
+        names.append(name)
+    stamp = ax.text(
+        0.02, 0.98, "", transform=ax.transAxes, ha="left", va="top", fontsize=9,
+        bbox={"fc": "w", "ec": "0.7", "alpha": 0.8}, zorder=10,
+    )  # fmt: skip
+
+    def update(k: int) -> None:
+        lo = 0 if trail is None else max(0, k - int(trail))
+        for i in range(A):
+            trails[i].set_data(X[i, lo : k + 1, 0], X[i, lo : k + 1, 1])
+            V = _world_body(log, i, X[i, k])
+            bodies[i].set_xy(V)
+            names[i].set_position((float(V[:, 0].max()), float(V[:, 1].max())))
+            plan = plans[i, k] if has_plans and k < T else np.empty((0, 3))
+            plan_lines[i].set_data(plan[:, 0], plan[:, 1])
+            S = shapes[i]
+            ok = S is not None and len(plan) == len(S) + 1 and bool(np.all(np.isfinite(plan)))
+            sets[i].set_verts([_place(S[n], plan[n + 1]) for n in range(len(S))] if ok and S else [])
+        stamp.set_text(f"step {k}   t = {k * log.dt:.1f} s")
+
+    return fig, update
+
+
+def animation_frame(log: RunLog, k: int, *, dpi: int = 80, trail: int | None = None) -> Figure:
+    """The figure :func:`animate` draws at instant ``k``: bodies with ids, trails, plans, announced sets."""
+    fig, update = _animation_scene(log, dpi, trail)
+    update(int(k))
+    return fig
+
+
 def animate(
     log: RunLog,
     path: str | os.PathLike[str],
@@ -475,74 +559,14 @@ def animate(
     """
     from PIL import Image  # pillow is a dependency; imported here to keep module import light
 
-    X = np.asarray(log.states, float)
-    A, T1 = X.shape[0], X.shape[1]
-    if T1 == 0:
-        raise ValueError("the run has no states to animate")
-    T = log.n_steps
-    end = T1 - 1 if tail is None else min(T1 - 1, rest_instant(log))
-    frames_idx = list(range(0, end + 1, max(1, int(every))))
-    if frames_idx[-1] != end:
-        frames_idx.append(end)
-    if len(frames_idx) > max_frames:
-        frames_idx = [frames_idx[int(k)] for k in np.linspace(0, len(frames_idx) - 1, max(1, max_frames))]
-        frames_idx = sorted(set(frames_idx))
-    plans = np.asarray(log.plans, float)
-    has_plans = plans.ndim == 4 and plans.shape[:2] == (A, T) and plans.shape[2] > 0
-
-    ax_w, ax_h = _scene_axes_size(log, 5.2)
-    fig = Figure(figsize=(ax_w + 0.9, ax_h + 0.8), dpi=dpi, layout="constrained")
+    frames, ms = animation_timing(log, fps=fps, every=every, max_frames=max_frames, tail=tail)
+    fig, update = _animation_scene(log, dpi, trail)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    x0, x1, _, _ = _scene_limits(log)
-    _draw_static_scene(ax, log, 72.0 * ax_w / (x1 - x0))
-    _setup_scene(ax, log)
-    ax.set_title(_title(log, "Run"), fontsize=9)
-    trails, bodies, plan_lines, names, sets = [], [], [], [], []
-    shapes = [_announced_shapes(log, i) if has_plans else None for i in range(A)]
-    for i in range(A):
-        col = agent_color(i)
-        (tr,) = ax.plot([], [], color=col, lw=1.2, zorder=5)
-        (pl,) = ax.plot([], [], color=col, lw=0.9, ls=(0, (3.0, 1.5)), marker=".", ms=3, alpha=0.9, zorder=6)
-        body = Polygon(np.zeros((3, 2)), closed=True, fc=col, ec="k", lw=0.5, alpha=0.85, zorder=7)
-        ax.add_patch(body)
-        ann = PolyCollection([], facecolors="none", edgecolors=[col], alpha=0.45, linewidths=0.5, zorder=3)
-        ax.add_collection(ann)
-        name = ax.text(0, 0, _label(log, i), color=col, fontsize=8, fontweight="bold", ha="left", va="bottom")
-        name.set_zorder(8)
-        trails.append(tr)
-        plan_lines.append(pl)
-        bodies.append(body)
-        sets.append(ann)
-        names.append(name)
-    stamp = ax.text(
-        0.02, 0.98, "", transform=ax.transAxes, ha="left", va="top", fontsize=9,
-        bbox={"fc": "w", "ec": "0.7", "alpha": 0.8}, zorder=10,
-    )  # fmt: skip
-
     images = []
-    for k in frames_idx:
-        lo = 0 if trail is None else max(0, k - int(trail))
-        for i in range(A):
-            trails[i].set_data(X[i, lo : k + 1, 0], X[i, lo : k + 1, 1])
-            V = _world_body(log, i, X[i, k])
-            bodies[i].set_xy(V)
-            names[i].set_position((float(V[:, 0].max()), float(V[:, 1].max())))
-            plan = plans[i, k] if has_plans and k < T else np.empty((0, 3))
-            plan_lines[i].set_data(plan[:, 0], plan[:, 1])
-            ok = shapes[i] is not None and len(plan) == len(shapes[i]) + 1 and np.all(np.isfinite(plan))
-            sets[i].set_verts([_place(S, plan[n + 1]) for n, S in enumerate(shapes[i])] if ok else [])
-        stamp.set_text(f"step {k}   t = {k * log.dt:.1f} s")
+    for k in frames:
+        update(k)
         canvas.draw()
-        rgba = np.asarray(canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3].copy()))
-
-    if fps is not None:
-        durations = [1000.0 / float(fps)] * len(frames_idx)
-    else:
-        durations = [1000.0 * log.dt * (b - a) for a, b in zip(frames_idx, frames_idx[1:], strict=False)]
-        durations.append(1000.0 * (log.dt if tail is None else float(tail)))
-    ms = [max(20, int(round(d / 10.0)) * 10) for d in durations]  # GIF stores centiseconds
+        images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
 
     def write(tmp: Path) -> None:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=ms, loop=0)
