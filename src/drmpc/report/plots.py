@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
-from ..core import write_with
+from ..core import Polytope, write_with
 from . import metrics
 
 if TYPE_CHECKING:
@@ -79,17 +79,27 @@ def _title(log: RunLog, what: str) -> str:
 
 
 def _scene_limits(log: RunLog, pad: float = 0.3) -> tuple[float, float, float, float]:
-    """Bounding box of everything that moves or matters (paths, goals, obstacles, the workspace boundary)."""
-    pts = [np.asarray(log.states, float)[..., :2].reshape(-1, 2)]
-    pts += [np.array([a.goal for a in log.scenario.agents], float).reshape(-1, 2)]
-    pts += [o.polytope.vertices for o in log.scenario.obstacles]
-    P = np.concatenate(pts, axis=0)
-    P = P[np.all(np.isfinite(P), axis=1)]
+    """Bounding box of the workspace boundary, the obstacles and everything that moves (paths and goals,
+    padded by the body radius and ``pad``), with a small margin."""
+    movers = np.concatenate(
+        [
+            np.asarray(log.states, float)[..., :2].reshape(-1, 2),
+            np.array([a.goal for a in log.scenario.agents], float).reshape(-1, 2),
+        ]
+    )
     r = max((a.robot.rho for a in log.scenario.agents), default=0.0) + pad
     x0, x1, y0, y1 = (float(v) for v in log.scenario.workspace)
-    if P.size:
-        (px0, py0), (px1, py1) = P.min(axis=0) - r, P.max(axis=0) + r
-        x0, x1, y0, y1 = min(x0, px0), max(x1, px1), min(y0, py0), max(y1, py1)
+    lo, hi = [np.array([x0, y0])], [np.array([x1, y1])]
+    if not np.all(np.isfinite([x0, x1, y0, y1])):
+        lo, hi = [np.array([-1.0, -1.0])], [np.array([1.0, 1.0])]
+    movers = movers[np.all(np.isfinite(movers), axis=1)]
+    if movers.size:
+        lo.append(movers.min(axis=0) - r)
+        hi.append(movers.max(axis=0) + r)
+    for o in log.scenario.obstacles:
+        lo.append(o.polytope.vertices.min(axis=0))
+        hi.append(o.polytope.vertices.max(axis=0))
+    (x0, y0), (x1, y1) = np.min(lo, axis=0), np.max(hi, axis=0)
     m = 0.02 * max(x1 - x0, y1 - y0)  # the boundary line stays inside the axes
     return float(x0 - m), float(x1 + m), float(y0 - m), float(y1 + m)
 
@@ -110,16 +120,16 @@ def _setup_scene(ax: Axes, log: RunLog) -> None:
     ax.set_ylabel("y [m]")
 
 
-def _obstacle_label(ax: Axes, poly: object, text: str, pt_per_m: float) -> None:
+def _obstacle_label(ax: Axes, poly: Polytope, text: str, pt_per_m: float) -> None:
     """The obstacle's id inside its polygon when the text fits there, else just above it."""
-    c = poly.centroid  # type: ignore[attr-defined]
+    c = poly.centroid
     for fs in (8.0, 6.5):
         w, h = 0.62 * fs * len(text) / pt_per_m, 1.25 * fs / pt_per_m  # text box [m] (DejaVu Sans)
         corners = c + np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2.0
-        if all(poly.contains(q) for q in corners):  # type: ignore[attr-defined]
+        if all(poly.contains(q) for q in corners):
             ax.text(*c, text, color="w", ha="center", va="center", fontsize=fs, zorder=3)
             return
-    V = poly.vertices  # type: ignore[attr-defined]
+    V = poly.vertices
     top = V[np.argmax(V[:, 1])]
     ax.text(c[0], top[1] + 2.0 / pt_per_m, text, color=OBSTACLE_EDGE, ha="center", va="bottom", fontsize=7.0, zorder=3)
 
