@@ -1,5 +1,9 @@
 """An agent's inbox driven directly, without processes or a bus: fresh plans, late ones shifted and grown by n e,
-lost neighbours replaced by the set they can reach, stale, duplicate and malformed plans dropped and counted."""
+lost neighbours replaced by the set they can reach, stale and malformed plans dropped and counted, the newest
+plan of a step kept. (The receiver's plausibility checks: tests/run/test_receiver_checks.py.)
+
+The plans here are plausible ones: each neighbour drives straight at a constant slow speed from its start, so
+its plan of step t is its plan of step t-1 shifted by one stage, with the scenario's margins."""
 
 from __future__ import annotations
 
@@ -31,15 +35,19 @@ def make(setup, me: int = 0):
 
     others = [j for j in range(sc.n_agents) if j != me]
     inbox = Inbox.for_agent(sc, params, me, others, check, event)
-    rng = np.random.default_rng(7)
-    X0 = rng.normal(size=(sc.n_agents, sc.horizon + 1, 3))
+    X0 = np.stack([plan_of(setup, j, 0).states for j in range(sc.n_agents)])
     inbox.seed(X0, params)
     return inbox, events, X0
 
 
 def plan_of(setup, j: int, step: int, seed: int = 0) -> AssumedPlan:
+    """Agent j's plan of ``step``: straight from its start at 0.1 m/s (``seed`` > 0: turned by 1e-3 seed rad,
+    a different plan that is still compatible with the step before)."""
     sc, params = setup
-    X = np.random.default_rng([seed, j, step]).normal(size=(sc.horizon + 1, 3))
+    x0, y0, th = sc.agents[j].start_array
+    th = th + 1e-3 * seed
+    d = 0.1 * sc.dt * (step + np.arange(sc.horizon + 1))
+    X = np.column_stack([x0 + d * np.cos(th), y0 + d * np.sin(th), np.full(sc.horizon + 1, th)])
     return AssumedPlan(params[j].id, step, X, params[j].s.copy(), params[j].body)
 
 
@@ -122,18 +130,23 @@ def test_a_neighbour_never_seen_is_missing_after_the_first_deadline(setup):
     assert [(e["kind"], e["neighbour"]) for e in events] == [("neighbour_missing", "a4")]
 
 
-def test_duplicate_and_older_plans_are_stale(setup):
-    inbox, _, _ = make(setup)
+def test_older_plans_are_stale_and_the_newest_plan_of_the_step_wins(setup):
+    inbox, events, _ = make(setup)
     send(inbox, setup, plan_of(setup, 1, 3), 3)
-    send(inbox, setup, plan_of(setup, 1, 3, seed=1), 3)  # a second plan of the same step
-    send(inbox, setup, plan_of(setup, 1, 2), 3)  # older than the one held
+    send(inbox, setup, plan_of(setup, 1, 3, seed=1), 3)  # a second (valid) plan of the same step: it wins
+    send(inbox, setup, plan_of(setup, 1, 2), 3)  # of a step already past
     c = inbox.counters
-    assert (c["plans_received"], c["stale_plans"]) == (1, 2)
-    assert np.array_equal(inbox.assumed(3, own(setup, 3))["a2"].states, plan_of(setup, 1, 3).states)
-    # a plan ahead is kept, and only the newest plan up to now survives
+    assert (c["plans_received"], c["replaced_plans"], c["stale_plans"], c["bad_messages"]) == (1, 1, 1, 0)
+    assert np.array_equal(inbox.assumed(3, own(setup, 3))["a2"].states, plan_of(setup, 1, 3, seed=1).states)
+    assert not [e for e in events if e["kind"] == "bad_message"]
+    # a plan of the next step is held until that step, then checked and kept; only the plan of the current
+    # step and the newest one before it survive
     send(inbox, setup, plan_of(setup, 1, 4), 3)
+    assert 4 not in inbox.nb["a2"].plans and len(inbox.nb["a2"].held) == 1
+    inbox.drain(4, time.time())
+    assert 4 in inbox.nb["a2"].plans and not inbox.nb["a2"].held
     send(inbox, setup, plan_of(setup, 1, 5), 5)
-    assert sorted(inbox.nb["a2"].plans) == [5]
+    assert sorted(inbox.nb["a2"].plans) == [4, 5]
 
 
 def test_malformed_echoed_and_foreign_messages(setup):

@@ -10,8 +10,16 @@ handles them) and asks it, every step t, for the sets to avoid (:meth:`Inbox.ass
 * once it is lost (its liveliness token went, or it never came), the set it can reach from its last known plan
   (:meth:`AssumedPlan.reachable`).
 
-Every plan is decoded and validated (:func:`~drmpc.exchange.decode_plan`): a bad one is dropped and counted, a
-duplicate or one older than a plan already held is stale, a lost neighbour's later plans are ignored.
+Every plan is decoded and validated (:func:`~drmpc.exchange.decode_plan`), then checked against what the
+receiver can know from the scenario (:class:`PlanLimits`, :meth:`Inbox.check_plan`): it must be for the
+receiver's current step (one for the next step is held until then, one older is stale), announce at least the
+sender's scenario margins s_j(k) (and not more than the reach bound above them), keep every state within the
+workspace grown by the reach bound N dt s_bar_j, move no further between stages than one step's input allows,
+and stay within the sender's compatibility bound of its previous announcement shifted by the steps between
+them. A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a ``bad_message``
+event); a sender whose plans fail these checks ``max_bad_plans`` times in a row is no longer trusted and from
+then on treated as lost, without the ``stop_steps`` cap (its robot may still be moving). Of the plans of one
+step that pass, the newest wins. A lost neighbour's later plans are ignored.
 """
 
 from __future__ import annotations
@@ -24,12 +32,131 @@ from typing import Any
 
 import numpy as np
 
+from ...core import stagewise
 from ...design import AgentParams
 from ...exchange import AssumedPlan, CodecError, PlanCheck, decode_plan, reach_per_step
 from ...scenario import Scenario
 
 #: an event sink: ``event(step, kind, detail, **extra)``
 EventSink = Callable[..., None]
+
+#: a sender whose plans fail the receiver's checks this many times in a row is treated as lost
+MAX_BAD_PLANS = 3
+#: relative tolerance of the margin check (margins >= s_j(k) (1 - MARGIN_RTOL))
+MARGIN_RTOL = 1e-9
+#: slack of the compatibility check: on the squared position row (the solver accepts a violation of 1e-6 there,
+#: IPOPT relaxes the bound by 1e-8: ten times both) and on the heading row
+COMPAT_SLACK_SQ = 1e-5
+COMPAT_SLACK = 1e-5
+#: slack of the stage-to-stage check, relative and absolute (the solver's input bounds are relaxed by IPOPT
+#: by 1e-8, and the optimum often lies on them)
+STEP_RTOL = 1e-6
+STEP_SLACK = 1e-6
+#: at most this many plans of the next step are held per neighbour until that step (the newest ones)
+MAX_HELD = 4
+#: the reasons that count towards ``max_bad_plans``: a well-formed plan of the sender that is implausible
+CONTENT_REASONS = frozenset({"margins", "workspace", "dynamics", "incompatible"})
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """What a receiver knows of a sender's plans from the scenario alone (every agent derives the same).
+
+    ``s``: its announced margins s_j(k); ``eps_p``, ``eps_theta``: its compatibility bounds per stage (index k:
+    the bound of the compatibility row at stage k); ``bound``: the reach bound N dt s_bar_j that the states may
+    lie outside the workspace ``box`` (xmin, xmax, ymin, ymax) and the margins above s_j; ``step_p``,
+    ``step_theta``: how far its head point and heading move in one step (dt s_bar_j, dt omega_max_j);
+    ``theta_max``: the largest plausible |heading|.
+    """
+
+    s: np.ndarray
+    eps_p: np.ndarray
+    eps_theta: np.ndarray
+    bound: float
+    box: tuple[float, float, float, float]
+    step_p: float
+    step_theta: float
+    theta_max: float
+
+    @classmethod
+    def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
+        """The limits of agent ``p``'s plans in ``scenario`` (``steps``: the run's length, default the scenario's)."""
+        N, dt = int(scenario.horizon), float(scenario.dt)
+        T = int(scenario.steps if steps is None else steps)
+        theta0 = abs(float(scenario.agents[p.index].start_array[2]))
+        per_step = dt * float(p.omega_max) + float(scenario.disturbance.heading)
+        return cls(
+            s=np.asarray(p.s, float).copy(),
+            eps_p=stagewise(p.eps_p, N),
+            eps_theta=stagewise(p.eps_theta, N),
+            bound=N * dt * float(p.s_bar),
+            box=tuple(float(v) for v in scenario.workspace),  # type: ignore[arg-type]
+            step_p=dt * float(p.s_bar),
+            step_theta=dt * float(p.omega_max),
+            theta_max=theta0 + 2 * np.pi + (T + N + 1) * per_step,
+        )
+
+    def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
+        """``(reason, detail)`` when ``plan`` fails a check that needs no earlier plan, else ``None``."""
+        s, m = self.s, plan.margins
+        low = m < s * (1.0 - MARGIN_RTOL)
+        if np.any(low):
+            k = int(np.argmax(low))
+            return "margins", f"margin s({k}) = {m[k]:.6g} below the scenario's {s[k]:.6g}"
+        high = m > s + self.bound
+        if np.any(high):
+            k = int(np.argmax(high))
+            return "margins", f"margin s({k}) = {m[k]:.6g} above the scenario's {s[k]:.6g} + {self.bound:.4g} m"
+        X = plan.states
+        x0, x1, y0, y1 = self.box
+        b = self.bound + STEP_SLACK
+        out = (X[:, 0] < x0 - b) | (X[:, 0] > x1 + b) | (X[:, 1] < y0 - b) | (X[:, 1] > y1 + b)
+        out |= np.abs(X[:, 2]) > self.theta_max
+        if np.any(out):
+            k = int(np.argmax(out))
+            return "workspace", (
+                f"state ({X[k, 0]:.6g}, {X[k, 1]:.6g}, {X[k, 2]:.6g}) of stage {k} is out of the workspace's reach "
+                f"(the workspace grown by {self.bound:.4g} m, |theta| <= {self.theta_max:.4g})"
+            )
+        dp = np.hypot(*np.diff(X[:, :2], axis=0).T)
+        dth = np.abs(np.diff(X[:, 2]))
+        far = (dp > self.step_p * (1 + STEP_RTOL) + STEP_SLACK) | (dth > self.step_theta * (1 + STEP_RTOL) + STEP_SLACK)
+        if np.any(far):
+            k = int(np.argmax(far))
+            return "dynamics", (
+                f"stage {k} to {k + 1} moves {dp[k]:.4g} m and {dth[k]:.4g} rad; one step moves at most "
+                f"{self.step_p:.4g} m and {self.step_theta:.4g} rad"
+            )
+        return None
+
+    def compatible(self, plan: AssumedPlan, prev: AssumedPlan) -> tuple[str, str] | None:
+        """``("incompatible", detail)`` when ``plan`` (step t) is not within the compatibility bound of ``prev``
+        (step t0 < t) shifted by n = t - t0 steps, else ``None``.
+
+        Each plan's stage k is the previous plan's solution at stage k+1, within eps(k+1) of the previous
+        announcement (docs/formulation.md §4.2); over n steps the bounds add up: for k = 1..N-n,
+        ||p_t(k) - p_t0(k+n)|| <= sum_{i=1..n} eps_p(k+i) and the same for the heading (wrapped to (-pi, pi]).
+        Stage 0 (the measured state) is not compared."""
+        n = int(plan.step) - int(prev.step)
+        N = plan.N
+        if n <= 0 or n >= N:
+            return None
+        k = np.arange(1, N - n + 1)
+        cp = np.concatenate([[0.0], np.cumsum(self.eps_p[1:])])  # cp[j] = sum_{i=1..j} eps_p(i)
+        ct = np.concatenate([[0.0], np.cumsum(self.eps_theta[1:])])
+        bp, bt = cp[k + n] - cp[k], ct[k + n] - ct[k]
+        new, old = plan.states[k], prev.states[k + n]
+        dp2 = np.sum((new[:, :2] - old[:, :2]) ** 2, axis=1)
+        dth = np.abs((new[:, 2] - old[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+        with np.errstate(invalid="ignore"):
+            bad = (dp2 > bp**2 + n * COMPAT_SLACK_SQ) | (dth > bt + n * COMPAT_SLACK)
+        if not np.any(bad):
+            return None
+        i = int(np.argmax(bad))
+        return "incompatible", (
+            f"stage {int(k[i])} is {np.sqrt(dp2[i]):.4g} m and {dth[i]:.4g} rad from stage {int(k[i]) + n} of its "
+            f"plan of step {prev.step}; the compatibility bound over {n} step(s) is {bp[i]:.4g} m, {bt[i]:.4g} rad"
+        )
 
 
 @dataclass
@@ -46,10 +173,21 @@ class Neighbour:
     alive: bool | None = None
     lost_at: int | None = None  # step at which its loss was noticed
     last: AssumedPlan | None = None  # its newest plan when it was lost
+    limits: PlanLimits | None = None  # what its plans must satisfy (None: only the codec's checks)
+    held: list[tuple[str, bytes]] = field(default_factory=list)  # plans of the next step, checked at that step
+    bad_in_row: int = 0  # its plans that failed the receiver's checks since its last good one
+    capped: bool = True  # when lost: its robot is known to stop within stop_steps (False: it may still move)
 
     def newest(self, at_most: int) -> AssumedPlan | None:
         steps = [s for s in self.plans if s <= at_most]
         return self.plans[max(steps)] if steps else self.seed
+
+    def prune(self, t: int) -> None:
+        """Keep its plan of step ``t`` and its newest plan before ``t`` (the one a new plan of t is checked against)."""
+        before = [s for s in self.plans if s < t]
+        keep = {t, max(before)} if before else {t}
+        for s in [s for s in self.plans if s not in keep]:
+            del self.plans[s]
 
 
 class Inbox:
@@ -63,8 +201,12 @@ class Inbox:
         *,
         stop_steps: int | None = None,
         event: EventSink | None = None,
+        max_bad_plans: int = MAX_BAD_PLANS,
     ) -> None:
+        if int(max_bad_plans) < 1:
+            raise ValueError(f"max_bad_plans must be at least 1, got {max_bad_plans!r}")
         self.me = me
+        self.max_bad_plans = int(max_bad_plans)
         self.nb: dict[str, Neighbour] = {n.id: n for n in neighbours}
         self.check = check
         self.stop_steps = stop_steps
@@ -75,8 +217,10 @@ class Inbox:
             "plans_on_time": 0,
             "late_plans": 0,
             "stale_plans": 0,
+            "replaced_plans": 0,
             "ignored_from_lost": 0,
             "neighbours_lost": 0,
+            "neighbours_untrusted": 0,
             "bad_messages": 0,
             "bad_by_reason": {},
         }
@@ -90,8 +234,12 @@ class Inbox:
         neighbours: Iterable[int],
         check: PlanCheck,
         event: EventSink | None = None,
+        *,
+        max_bad_plans: int = MAX_BAD_PLANS,
     ) -> Inbox:
-        """The inbox of agent ``index`` of ``scenario`` for the neighbours (indices) it must avoid."""
+        """The inbox of agent ``index`` of ``scenario`` for the neighbours (indices) it must avoid; every
+        neighbour's plans are checked against its :class:`PlanLimits` (from ``params``, which
+        :func:`~drmpc.design.derive_params` gives for every agent)."""
         dist = scenario.disturbance
         nbs = []
         for j in neighbours:
@@ -103,9 +251,11 @@ class Inbox:
                     float(p.e),
                     reach_per_step(scenario.dt, p.s_bar, p.rho, p.omega_max),
                     float(dist.position + p.rho * dist.heading),
+                    limits=PlanLimits.of(scenario, p, check.steps),
                 )
             )
-        return cls(params[index].id, nbs, check, stop_steps=scenario.network.stop_steps, event=event)
+        stop = scenario.network.stop_steps
+        return cls(params[index].id, nbs, check, stop_steps=stop, event=event, max_bad_plans=max_bad_plans)
 
     # ------------------------------------------------------------------------------------ arrivals
     def on_plan(self, topic: str, payload: bytes) -> None:
@@ -143,7 +293,7 @@ class Inbox:
             self.lose(nb.id, t, "neighbour_lost", "its liveliness token disappeared (process gone)")
 
     def handle_plan(self, topic: str, payload: bytes, t: int) -> None:
-        """A message under ``topic`` (``agent/<id>/plan``) during step ``t``: kept, or dropped and counted."""
+        """A message under ``topic`` (``agent/<id>/plan``) during step ``t``: kept, held, or dropped and counted."""
         parts = topic.split("/")
         key_sender = parts[1] if len(parts) == 3 and parts[0] == "agent" and parts[2] == "plan" else None
         if key_sender is None:
@@ -162,21 +312,61 @@ class Inbox:
         if nb.lost_at is not None:
             self.counters["ignored_from_lost"] += 1
             return
-        current = nb.newest(t)
-        if plan.step in nb.plans or (nb.plans and current is not None and plan.step < current.step):
-            self.counters["stale_plans"] += 1  # a duplicate, or older than a plan we already hold
+        if plan.step < t:
+            self.counters["stale_plans"] += 1  # a plan of a step already past: too late to be used
             return
-        self.counters["plans_received"] += 1
-        nb.plans[plan.step] = plan
+        if plan.step == t + 1:
+            # an early plan of the next step (the sender is a step ahead): checked when we get there
+            nb.held.append((topic, bytes(payload)))
+            if len(nb.held) > MAX_HELD:
+                nb.held.pop(0)
+                self.bad(t, "held_overflow", f"more than {MAX_HELD} plans of step {t + 1} from {nb.id}", topic)
+            return
+        if plan.step > t:
+            self.bad(t, "future", f"a plan of {nb.id} for step {plan.step}, this agent is at step {t}", topic)
+            return
+        failed = self.check_plan(nb, plan)
+        if failed is not None:
+            reason, detail = failed
+            self.bad(t, reason, f"{reason}: plan of {nb.id} for step {plan.step}: {detail}", topic)
+            nb.bad_in_row += 1
+            if nb.bad_in_row >= self.max_bad_plans:
+                nb.capped = False
+                self.counters["neighbours_untrusted"] += 1
+                why = f"{nb.bad_in_row} plans in a row failed the receiver's checks (the last: {reason})"
+                self.lose(nb.id, t, "neighbour_untrusted", why)
+            return
+        nb.bad_in_row = 0
+        if plan.step in nb.plans:
+            self.counters["replaced_plans"] += 1
+        else:
+            self.counters["plans_received"] += 1
+        nb.plans[plan.step] = plan  # the newest valid plan of the step wins
         if nb.alive is None:
             nb.alive = True
-        keep = nb.newest(t)
-        if keep is not None:  # only the newest plan up to now and the ones ahead matter
-            for s in [s for s in nb.plans if s < keep.step]:
-                del nb.plans[s]
+        nb.prune(t)
+
+    def check_plan(self, nb: Neighbour, plan: AssumedPlan) -> tuple[str, str] | None:
+        """``(reason, detail)`` when the decoded ``plan`` of ``nb`` fails the receiver's checks, else ``None``:
+        :meth:`PlanLimits.check`, then compatibility with its newest plan of an earlier step (or its initial plan)."""
+        if nb.limits is None:
+            return None
+        failed = nb.limits.check(plan)
+        if failed is not None:
+            return failed
+        prev = nb.newest(plan.step - 1)
+        return nb.limits.compatible(plan, prev) if prev is not None else None
+
+    def release_held(self, t: int) -> None:
+        """At the start of step ``t``: handle the plans of step t that came early, in the order they came."""
+        for nb in self.nb.values():
+            held, nb.held = nb.held, []
+            for topic, payload in held:
+                self.handle_plan(topic, payload, t)
 
     def drain(self, t: int, until: float) -> None:
         """Handle messages until every neighbour that is not lost has its plan of step t, or ``until``."""
+        self.release_held(t)
         while True:
             waiting = [nb for nb in self.nb.values() if nb.lost_at is None and t not in nb.plans]
             if not waiting:
@@ -232,7 +422,7 @@ class Inbox:
             if nb.lost_at is not None:
                 base = nb.last or nb.newest(t)
                 if base is not None:
-                    out[nb.id] = base.reachable(t, nb.reach, nb.m1, self.stop_steps)
+                    out[nb.id] = base.reachable(t, nb.reach, nb.m1, self.stop_steps if nb.capped else None)
                 continue
             if t in nb.plans:
                 self.counters["plans_on_time"] += 1
