@@ -163,6 +163,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         log=(lambda msg: None) if args.quiet else (lambda msg: print("  " + msg, flush=True)),
         agent_log_dir=args.logs,
+        insecure=args.insecure,
     )
     save_run(log, out, figures=not args.no_figures)
     print(f"  run {log.meta.get('run_id')}: {time.perf_counter() - t0:.1f} s")
@@ -270,6 +271,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--run", help="run id (default: <scenario>-<random>)")
     p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
     p.add_argument("--zenoh-dir", metavar="DIR", help="per-process Zenoh configs from drmpc zenoh-config")
+    p.add_argument("--insecure", action="store_true", help="plain TCP, no certificates: any local process can publish")
     p.add_argument("--delay", action="append", metavar="AGENT:STEPS", help="delay an agent's plans (a2:3-5)")
     p.add_argument("--kill", action="append", metavar="AGENT:STEP", help="kill an agent at a step (a2:10)")
     p.add_argument("--inject-bad", action="append", metavar="AGENT:STEP", help="malformed plans from an agent")

@@ -268,11 +268,13 @@ def write_configs(
     hosts: dict[str, str] | None = None,
     default_host: str = "127.0.0.1",
     base_port: int = 7447,
+    ports: Sequence[int] | None = None,
 ) -> dict[str, Path]:
     """Write ``<name>.json5`` for the recorder and every agent (and the PKI with ``tls``) into ``out``.
 
     ``hosts``: the address of each process's machine (default ``default_host``, loopback); process k
-    (recorder 0, then the agents in scenario order) listens on ``base_port + k``.
+    (recorder 0, then the agents in scenario order) listens on ``base_port + k``, or on ``ports[k]`` when
+    ``ports`` is given (``drmpc launch`` passes ports it found free).
     """
     check_run_id(run_id)
     hosts = dict(hosts or {})
@@ -282,11 +284,13 @@ def write_configs(
             raise ValueError(f"--host {n}: not the recorder or an agent ({', '.join(names)})")
     host = {n: hosts.get(n, default_host) for n in names}
     proto = "tls" if tls else "tcp"
+    if ports is not None and len(ports) != len(names):
+        raise ValueError(f"{len(ports)} ports for {len(names)} processes (the recorder and every agent)")
     endpoints = {}
     for k, n in enumerate(names):
         h = host[n]
         h = f"[{h}]" if ":" in h else h
-        endpoints[n] = f"{proto}/{h}:{base_port + k}"
+        endpoints[n] = f"{proto}/{h}:{base_port + k if ports is None else int(ports[k])}"
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     files = make_pki(d, host) if tls else None

@@ -68,6 +68,7 @@ def launch(
     timeout: float | None = None,
     log: Callable[[str], None] | None = None,
     agent_log_dir: str | os.PathLike[str] | None = None,
+    insecure: bool = False,
 ) -> RunLog:
     """Run ``scenario`` as one ``drmpc agent`` process per robot plus this process as the recorder, over Zenoh
     on this machine (peers, explicit loopback endpoints, multicast scouting off); returns the recorded log
@@ -75,7 +76,10 @@ def launch(
 
     ``agent_args``: extra command-line arguments per agent id (fault injection). ``configs``: Zenoh
     configuration files per name (agent ids and ``recorder``, e.g. from ``drmpc zenoh-config``), whose
-    endpoints are then used as they are.
+    endpoints are then used as they are. Without ``configs`` every process gets a configuration with mutual TLS
+    and access control generated for this run (certificates of a new CA, in the temporary folder, deleted
+    with it): only these processes can connect, each publishing only under its own keys. ``insecure``: plain
+    TCP on loopback instead, and any local process can publish any plan (README, "Trust model").
     """
     from ...exchange import ZenohBus, require_zenoh
 
@@ -94,6 +98,16 @@ def launch(
 
     scen_file = work / "scenario.yaml"
     scen_file.write_text(yaml.safe_dump(plain(scenario.to_dict(), finite=False), sort_keys=False), encoding="utf-8")
+    if configs is None and not insecure:  # secure by default: per-run certificates and access rules
+        from ...exchange import write_configs
+
+        t_tls = time.perf_counter()
+        paths = write_configs(ids, work / "zenoh", run_id=run_id, tls=True, ports=free_ports(len(ids) + 1))
+        configs = {name: str(paths[name]) for name in ["recorder", *ids]}
+        log(
+            f"mutual TLS and access control: configurations and certificates of this run in {work / 'zenoh'} "
+            f"({time.perf_counter() - t_tls:.2f} s)"
+        )
     if configs is None:
         ports = free_ports(len(ids) + 1)
         eps = {name: f"tcp/127.0.0.1:{port}" for name, port in zip(["recorder", *ids], ports, strict=True)}
