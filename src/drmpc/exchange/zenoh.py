@@ -4,6 +4,10 @@ Sessions are peers (no router needed). Without a configuration file a session li
 endpoints it is given, connects to the ones it is given, and scouting by multicast is off, so nothing leaves
 this machine unless configured (:func:`make_config`). With a file (JSON5, e.g. from ``drmpc zenoh-config``)
 the file decides; ``listen``/``connect`` given here replace its endpoints.
+
+Zenoh's own log is off unless ``RUST_LOG`` is set (``zenoh.try_init_log_from_env``): that is the only place where
+messages refused by the access rules show up, at TRACE level (README, "Trust model"); Zenoh 1.10's drop counters
+need a build with its ``stats`` feature, which the ``eclipse-zenoh`` wheel lacks.
 """
 
 from __future__ import annotations
@@ -16,13 +20,19 @@ from typing import Any
 from ..errors import BusError, MissingExtra
 from .bus import check_run_id
 
+_LOG_READY = False
+
 
 def require_zenoh() -> Any:
     """The ``zenoh`` module, or :class:`MissingExtra` naming the extra to install."""
+    global _LOG_READY
     try:
         import zenoh
     except ImportError:
         raise MissingExtra("zenoh", "eclipse-zenoh", "the distributed runtime") from None
+    if not _LOG_READY:
+        _LOG_READY = True
+        zenoh.try_init_log_from_env()  # nothing unless RUST_LOG is set
     return zenoh
 
 
