@@ -141,7 +141,11 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
     """Decode and validate a PLAN message. ``key_sender``: the agent id in the key it arrived under, which the
     header's sender must equal. The plan's body is the receiver's own copy of the sender's body (the
     message's vertices must equal it exactly). Raises :class:`CodecError` (reasons: the header's, fingerprint,
-    kind, sender, step, shape, nonfinite, margins, body)."""
+    kind, sender, step, shape, nonfinite, margins, body).
+
+    These are the checks of the format; what a receiver can check further against the scenario (the step it
+    is at, the sender's margins s_j(k), the workspace's reach, one step's motion, compatibility with the
+    sender's previous plan) is done by the runtime's inbox (``drmpc.run.distributed.inbox``)."""
     h = decode_header(data)
     data = bytes(data)
     if h.kind != PLAN:
