@@ -267,7 +267,8 @@ class Inbox:
         self.queue.put(("alive", name, alive, time.time()))
 
     def bad(self, step: int, reason: str, detail: str, topic: str) -> None:
-        """Count a message dropped for ``reason`` (a :class:`CodecError` reason) and report it."""
+        """Count a message dropped for ``reason`` (a :class:`CodecError` reason, or a receiver check's: future,
+        held_overflow, margins, workspace, dynamics, incompatible) and report it."""
         self.counters["bad_messages"] += 1
         by = self.counters["bad_by_reason"]
         by[reason] = by.get(reason, 0) + 1
