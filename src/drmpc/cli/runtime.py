@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import UsageError
+from ..errors import RuntimeFailure, ScenarioError, UsageError
 from .common import add_scenario_args, error
 
 
@@ -50,6 +50,28 @@ def _pairs(items: list[str] | None, what: str) -> dict[str, str]:
     return out
 
 
+def _step(value: str, what: str, steps: int | None = None) -> int:
+    """A step number of a drill flag: an integer >= 0 (and < ``steps`` when given)."""
+    try:
+        k = int(value)
+    except ValueError:
+        raise UsageError(f"{what}: expected a step number, found {value!r}") from None
+    if k < 0 or (steps is not None and k >= steps):
+        bound = f" and below the run's {steps} steps" if steps is not None else ""
+        raise UsageError(f"{what}: the step must be >= 0{bound}, found {value!r}")
+    return k
+
+
+def _steps_arg(value: str, what: str) -> None:
+    """A step range (``3-5``, ``2,7``) of a drill flag, checked before anything starts."""
+    from ..run import parse_steps
+
+    try:
+        parse_steps(value)
+    except ScenarioError as exc:
+        raise UsageError(f"{what}: {exc}") from None
+
+
 def _check_run_id(run_id: str | None) -> None:
     """``--run`` becomes a Zenoh key chunk: refuse one that cannot be, before anything starts."""
     from ..exchange import check_run_id
@@ -76,6 +98,16 @@ def cmd_agent(args: argparse.Namespace) -> int:
     if args.id not in ids:
         raise UsageError(f"--id: {args.id!r} is not an agent of {sc.name!r}; its agents are {ids}")
     _check_run_id(args.run)
+    for flag, value in (
+        ("--crash-at", args.crash_at),
+        ("--inject-bad", args.inject_bad),
+        ("--bad-record", args.bad_record),
+    ):
+        if value is not None:
+            _step(str(value), flag, sc.steps)
+    for flag, value in (("--delay-steps", args.delay_steps), ("--fail-steps", args.fail_steps)):
+        if value:
+            _steps_arg(value, flag)
     faults = Faults(
         delay_steps=parse_steps(args.delay_steps) if args.delay_steps else frozenset(),
         delay_s=args.delay_by,
@@ -87,7 +119,9 @@ def cmd_agent(args: argparse.Namespace) -> int:
     bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
     node = None
     try:
-        node = AgentNode(sc, args.id, bus, steps=sc.steps, faults=faults, log=say)
+        node = AgentNode(
+            sc, args.id, bus, steps=sc.steps, faults=faults, log=say, log_dir=args.log_dir, bad_record=args.bad_record
+        )
         say(f"drmpc agent {args.id}: run {args.run!r}, scenario {sc.name!r} ({sc.fingerprint()}), {sc.steps} steps")
         node.start(local=args.initial == "local")
         final = node.run()
@@ -131,16 +165,36 @@ def cmd_launch(args: argparse.Namespace) -> int:
     sc = load_arg(args)
     _check_run_id(args.run)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-launch"
+    # every drill value is checked here, before any process is spawned
     extra: dict[str, list[str]] = {}
     for aid, steps in _pairs(args.delay, "--delay").items():
+        _steps_arg(steps, f"--delay {aid}")
         extra.setdefault(aid, []).extend(["--delay-steps", steps])
     for aid, step in _pairs(args.kill, "--kill").items():
-        extra.setdefault(aid, []).extend(["--crash-at", step])
+        extra.setdefault(aid, []).extend(["--crash-at", str(_step(step, f"--kill {aid}", sc.steps))])
     for aid, step in _pairs(args.inject_bad, "--inject-bad").items():
-        extra.setdefault(aid, []).extend(["--inject-bad", step])
-    for aid in extra:
+        extra.setdefault(aid, []).extend(["--inject-bad", str(_step(step, f"--inject-bad {aid}", sc.steps))])
+    for aid, step in _pairs(args.bad_record, "--bad-record").items():
+        extra.setdefault(aid, []).extend(["--bad-record", str(_step(step, f"--bad-record {aid}", sc.steps))])
+    hang: dict[str, tuple[int, float]] = {}
+    for aid, value in _pairs(args.hang, "--hang").items():
+        step, sep, secs = value.partition(":")
+        try:
+            seconds = float(secs)
+        except ValueError:
+            seconds = -1.0
+        if not sep or not seconds > 0:
+            raise UsageError(f"--hang: expected AGENT:STEP:SECONDS (e.g. a3:6:3), found {aid}:{value}")
+        hang[aid] = (_step(step, f"--hang {aid}", sc.steps), seconds)
+        if hang[aid][0] == 0:
+            raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
+    absent = frozenset(args.absent or [])
+    kill_recorder = None if args.kill_recorder is None else _step(args.kill_recorder, "--kill-recorder", sc.steps)
+    for aid in [*extra, *hang, *absent]:
         if aid not in sc.agent_ids:
-            raise UsageError(f"--delay/--kill/--inject-bad: {aid!r} is not an agent of {sc.name!r}")
+            raise UsageError(
+                f"--delay/--kill/--inject-bad/--bad-record/--hang/--absent: {aid!r} is not an agent of {sc.name!r}"
+            )
     configs = None
     if args.zenoh_dir:
         d = Path(args.zenoh_dir)
@@ -163,10 +217,51 @@ def cmd_launch(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         log=(lambda msg: None) if args.quiet else (lambda msg: print("  " + msg, flush=True)),
         agent_log_dir=args.logs,
+        out_dir=out,
+        absent=absent,
+        hang=hang,
+        kill_recorder=kill_recorder,
     )
     save_run(log, out, figures=not args.no_figures)
+    (out / "progress.json").unlink(missing_ok=True)
     print(f"  run {log.meta.get('run_id')}: {time.perf_counter() - t0:.1f} s")
     return _report_run(log, out)
+
+
+def cmd_rebuild(args: argparse.Namespace) -> int:
+    """``drmpc record --rebuild LOGS``: the run folder from the agents' own record files."""
+    import json
+
+    from ..report import save_run
+    from ..run import prepare_initial
+    from ..run.distributed import rebuild_log
+    from ..scenario import load_scenario
+    from .common import load_arg
+
+    logs = Path(args.rebuild)
+    if not logs.is_dir():
+        raise UsageError(f"--rebuild: {logs} is not a folder of agent logs")
+    run = json.loads((logs / "run.json").read_text()) if (logs / "run.json").is_file() else {}
+    if args.scenario is not None:
+        sc = load_arg(args)
+    elif (logs / "scenario.yaml").is_file():
+        sc = load_scenario(str(logs / "scenario.yaml"))
+    else:
+        raise UsageError(f"--rebuild: {logs} has no scenario.yaml; name the scenario")
+    if not out_given(args):
+        raise UsageError("--rebuild: give the run folder to write with --out")
+    method = args.method or run.get("method")
+    prepared = prepare_initial(sc, method, force=bool(args.force or run.get("force")))
+    log = rebuild_log(sc, prepared, logs, run_id=str(args.run or run.get("run_id", "")))
+    out = Path(args.out)
+    save_run(log, out, figures=not args.no_figures)
+    (out / "progress.json").unlink(missing_ok=True)
+    print(f"drmpc record --rebuild: run folder from the agents' records in {logs}")
+    return _report_run(log, out)
+
+
+def out_given(args: argparse.Namespace) -> bool:
+    return bool(getattr(args, "out", None))
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -175,6 +270,12 @@ def cmd_record(args: argparse.Namespace) -> int:
     from ..run import Recorder, prepare_initial
     from .common import load_arg
 
+    if args.rebuild:
+        return cmd_rebuild(args)
+    if args.scenario is None:
+        raise UsageError("record: name the scenario (or give --rebuild LOGS)")
+    if args.run is None:
+        raise UsageError("record: --run is required (the run id shared with the agents)")
     require_zenoh()
     sc = load_arg(args)
     _check_run_id(args.run)
@@ -182,16 +283,25 @@ def cmd_record(args: argparse.Namespace) -> int:
     prepared = prepare_initial(sc, args.method, force=args.force)
     bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
     try:
-        rec = Recorder(sc, bus, prepared, run_id=args.run, log=lambda msg: print("  " + msg, flush=True))
+        rec = Recorder(sc, bus, prepared, run_id=args.run, log=lambda msg: print("  " + msg, flush=True), out_dir=out)
         rec.start()
         print(f"drmpc record: run {args.run!r}, scenario {sc.name!r} ({sc.fingerprint()}), waiting for the agents")
         net = sc.network
         limit = args.timeout or (2 * net.first_deadline + 30.0 + sc.steps * ((net.period or 0) + net.deadline + 2))
-        rec.collect(limit)
+        try:
+            rec.collect(limit)
+        except KeyboardInterrupt:
+            print("  recorder: interrupted; writing what arrived", flush=True)
+        if rec.aborted:
+            raise RuntimeFailure(
+                f"the run did not start: {', '.join(rec.aborted)} not up within network.first_deadline = "
+                f"{net.first_deadline:g} s; nobody moved (the start waits for the whole team)"
+            )
         log = rec.runlog()
     finally:
         bus.close()
     save_run(log, out, figures=not args.no_figures)
+    (out / "progress.json").unlink(missing_ok=True)
     return _report_run(log, out)
 
 
@@ -259,6 +369,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--crash-at", type=int, metavar="STEP", help="fault injection: SIGKILL itself at this step")
     p.add_argument("--inject-bad", type=int, metavar="STEP", help="fault injection: publish malformed plans")
     p.add_argument("--fail-steps", metavar="STEPS", help="fault injection: the solver fails at these steps")
+    p.add_argument("--bad-record", type=int, metavar="STEP", help="fault injection: publish a malformed record")
+    p.add_argument("--log-dir", metavar="DIR", help="keep this agent's own records in DIR/<id>.records")
     p.add_argument("--quiet", action="store_true", help="no per-step lines")
     p.set_defaults(func=_guard(cmd_agent))
 
@@ -273,6 +385,12 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--delay", action="append", metavar="AGENT:STEPS", help="delay an agent's plans (a2:3-5)")
     p.add_argument("--kill", action="append", metavar="AGENT:STEP", help="kill an agent at a step (a2:10)")
     p.add_argument("--inject-bad", action="append", metavar="AGENT:STEP", help="malformed plans from an agent")
+    p.add_argument("--bad-record", action="append", metavar="AGENT:STEP", help="drill: one malformed record")
+    p.add_argument("--absent", action="append", metavar="AGENT", help="drill: never start this agent")
+    p.add_argument(
+        "--hang", action="append", metavar="AGENT:STEP:SECONDS", help="drill: SIGSTOP an agent at a step, then SIGCONT"
+    )
+    p.add_argument("--kill-recorder", metavar="STEP", help="drill: the recorder stops at this step as if killed")
     p.add_argument("--timeout", type=float, help="give up waiting for the agents after this many seconds")
     p.add_argument("--logs", metavar="DIR", help="write each agent's output to DIR/<id>.log")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -280,8 +398,12 @@ def add_commands(sub: Any) -> None:
     p.set_defaults(func=_guard(cmd_launch))
 
     p = sub.add_parser("record", help="serve the initial plan and record a distributed run (zenoh extra)")
-    add_scenario_args(p)
-    p.add_argument("--run", required=True, help="run id shared with the agents")
+    p.add_argument("scenario", nargs="?", help="built-in scenario name or YAML file (optional with --rebuild)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
+    p.add_argument("--method", help="override controller.method")
+    p.add_argument("--run", help="run id shared with the agents (required unless --rebuild)")
+    p.add_argument("--rebuild", metavar="LOGS", help="make the run folder from the agents' own records in LOGS")
     p.add_argument("--out", help="output folder (default: runs/<scenario>-<run>)")
     zenoh_args(p)
     p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")

@@ -44,9 +44,20 @@ def own_start(prepared: Prepared, i: int) -> dict[str, Any]:
     return {"X": init.X, "U": init.U[i], "warm": warm_to_tree(init.warm[i])}
 
 
-def initial_message(scenario: Scenario, prepared: Prepared, i: int, start_time: float, missing: list[str]) -> bytes:
+def initial_message(
+    scenario: Scenario,
+    prepared: Prepared,
+    i: int,
+    start_time: float,
+    missing: list[str],
+    abort: list[str] | None = None,
+) -> bytes:
     """The INITIAL message of agent i: every agent's t = 0 plan (its neighbours' first announced sets), its
-    own inputs and warm start, and the wall-clock start time (for ``network.period``)."""
+    own inputs and warm start, and the wall-clock start time (for ``network.period``). With ``abort`` (the
+    agents still missing at the end of the start barrier) it only says that the run will not start."""
+    if abort:
+        tree = {"abort": list(abort), "missing": list(abort), "method": prepared.method}
+        return encode_tree(INITIAL, scenario.fingerprint(), "recorder", 0, tree)
     tree = {
         **own_start(prepared, i),
         "start_time": float(start_time),

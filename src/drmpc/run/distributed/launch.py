@@ -1,16 +1,27 @@
 """``drmpc launch``: one ``drmpc agent`` process per robot on this machine, this process the recorder.
 
 Over Zenoh on loopback (peers, explicit endpoints, multicast scouting off), or with given Zenoh configuration
-files; the agents' logs go to a temporary folder that is kept when an agent failed.
+files; the agents' logs (their output and their own record files, with ``scenario.yaml`` and ``run.json`` for
+``drmpc record --rebuild``) go to a temporary folder that is kept when an agent failed.
+
+The start is all or nothing: if an agent is not up within ``network.first_deadline`` nobody moves and
+:func:`launch` raises :class:`~drmpc.errors.RuntimeFailure` naming it. Drills (see :func:`launch`): ``absent``
+agents are never started, ``hang`` stops an agent's process (SIGSTOP) for some seconds at a step,
+``kill_recorder`` makes the recorder stop at a step as if killed (the run folder then holds the steps before;
+the agents go on and keep their records for ``drmpc record --rebuild``). SIGTERM or Ctrl-C: the agents are
+stopped and the log of what arrived is returned (interrupted).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -18,6 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ...errors import RuntimeFailure
 from ...exchange import check_run_id
 from ...log import RunLog
 from ...scenario import Scenario
@@ -56,6 +68,21 @@ def _terminate(procs: list[subprocess.Popen[Any]], grace: float = 3.0) -> None:
             p.wait(timeout=5)
 
 
+def _signal(proc: subprocess.Popen[Any], sig: int) -> None:
+    if proc.poll() is None:
+        try:
+            os.kill(proc.pid, sig)
+        except OSError:
+            pass
+
+
+def _wait(proc: subprocess.Popen[Any], seconds: float) -> None:
+    try:
+        proc.wait(timeout=seconds)
+    except subprocess.TimeoutExpired:
+        pass
+
+
 def launch(
     scenario: Scenario,
     *,
@@ -68,6 +95,10 @@ def launch(
     timeout: float | None = None,
     log: Callable[[str], None] | None = None,
     agent_log_dir: str | os.PathLike[str] | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
+    absent: frozenset[str] = frozenset(),
+    hang: dict[str, tuple[int, float]] | None = None,
+    kill_recorder: int | None = None,
 ) -> RunLog:
     """Run ``scenario`` as one ``drmpc agent`` process per robot plus this process as the recorder, over Zenoh
     on this machine (peers, explicit loopback endpoints, multicast scouting off); returns the recorded log
@@ -75,7 +106,12 @@ def launch(
 
     ``agent_args``: extra command-line arguments per agent id (fault injection). ``configs``: Zenoh
     configuration files per name (agent ids and ``recorder``, e.g. from ``drmpc zenoh-config``), whose
-    endpoints are then used as they are.
+    endpoints are then used as they are. ``out_dir``: the recorder rewrites the run folder's
+    ``trajectory.csv`` and ``progress.json`` after every completed step. Drills: ``absent`` agents are never
+    started (the start barrier then aborts the run); ``hang[id] = (step, seconds)``: that agent's process is
+    stopped (SIGSTOP) when its record of step - 1 arrives and continued (SIGCONT) ``seconds`` later;
+    ``kill_recorder``: the recorder stops at that step as if killed, the agents go on, and
+    :class:`RuntimeFailure` is raised once they are done (rebuild the folder from their logs).
     """
     from ...exchange import ZenohBus, require_zenoh
 
@@ -101,6 +137,14 @@ def launch(
     procs: list[subprocess.Popen[Any]] = []
     logs = Path(agent_log_dir) if agent_log_dir is not None else work
     logs.mkdir(parents=True, exist_ok=True)
+    if logs != work:
+        (logs / "scenario.yaml").write_text(scen_file.read_text(encoding="utf-8"), encoding="utf-8")
+    run_doc = {"run_id": run_id, "method": method, "steps": T, "force": bool(force)}
+    (logs / "run.json").write_text(json.dumps(run_doc, indent=1) + "\n", encoding="utf-8")
+    procs_by_id: dict[str, subprocess.Popen[Any]] = {}
+    notes: list[dict[str, Any]] = []
+    hang = dict(hang or {})
+    killed = False
     bus = None
     try:
         if configs is None:
@@ -110,8 +154,11 @@ def launch(
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         for aid in ids:
+            if aid in absent:
+                notes.append({"step": 0, "agent": aid, "kind": "drill_absent", "detail": f"{aid} never started"})
+                continue
             cmd = [sys.executable, "-m", "drmpc", "agent", str(scen_file), "--id", aid, "--run", run_id]
-            cmd += ["--method", method]
+            cmd += ["--method", method, "--log-dir", str(logs)]
             if configs is None:
                 others = [eps[n] for n in ["recorder", *ids] if n != aid]
                 cmd += ["--listen", eps[aid], "--connect", *others]
@@ -120,24 +167,69 @@ def launch(
             cmd += (agent_args or {}).get(aid, [])
             fh = open(logs / f"{aid}.log", "w", encoding="utf-8")  # noqa: SIM115 - closed with the process
             procs.append(subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env))
+            procs_by_id[aid] = procs[-1]
             fh.close()
+
+        def on_record(aid: str, step: int) -> None:
+            if aid in hang and step == hang[aid][0] - 1 and aid in procs_by_id:
+                at, seconds = hang.pop(aid)
+                proc = procs_by_id[aid]
+                _signal(proc, signal.SIGSTOP)
+                timer = threading.Timer(seconds, _signal, args=(proc, signal.SIGCONT))
+                timer.daemon = True
+                timer.start()
+                why = f"drill: {aid}'s process stopped (SIGSTOP) for {seconds:g} s at step {at}"
+                notes.append({"step": at, "agent": aid, "kind": "drill_hang", "detail": why})
+                log(why)
+
         prepared = prepare_initial(scenario, method, force=force)
-        rec = Recorder(scenario, bus, prepared, steps=T, run_id=run_id, log=log)
+        rec = Recorder(
+            scenario,
+            bus,
+            prepared,
+            steps=T,
+            run_id=run_id,
+            log=log,
+            out_dir=out_dir,
+            on_record=on_record,
+            kill_at=kill_recorder,
+        )
         rec.start()
         net = scenario.network
         per_step = (net.period or 0.0) + net.deadline + 2.0
         limit = timeout if timeout is not None else 2 * net.first_deadline + 30.0 + T * per_step
-        rec.collect(limit)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                pass
+        interrupted = False
+        try:
+            rec.collect(limit)
+        except KeyboardInterrupt:
+            interrupted = True
+            log("recorder: interrupted; writing what arrived")
+        if rec.aborted:
+            for p in procs:
+                _wait(p, 10)
+            raise RuntimeFailure(
+                f"the run did not start: {', '.join(rec.aborted)} not up within network.first_deadline = "
+                f"{net.first_deadline:g} s; nobody moved (the start waits for the whole team)"
+            )
+        if rec.dead:
+            killed = True
+            t_end = time.time() + limit
+            for p in procs:
+                _wait(p, max(t_end - time.time(), 0.1))
+            raise RuntimeFailure(
+                f"drill: the recorder was killed at step {kill_recorder}; the run folder holds steps up to "
+                f"{rec.written - 1}; rebuild it with: drmpc record --rebuild {logs} --out DIR"
+            )
+        if not interrupted:
+            for p in procs:
+                _wait(p, 10)
+        rec.notes.extend(notes)
         runlog = rec.runlog(
             {
                 "wall_s": time.time() - t0,
-                "agent_exit_codes": {aid: p.poll() for aid, p in zip(ids, procs, strict=True)},
+                "agent_exit_codes": {aid: (procs_by_id[aid].poll() if aid in procs_by_id else None) for aid in ids},
                 "build_s": prepared.build_s,
+                **({"stopped_by": "signal or Ctrl-C"} if interrupted else {}),
             }
         )
     finally:
@@ -145,7 +237,7 @@ def launch(
         if bus is not None:
             bus.close()
         codes = [p.returncode for p in procs]
-        if agent_log_dir is not None or (codes and all(c == 0 for c in codes)):
+        if agent_log_dir is not None or (not killed and codes and all(c == 0 for c in codes)):
             import shutil
 
             shutil.rmtree(work, ignore_errors=True)

@@ -13,6 +13,15 @@ is reproducible) and, every step t:
 
 With no faults every agent computes exactly what the simulator computes for it, so ``drmpc launch``
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
+
+Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule, or that loses
+every neighbour (two or more) in the same step, stops its robot: from then on it applies zero input (its plant
+keeps the disturbance), publishes no more plans (its neighbours keep its newest one, shifted and grown, and
+treat it as lost once its process goes) and still records every step (status ``"stopped"``). Re-joining is
+not automatic: a stopped agent stays stopped for the rest of the run and says so (an ``agent_stopped`` event);
+a re-join is a new run. Every record also goes to the agent's own record file (``log_dir``,
+:func:`~drmpc.run.distributed.recorder.append_record`), from which ``drmpc record --rebuild`` makes the run
+folder when the recorder is gone.
 """
 
 from __future__ import annotations
@@ -49,6 +58,7 @@ from ...scenario import Scenario
 from ..faults import Faults, bad_messages
 from .inbox import Inbox
 from .initial import own_start, prepare_initial
+from .recorder import append_record, record_log_path
 
 #: keep at most this many events of one kind per agent in the log (all are counted)
 MAX_EVENTS_PER_KIND = 200
@@ -67,6 +77,8 @@ class AgentNode:
         steps: int | None = None,
         faults: Faults | None = None,
         log: Callable[[str], None] | None = None,
+        log_dir: str | os.PathLike[str] | None = None,
+        bad_record: int | None = None,
     ) -> None:
         ids = list(scenario.agent_ids)
         if agent_id not in ids:
@@ -99,6 +111,13 @@ class AgentNode:
         self.step_ms: list[float] = []
         self.wait_ms: list[float] = []
         self.plan_bytes = 0
+        self.bad_record = bad_record
+        self.stopped: str | None = None  # why the robot was stopped (wall-clock honesty), None while it runs
+        self._rec_file = None
+        if log_dir is not None:
+            path = record_log_path(log_dir, agent_id)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._rec_file = open(path, "wb")  # noqa: SIM115 - closed in close()
 
     # ---------------------------------------------------------------------------------------- events
     def event(self, step: int, kind: str, detail: str, **extra: Any) -> None:
@@ -114,6 +133,11 @@ class AgentNode:
     def initialise(self, tree: dict[str, Any]) -> None:
         """Start from an INITIAL message's content (see :func:`initial_message`)."""
         N, A = self.scenario.horizon, self.scenario.n_agents
+        if tree.get("abort"):
+            raise RuntimeFailure(
+                f"{self.id}: the run does not start: {', '.join(tree['abort'])} not up by the end of the start "
+                "barrier (network.first_deadline); nobody moves"
+            )
         X = np.asarray(tree["X"], float)
         U = np.asarray(tree["U"], float)
         if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
@@ -193,9 +217,14 @@ class AgentNode:
                 t_sched = self.start_time + t * net.period
                 if t_sched > t_begin:
                     time.sleep(t_sched - t_begin)
-                elif t > 0 and t_begin - t_sched > net.period:
-                    self.event(t, "overrun", f"step {t} started {t_begin - t_sched:.3f} s behind schedule")
+                elif t > 0 and t_begin - t_sched > net.period and self.stopped is None:
+                    behind = t_begin - t_sched
+                    self.event(t, "overrun", f"step {t} started {behind:.3f} s behind schedule")
+                    self.stop_robot(t, f"step {t} started {behind:.3f} s behind schedule (period {net.period:g} s)")
                 t_begin = max(t_begin, t_sched)
+            if self.stopped is not None:
+                x = self._stopped_step(t, t_begin, x)
+                continue
             plan = self.agent.assumed_plan(t)
             payload = encode_plan(plan, self.fingerprint)
             self.plan_bytes = len(payload)
@@ -206,6 +235,11 @@ class AgentNode:
             if t == 0:
                 self.inbox.lose_unseen()
             wait_ms = (time.time() - t_wait) * 1e3
+            nbs = list(self.inbox.nb.values())
+            if len(nbs) >= 2 and all(nb.lost_at == t for nb in nbs):
+                self.stop_robot(t, f"lost all {len(nbs)} neighbours at once")
+                x = self._stopped_step(t, t_begin, x, wait_ms)
+                continue
             plans = self.assumed_neighbours(t)
             res = self.agent.step(t, x, plans)
             x_next, w = self.plant.step(self.index, x, res.u)
@@ -234,7 +268,9 @@ class AgentNode:
                 "done": False,
             }
             self._new_events = []
-            self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, t, record))
+            if self.bad_record == t:
+                self._publish_bad_record(t, record)
+            self._publish_record(t, record)
             late = [k for k, p in plans.items() if p.step != t]
             self.log(
                 f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms, waited {wait_ms:.1f} ms"
@@ -253,8 +289,66 @@ class AgentNode:
             "plan_bytes": self.plan_bytes,
         }
         self._new_events = []
-        self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, self.steps, final))
+        self._publish_record(self.steps, final)
         return final
+
+    # ---------------------------------------------------------------------------------------- records
+    def _publish_record(self, t: int, record: dict[str, Any]) -> None:
+        """Publish a RECORD for the recorder and append it to this agent's own record file."""
+        payload = encode_tree(RECORD, self.fingerprint, self.id, t, record)
+        if self._rec_file is not None:
+            append_record(self._rec_file, payload)
+        self.bus.publish(record_topic(self.id), payload)
+
+    def _publish_bad_record(self, t: int, record: dict[str, Any]) -> None:
+        """Drill: one well-formed record of the wrong shape under this agent's own key (the recorder drops it)."""
+        bad = {**record, "X": np.zeros((2, 2)), "events": [], "x_next": np.zeros(5)}
+        self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, t, bad))
+        self.event(t, "injected_bad_record", f"fault injection: published a record of step {t} with wrong shapes")
+
+    # ---------------------------------------------------------------------------------------- stopping
+    def stop_robot(self, t: int, why: str) -> None:
+        """Wall-clock honesty: stop the robot for the rest of the run (zero input), announce no more plans."""
+        self.stopped = why
+        self.log(f"{self.id}: stopping the robot at step {t}: {why}")
+        self.event(
+            t,
+            "agent_stopped",
+            f"{why}: the robot stops (zero input) and stays stopped for the rest of the run; no more plans are "
+            "announced; re-joining takes a new run",
+        )
+
+    def _stopped_step(self, t: int, t_begin: float, x: np.ndarray, wait_ms: float = 0.0) -> np.ndarray:
+        """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
+        self.inbox.drain(t, time.time())  # keep handling what arrives (losses, bad messages), no waiting
+        u = np.zeros(2)
+        x_next, w = self.plant.step(self.index, x, u)
+        step_ms = (time.time() - t_begin) * 1e3
+        self.step_ms.append(step_ms)
+        self.wait_ms.append(wait_ms)
+        record = {
+            "step": t,
+            "x": x,
+            "u": u,
+            "w": w,
+            "x_next": x_next,
+            "X": np.repeat(np.asarray(x, float)[None, :], self.scenario.horizon + 1, axis=0),
+            "status": "stopped",
+            "detail": self.stopped or "",
+            "solve_ms": 0.0,
+            "iterations": 0,
+            "cost": 0.0,
+            "wait_ms": wait_ms,
+            "step_ms": step_ms,
+            "plan_bytes": self.plan_bytes,
+            "events": self._new_events,
+            "counters": self.counters,
+            "done": False,
+        }
+        self._new_events = []
+        self._publish_record(t, record)
+        self.log(f"{self.id}: step {t} stopped")
+        return x_next
 
     def start(self, initial: dict[str, Any] | None = None, *, local: bool = False) -> None:
         """Subscribe, announce liveliness, get the initial plan (given, computed here, or from the recorder)."""
@@ -270,3 +364,6 @@ class AgentNode:
             tm.join(timeout=5.0)
         time.sleep(0.2)  # let the final record leave before the liveliness token goes
         self.bus.close()
+        if self._rec_file is not None:
+            self._rec_file.close()
+            self._rec_file = None

@@ -1,41 +1,135 @@
 """The recorder of a distributed run: serves the initial plan, gathers every agent's records, writes the log.
 
 The :class:`Recorder` computes the joint initial plan once (:func:`~drmpc.run.prepare_initial`, so every
-agent starts from bit-identical numbers, also across machines), serves it to the agents (``initial/<id>``) once
-all are up (a start barrier), gathers their RECORD messages and turns them into the same
-:class:`~drmpc.log.RunLog` as ``drmpc run`` (:meth:`RunLog.from_records`), with the network's statistics in
-``meta["network"]``. A malformed record is dropped and counted, never trusted and never fatal.
+agent starts from bit-identical numbers, also across machines) and serves it to the agents (``initial/<id>``)
+only once the whole team is up (the start barrier): an agent still missing after ``network.first_deadline``
+aborts the run before anybody moves (:attr:`Recorder.aborted`). It gathers the agents' RECORD messages and
+turns them into the same :class:`~drmpc.log.RunLog` as ``drmpc run`` (:meth:`RunLog.from_records`), with the
+network's statistics in ``meta["network"]``.
+
+Nothing is trusted as sent: a record is kept only when its shapes, step (0..T-1, the header's) and sender (the
+key's) are right, and the first valid record of an (agent, step) is never replaced; anything else is dropped
+with a reason, counted and reported as an event, never fatal. With ``out_dir`` the run folder's
+``trajectory.csv`` and ``progress.json`` are rewritten atomically after every completed step, so a killed
+recorder leaves every step up to the last complete one. Agents also keep their own records
+(:func:`append_record`); :func:`rebuild_log` makes the run's log from those files when the recorder is gone.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import queue
+import struct
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ...core import describe
+from ...core import describe, write_text_atomic
 from ...exchange import RECORD, CodecError, PlanBus, decode_header, decode_tree
 from ...log import RunLog
 from ...scenario import Scenario
 from .initial import Prepared, initial_message
 
+#: the statuses an agent may report for a step
+STATUSES = ("ok", "fallback", "stopped")
+#: keep at most this many dropped-record events in the log (all are counted)
+MAX_DROP_EVENTS = 200
+_LEN = struct.Struct(">I")
+
+
+# ------------------------------------------------------------------------------------- agents' own logs
+def record_log_path(log_dir: str | os.PathLike[str], agent_id: str) -> Path:
+    """Where agent ``agent_id`` keeps its own records: ``<log_dir>/<id>.records``."""
+    return Path(log_dir) / f"{agent_id}.records"
+
+
+def append_record(fh: Any, payload: bytes) -> None:
+    """Append one encoded RECORD message to an agent's record file (length-prefixed) and flush it to disk."""
+    fh.write(_LEN.pack(len(payload)) + payload)
+    fh.flush()
+    os.fsync(fh.fileno())
+
+
+def read_records(path: str | os.PathLike[str]) -> Iterator[bytes]:
+    """The messages of a record file, in order; a truncated last one (the agent was killed while writing) is
+    left out."""
+    data = Path(path).read_bytes()
+    pos = 0
+    while pos + _LEN.size <= len(data):
+        (n,) = _LEN.unpack_from(data, pos)
+        if pos + _LEN.size + n > len(data):
+            return
+        yield data[pos + _LEN.size : pos + _LEN.size + n]
+        pos += _LEN.size + n
+
+
+# ------------------------------------------------------------------------------------------ validation
+def _array(tree: dict[str, Any], key: str, shape: tuple[int, ...]) -> str | None:
+    a = tree.get(key)
+    if not isinstance(a, np.ndarray) or a.shape != shape or a.dtype.kind != "f":
+        got = a.shape if isinstance(a, np.ndarray) else type(a).__name__
+        return f"{key}: expected a float array of shape {shape}, found {got}"
+    if not np.all(np.isfinite(a)):
+        return f"{key}: non-finite values"
+    return None
+
+
+def check_record(tree: dict[str, Any], step: int, steps: int, horizon: int) -> str | None:
+    """Why a decoded record of header step ``step`` cannot be used (``None``: it can)."""
+    if not isinstance(tree, dict):
+        return "not a tree of values"
+    if not isinstance(tree.get("events", []), list) or not all(
+        isinstance(e, dict) and isinstance(e.get("kind"), str) for e in tree.get("events", [])
+    ):
+        return "events: expected a list of events"
+    if not isinstance(tree.get("counters", {}), dict):
+        return "counters: expected a mapping"
+    if tree.get("step") != step:
+        return f"step {tree.get('step')!r} in a message of step {step}"
+    if tree.get("done"):
+        if step != steps:
+            return f"final record of step {step}, expected {steps}"
+        return _array(tree, "x", (3,))
+    if not 0 <= step < steps:
+        return f"step {step} outside 0..{steps - 1}"
+    for key, shape in (("x", (3,)), ("u", (2,)), ("w", (3,)), ("x_next", (3,)), ("X", (horizon + 1, 3))):
+        why = _array(tree, key, shape)
+        if why is not None:
+            return why
+    if tree.get("status") not in STATUSES:
+        return f"status {tree.get('status')!r} not one of {STATUSES}"
+    for key in ("solve_ms", "iterations", "cost", "wait_ms", "step_ms"):
+        v = tree.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return f"{key}: expected a number, found {type(v).__name__}"
+    return None
+
 
 class Recorder:
-    """Serves the initial plan, gathers every agent's records and turns them into a :class:`RunLog`."""
+    """Serves the initial plan, gathers every agent's records and turns them into a :class:`RunLog`.
+
+    ``out_dir``: rewrite the run folder's ``trajectory.csv`` and ``progress.json`` after every completed
+    step. ``on_record(agent, step)``: called for every record kept (the launcher's drills). ``kill_at``: a
+    drill - the recorder stops handling anything once a record of this step arrives (as if killed).
+    """
 
     def __init__(
         self,
         scenario: Scenario,
-        bus: PlanBus,
+        bus: PlanBus | None,
         prepared: Prepared,
         *,
         steps: int | None = None,
         run_id: str = "",
         log: Callable[[str], None] | None = None,
+        out_dir: str | os.PathLike[str] | None = None,
+        on_record: Callable[[str, int], None] | None = None,
+        kill_at: int | None = None,
     ) -> None:
         self.scenario = scenario
         self.bus = bus
@@ -43,24 +137,36 @@ class Recorder:
         self.steps = int(steps if steps is not None else scenario.steps)
         self.run_id = run_id
         self.log = log or (lambda msg: None)
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.on_record = on_record
+        self.kill_at = kill_at
         self.fingerprint = scenario.fingerprint()
         self.ids = list(scenario.agent_ids)
         self.records: dict[str, dict[int, dict[str, Any]]] = {a: {} for a in self.ids}
         self.final: dict[str, dict[str, Any]] = {}
         self.alive: dict[str, bool] = {}
         self.lost: dict[str, float] = {}
+        self.ever_lost: dict[str, int] = {}  # agent -> its completed steps when its liveliness went
+        self.rejoined: list[dict[str, Any]] = []
         self.bad: dict[str, int] = {}
+        self.drops: list[dict[str, Any]] = []
+        self.notes: list[dict[str, Any]] = []  # events from outside (the launcher's drills)
         self.plan_sizes: list[int] = []
         self.latency_ms: list[float] = []
         self.record_sizes: list[int] = []
         self.inbox: queue.Queue[tuple[str, Any, Any, float]] = queue.Queue()
         self.released: float | None = None
         self.missing: list[str] = []
+        self.aborted: list[str] = []
+        self.dead = False
+        self.stop = threading.Event()
+        self.written = 0  # completed steps in the run folder
         self.start_time = 0.0
         self._lock = threading.Lock()
         self.t_ready = time.time()
 
     def start(self) -> None:
+        assert self.bus is not None, "a recorder without a bus only rebuilds"
         self.bus.subscribe("agent/*/record", lambda topic, p: self.inbox.put(("record", topic, p, time.time())))
         self.bus.subscribe("agent/*/plan", lambda topic, p: self.inbox.put(("plan", topic, p, time.time())))
         self.bus.watch_alive(lambda name, alive: self.inbox.put(("alive", name, alive, time.time())))
@@ -68,24 +174,38 @@ class Recorder:
         self.bus.declare_alive("recorder")
         self.t_ready = time.time()
 
+    # ------------------------------------------------------------------------------------ start barrier
+    def _barrier(self) -> None:
+        """Release when every agent is up; abort when one is still missing after ``first_deadline`` (lock held)."""
+        if self.released is not None or self.aborted:
+            return
+        missing = [a for a in self.ids if not self.alive.get(a)]
+        waited = time.time() - self.t_ready
+        if not missing:
+            self.released = time.time()
+            period = self.scenario.network.period
+            self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
+        elif waited >= self.scenario.network.first_deadline:
+            self.aborted = missing
+            self.log(f"recorder: {', '.join(missing)} not up after {waited:.1f} s; nobody starts")
+
     def _serve_initial(self, topic: str) -> bytes | None:
         aid = topic.rsplit("/", 1)[-1]
         if aid not in self.ids:
             return None
         with self._lock:
-            if self.released is None:
-                up = [a for a in self.ids if self.alive.get(a)]
-                waited = time.time() - self.t_ready
-                if len(up) < len(self.ids) and waited < self.scenario.network.first_deadline:
-                    return None  # the start barrier: wait until every agent is up
-                self.released = time.time()
-                self.missing = [a for a in self.ids if not self.alive.get(a)]
-                period = self.scenario.network.period
-                self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
-                if self.missing:
-                    self.log(f"recorder: starting without {self.missing} (not up after {waited:.1f} s)")
+            self._barrier()
+            if self.released is None and not self.aborted:
+                return None  # the start barrier: wait until every agent is up
             i = self.ids.index(aid)
-            return initial_message(self.scenario, self.prepared, i, self.start_time, self.missing)
+            return initial_message(self.scenario, self.prepared, i, self.start_time, self.missing, abort=self.aborted)
+
+    # ------------------------------------------------------------------------------------ messages
+    def _drop(self, sender: str, step: int | None, reason: str, detail: str) -> None:
+        self.bad[reason] = self.bad.get(reason, 0) + 1
+        if len(self.drops) < MAX_DROP_EVENTS:
+            ev = {"step": int(step) if step is not None else -1, "agent": sender, "kind": "bad_record"}
+            self.drops.append({**ev, "reason": reason, "detail": f"record dropped: {detail}"})
 
     def _handle(self, item: tuple[str, Any, Any, float]) -> None:
         kind, a, b, t_recv = item
@@ -96,8 +216,16 @@ class Recorder:
             with self._lock:
                 was = self.alive.get(name)
                 self.alive[name] = bool(alive)
+                self._barrier()
             if was and not alive and name not in self.final:
                 self.lost[name] = t_recv
+                self.ever_lost[name] = self._done(name)
+            elif alive and not was and name in self.lost:
+                away = t_recv - self.lost.pop(name)
+                detail = f"{name}'s liveliness came back after {away:.1f} s"
+                self.rejoined.append(
+                    {"step": self._done(name), "agent": name, "kind": "agent_rejoined", "detail": detail}
+                )
             return
         topic, payload = a, b
         if kind == "plan":
@@ -109,22 +237,85 @@ class Recorder:
                 pass
             return
         parts = topic.split("/")
-        sender = parts[1] if len(parts) == 3 else ""
+        self.add(parts[1] if len(parts) == 3 else "", payload)
+
+    def _done(self, aid: str) -> int:
+        recs = self.records[aid]
+        return max(recs) + 1 if recs else 0
+
+    def add(self, sender: str, payload: bytes) -> bool:
+        """Validate one RECORD message published under ``sender``'s key; keep it (True) or drop it with a reason."""
         try:
             tree, h = decode_tree(payload, self.fingerprint, RECORD)
-            if h.sender != sender or sender not in self.ids:
-                raise CodecError("sender", f"record of {h.sender!r} under the key of {sender!r}")
         except CodecError as exc:
-            self.bad[exc.reason] = self.bad.get(exc.reason, 0) + 1
-            return
+            self._drop(sender, None, exc.reason, str(exc))
+            return False
+        except Exception as exc:  # noqa: BLE001 - whatever a peer sends, the recorder goes on
+            self._drop(sender, None, "decode", f"{type(exc).__name__}: {exc}")
+            return False
+        if sender not in self.ids or h.sender != sender:
+            self._drop(sender, h.step, "sender", f"record of {h.sender!r} under the key of {sender!r}")
+            return False
+        try:
+            why = check_record(tree, int(h.step), self.steps, self.scenario.horizon)
+        except Exception as exc:  # noqa: BLE001
+            why = f"{type(exc).__name__}: {exc}"
+        if why is not None:
+            self._drop(sender, h.step, "content", why)
+            return False
+        step = int(h.step)
+        if (sender in self.final) if tree.get("done") else (step in self.records[sender]):
+            self._drop(sender, step, "duplicate", f"a second record of {sender} for step {step}; the first is kept")
+            return False
         self.record_sizes.append(len(payload))
         if tree.get("done"):
             self.final[sender] = tree
-        else:
-            self.records[sender][int(h.step)] = tree
+            return True
+        self.records[sender][step] = tree
+        if self.on_record is not None:
+            self.on_record(sender, step)
+        if self.kill_at is not None and step >= self.kill_at:
+            self.dead = True
+            self.log(f"recorder: drill: killed at step {step}")
+        self._progress()
+        return True
+
+    # ------------------------------------------------------------------------------------ the run folder
+    def completed(self) -> int:
+        """Steps 0..k-1 that every agent has recorded (a lost agent is held from its last record on)."""
+        lost = self.lost_agents
+        k = self.written
+        while k < self.steps and all(k in self.records[a] or a in lost for a in self.ids):
+            k += 1
+        return k
+
+    def _progress(self) -> None:
+        if self.out_dir is None:
+            return
+        k = self.completed()
+        if k <= self.written:
+            return
+        self.write_partial(k)
+
+    def write_partial(self, k: int) -> None:
+        """Write ``trajectory.csv`` (steps 0..k-1) and ``progress.json`` into ``out_dir``, each atomically."""
+        assert self.out_dir is not None
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        log = self.runlog(steps=k)
+        write_text_atomic(self.out_dir / "trajectory.csv", log.trajectory_csv())
+        doc = {
+            "run_id": self.run_id,
+            "completed_steps": k,
+            "steps": self.steps,
+            "events": log.events,
+            "lost_agents": log.meta["network"]["lost_agents"],
+            "bad_records": self.bad,
+        }
+        write_text_atomic(self.out_dir / "progress.json", json.dumps(doc, indent=1, default=str) + "\n")
+        self.written = k
 
     def finished(self) -> bool:
-        return all(a in self.final or a in self.lost or a in self.missing for a in self.ids)
+        return bool(self.aborted) or all(a in self.final or a in self.lost or a in self.missing for a in self.ids)
 
     @property
     def lost_agents(self) -> set[str]:
@@ -132,35 +323,39 @@ class Recorder:
         return {a for a in self.lost if a not in self.final} | set(self.missing)
 
     def collect(self, timeout: float) -> None:
-        """Handle messages until every agent is done or lost (or ``timeout`` seconds)."""
+        """Handle messages until every agent is done or lost, the start is aborted, :attr:`stop` is set, the
+        ``kill_at`` drill fires, or ``timeout`` seconds."""
         t_end = time.time() + timeout
-        while time.time() < t_end:
+        while time.time() < t_end and not self.stop.is_set() and not self.dead:
             try:
                 self._handle(self.inbox.get(timeout=0.1))
             except queue.Empty:
-                pass
+                with self._lock:
+                    self._barrier()
             if self.finished():
                 # anything still on its way (a finished agent's final record may trail its liveliness)
                 t_grace = time.time() + (1.0 if self.lost_agents else 0.2)
-                while time.time() < t_grace:
+                while time.time() < t_grace and not self.aborted:
                     try:
                         self._handle(self.inbox.get(timeout=0.05))
                     except queue.Empty:
                         pass
                 return
-        self.log(f"recorder: timed out after {timeout:g} s; writing what arrived")
+        if not self.stop.is_set() and not self.dead:
+            self.log(f"recorder: timed out after {timeout:g} s; writing what arrived")
 
-    def runlog(self, meta_extra: dict[str, Any] | None = None) -> RunLog:
-        """The run's log from the records that arrived; a step without a record holds the robot where it was."""
+    def runlog(self, meta_extra: dict[str, Any] | None = None, *, steps: int | None = None) -> RunLog:
+        """The run's log (of its first ``steps`` steps) from the records that arrived; a step without a record
+        holds the robot where it was."""
         sc = self.scenario
-        A, T = sc.n_agents, self.steps
+        A, T = sc.n_agents, self.steps if steps is None else int(steps)
         pre = self.prepared
         events: list[dict[str, Any]] = []
         done_steps = []
         net: dict[str, Any] = {"agents": {}}
         lost = self.lost_agents
         for aid in self.ids:
-            recs = self.records[aid]
+            recs = {t: r for t, r in self.records[aid].items() if t < T}
             last = -1
             for t in range(T):
                 r = recs.get(t)
@@ -168,7 +363,7 @@ class Recorder:
                     continue
                 last = t
                 events.extend(r.get("events", []))
-            fin = self.final.get(aid)
+            fin = self.final.get(aid) if T == self.steps else None
             if fin is not None:
                 events.extend(fin.get("events", []))
                 done_steps.append(T)
@@ -192,6 +387,18 @@ class Recorder:
                         "detail": f"{aid} stopped after {last + 1} steps; held at its last recorded state",
                     }
                 )
+            elif aid in self.ever_lost:
+                events.append(
+                    {
+                        "step": self.ever_lost[aid],
+                        "agent": aid,
+                        "kind": "agent_lost",
+                        "detail": f"{aid}'s liveliness went for a while (see agent_rejoined)",
+                    }
+                )
+        events.extend(self.drops)
+        events.extend(self.notes)
+        events.extend(self.rejoined)
         events.sort(key=lambda e: (e.get("step", 0), str(e.get("agent"))))
         net["recorder"] = {
             "bad_records": self.bad,
@@ -204,11 +411,12 @@ class Recorder:
             counts[ev["kind"]] = counts.get(ev["kind"], 0) + 1
         net["event_counts"] = counts
         net["bad_messages"] = sum(int(a["counters"].get("bad_messages", 0)) for a in net["agents"].values())
-        net["lost_agents"] = sorted(lost)
+        net["lost_agents"] = sorted(lost | set(self.ever_lost))
+        net["rejoined_agents"] = sorted({e["agent"] for e in self.rejoined})
         return RunLog.from_records(
             sc,
             pre.method,
-            [self.records[aid] for aid in self.ids],
+            [{t: r for t, r in self.records[aid].items() if t < T} for aid in self.ids],
             T,
             events=events,
             report=pre.report,
@@ -218,3 +426,22 @@ class Recorder:
             meta_tail={"network": net, **(meta_extra or {})},
             interrupted=len(done_steps) + len(lost) < A,
         )
+
+
+def rebuild_log(
+    scenario: Scenario, prepared: Prepared, logs: str | os.PathLike[str], *, steps: int | None = None, run_id: str = ""
+) -> RunLog:
+    """The run's log from the agents' own record files in ``logs`` (``<id>.records``), when the recorder is
+    gone: every record is validated as the recorder does; an agent whose file ends before its final record is
+    lost from there on."""
+    rec = Recorder(scenario, None, prepared, steps=steps, run_id=run_id)
+    for aid in rec.ids:
+        path = record_log_path(logs, aid)
+        if path.is_file():
+            for payload in read_records(path):
+                rec.add(aid, payload)
+        if aid not in rec.final:
+            rec.lost[aid] = 0.0
+            if not rec.records[aid]:
+                rec.missing.append(aid)
+    return rec.runlog({"rebuilt_from": str(logs)})
