@@ -1,9 +1,10 @@
 """The runtime's protocol on the in-process bus (agents in threads, no Zenoh needed): the simulator's results,
-lost plans replaced by shifted and grown ones, wall-clock pacing."""
+lost plans replaced by shifted and grown ones, wall-clock pacing, an agent behind schedule stopping its robot."""
 
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -14,12 +15,15 @@ from drmpc.run import AgentNode, Recorder, prepare_initial, run
 from drmpc.scenario import NetworkSpec, load_scenario
 
 
-def team(sc, tap=None):
+def team(sc, tap=None, adjust=None, log_dir=None):
     hub = MemoryHub()
     hub.tap = tap
     rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc), run_id="mem")
     rec.start()
-    nodes = [AgentNode(sc, a, hub.connect(a)) for a in sc.agent_ids]
+    nodes = [AgentNode(sc, a, hub.connect(a), log_dir=log_dir) for a in sc.agent_ids]
+    for node in nodes:
+        if adjust is not None:
+            adjust(node)
     errors: list[BaseException] = []
 
     def go(node: AgentNode) -> None:
@@ -38,6 +42,8 @@ def team(sc, tap=None):
     for th in threads:
         th.join(timeout=30)
     assert not errors, errors
+    if log_dir is not None:
+        rec.merge_logs(log_dir)
     return rec.runlog()
 
 
@@ -73,3 +79,42 @@ def test_wall_clock_pacing():
     assert np.array_equal(log.states, ref.states)
     waits = log.meta["network"]["agents"]["a1"]["step_ms"]
     assert waits["n"] == 3
+
+
+def test_an_agent_behind_schedule_stops_its_robot_and_leaves_the_team(tmp_path):
+    """a1's solve of step 2 takes 1.5 s (three periods): at step 3 it is behind schedule, so it stops its robot
+    (zero input, the plant's disturbance only) for the rest of the run and leaves the team; its neighbours treat
+    it as lost; its own record file fills the steps the bus no longer carries."""
+    sc = replace(load_scenario("paper"), steps=6, network=NetworkSpec(deadline=0.2, period=0.5))
+
+    def slow_a1(node: AgentNode) -> None:
+        if node.id != "a1":
+            return
+        step = node.agent.step
+
+        def late(t, x, plans):
+            if t == 2:
+                time.sleep(1.5)
+            return step(t, x, plans)
+
+        node.agent.step = late
+
+    log = team(sc, adjust=slow_a1, log_dir=tmp_path)
+    assert list(log.status[0]) == ["ok", "ok", "ok", "stopped", "stopped", "stopped"]
+    assert np.all(log.inputs[0, 3:] == 0.0)
+    # a stopped robot moves by the disturbance only
+    np.testing.assert_allclose(log.states[0, 4:] - log.states[0, 3:-1], log.disturbance[0, 3:], atol=1e-12)
+    kinds = {(e["agent"], e["kind"]) for e in log.events}
+    assert {("a1", "overrun"), ("a1", "agent_stopped")} <= kinds
+    stopped = [e for e in log.events if e["kind"] == "agent_stopped"]
+    assert (
+        len(stopped) == 1
+        and stopped[0]["step"] == 3
+        and "stays stopped for the rest of the run" in stopped[0]["detail"]
+    )
+    for aid in ("a2", "a3", "a4"):
+        lost = [e for e in log.events if e["kind"] == "neighbour_lost" and e["agent"] == aid]
+        assert [e["neighbour"] for e in lost] == ["a1"], lost
+    assert log.meta["network"]["lost_agents"] == ["a1"]
+    assert (log.status[1:] != "stopped").all()
+    assert summarize(log)["verdict"] == "safe"

@@ -252,7 +252,9 @@ def cmd_rebuild(args: argparse.Namespace) -> int:
         raise UsageError("--rebuild: give the run folder to write with --out")
     method = args.method or run.get("method")
     prepared = prepare_initial(sc, method, force=bool(args.force or run.get("force")))
-    log = rebuild_log(sc, prepared, logs, run_id=str(args.run or run.get("run_id", "")))
+    notes_file = logs / "launcher_events.json"
+    notes = json.loads(notes_file.read_text()) if notes_file.is_file() else []
+    log = rebuild_log(sc, prepared, logs, run_id=str(args.run or run.get("run_id", "")), notes=notes)
     out = Path(args.out)
     save_run(log, out, figures=not args.no_figures)
     (out / "progress.json").unlink(missing_ok=True)

@@ -213,6 +213,18 @@ def launch(
             )
         if rec.dead:
             killed = True
+            notes.append(
+                {
+                    "step": int(kill_recorder or 0),
+                    "agent": "recorder",
+                    "kind": "drill_recorder_killed",
+                    "detail": (
+                        f"drill: the recorder stopped at step {kill_recorder} as if killed; folder rebuilt from the "
+                        "agents' own records"
+                    ),
+                }
+            )
+            (logs / "launcher_events.json").write_text(json.dumps(notes, indent=1) + "\n", encoding="utf-8")
             t_end = time.time() + limit
             for p in procs:
                 _wait(p, max(t_end - time.time(), 0.1))
@@ -224,11 +236,15 @@ def launch(
             for p in procs:
                 _wait(p, 10)
         rec.notes.extend(notes)
+        merged = rec.merge_logs(logs) if not interrupted else 0
+        if merged:
+            log(f"recorder: {merged} records taken from the agents' own logs")
         runlog = rec.runlog(
             {
                 "wall_s": time.time() - t0,
                 "agent_exit_codes": {aid: (procs_by_id[aid].poll() if aid in procs_by_id else None) for aid in ids},
                 "build_s": prepared.build_s,
+                "records_from_agent_logs": merged,
                 **({"stopped_by": "signal or Ctrl-C"} if interrupted else {}),
             }
         )

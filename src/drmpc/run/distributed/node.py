@@ -15,13 +15,14 @@ With no faults every agent computes exactly what the simulator computes for it, 
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
 
 Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule, or that loses
-every neighbour (two or more) in the same step, stops its robot: from then on it applies zero input (its plant
-keeps the disturbance), publishes no more plans (its neighbours keep its newest one, shifted and grown, and
-treat it as lost once its process goes) and still records every step (status ``"stopped"``). Re-joining is
-not automatic: a stopped agent stays stopped for the rest of the run and says so (an ``agent_stopped`` event);
-a re-join is a new run. Every record also goes to the agent's own record file (``log_dir``,
-:func:`~drmpc.run.distributed.recorder.append_record`), from which ``drmpc record --rebuild`` makes the run
-folder when the recorder is gone.
+every neighbour (two or more) in the same step, stops its robot and leaves the team: from then on it applies
+zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
+neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
+(status ``"stopped"``) in its own record file. Re-joining is not automatic: a stopped agent stays stopped for
+the rest of the run and says so (an ``agent_stopped`` event); a re-join is a new run. Every record goes to the
+agent's own record file (``log_dir``, :func:`~drmpc.run.distributed.recorder.append_record`), from which the
+launcher completes the recorded log and ``drmpc record --rebuild`` makes the run folder when the recorder is
+gone.
 """
 
 from __future__ import annotations
@@ -298,7 +299,8 @@ class AgentNode:
         payload = encode_tree(RECORD, self.fingerprint, self.id, t, record)
         if self._rec_file is not None:
             append_record(self._rec_file, payload)
-        self.bus.publish(record_topic(self.id), payload)
+        if self.stopped is None:
+            self.bus.publish(record_topic(self.id), payload)
 
     def _publish_bad_record(self, t: int, record: dict[str, Any]) -> None:
         """Drill: one well-formed record of the wrong shape under this agent's own key (the recorder drops it)."""
@@ -308,19 +310,21 @@ class AgentNode:
 
     # ---------------------------------------------------------------------------------------- stopping
     def stop_robot(self, t: int, why: str) -> None:
-        """Wall-clock honesty: stop the robot for the rest of the run (zero input), announce no more plans."""
-        self.stopped = why
+        """Wall-clock honesty: stop the robot for the rest of the run (zero input) and leave the team."""
         self.log(f"{self.id}: stopping the robot at step {t}: {why}")
         self.event(
             t,
             "agent_stopped",
-            f"{why}: the robot stops (zero input) and stays stopped for the rest of the run; no more plans are "
-            "announced; re-joining takes a new run",
+            f"{why}: the robot stops (zero input) and stays stopped for the rest of the run; it leaves the team "
+            "(no more plans, its liveliness goes: its neighbours treat it as lost); re-joining takes a new run",
         )
+        if self._rec_file is not None:  # the recorder gets this event from the agent's own records
+            self._rec_file.flush()
+        self.stopped = why
+        self.bus.close()
 
     def _stopped_step(self, t: int, t_begin: float, x: np.ndarray, wait_ms: float = 0.0) -> np.ndarray:
         """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
-        self.inbox.drain(t, time.time())  # keep handling what arrives (losses, bad messages), no waiting
         u = np.zeros(2)
         x_next, w = self.plant.step(self.index, x, u)
         step_ms = (time.time() - t_begin) * 1e3

@@ -280,6 +280,25 @@ class Recorder:
         self._progress()
         return True
 
+    def merge_logs(self, logs: str | os.PathLike[str]) -> int:
+        """Complete the records from the agents' own record files in ``logs`` (a step the bus did not bring,
+        e.g. of an agent that stopped and left the team): each is validated as if it came over the bus, and a
+        step already held is not touched. Returns how many records were added."""
+        added = 0
+        for aid in self.ids:
+            path = record_log_path(logs, aid)
+            if not path.is_file():
+                continue
+            for payload in read_records(path):
+                try:
+                    step = int(decode_header(payload).step)
+                except CodecError:
+                    step = -1
+                if step in self.records[aid] or (step == self.steps and aid in self.final):
+                    continue
+                added += bool(self.add(aid, payload))
+        return added
+
     # ------------------------------------------------------------------------------------ the run folder
     def completed(self) -> int:
         """Steps 0..k-1 that every agent has recorded (a lost agent is held from its last record on)."""
@@ -393,7 +412,7 @@ class Recorder:
                         "step": self.ever_lost[aid],
                         "agent": aid,
                         "kind": "agent_lost",
-                        "detail": f"{aid}'s liveliness went for a while (see agent_rejoined)",
+                        "detail": f"{aid}'s liveliness went after {self.ever_lost[aid]} recorded steps",
                     }
                 )
         events.extend(self.drops)
@@ -429,12 +448,19 @@ class Recorder:
 
 
 def rebuild_log(
-    scenario: Scenario, prepared: Prepared, logs: str | os.PathLike[str], *, steps: int | None = None, run_id: str = ""
+    scenario: Scenario,
+    prepared: Prepared,
+    logs: str | os.PathLike[str],
+    *,
+    steps: int | None = None,
+    run_id: str = "",
+    notes: list[dict[str, Any]] | None = None,
 ) -> RunLog:
     """The run's log from the agents' own record files in ``logs`` (``<id>.records``), when the recorder is
     gone: every record is validated as the recorder does; an agent whose file ends before its final record is
-    lost from there on."""
+    lost from there on. ``notes``: events from outside the agents (the launcher's drills)."""
     rec = Recorder(scenario, None, prepared, steps=steps, run_id=run_id)
+    rec.notes.extend(notes or [])
     for aid in rec.ids:
         path = record_log_path(logs, aid)
         if path.is_file():
