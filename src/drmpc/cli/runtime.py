@@ -1,10 +1,13 @@
 """Command line of the distributed runtime: ``drmpc agent | launch | record | zenoh-config | export``.
 
-Registered by :func:`add_commands` from :mod:`drmpc.cli.app`. A bad flag (``--delay/--kill/--inject-bad`` pairs,
-``--zenoh-dir``, ``--run``, ``--host``, an agent id that is not the scenario's) raises
-:class:`~drmpc.errors.UsageError`. Exit status as for ``drmpc run`` (0 safe, 1 unsafe,
-2 invalid input or a missing extra, 130 interrupted), plus 3 when the distributed run itself failed (no
-initial plan from the recorder, a peer unreachable ...).
+Registered by :func:`add_commands` from :mod:`drmpc.cli.app`. A bad flag (the drills' values ``--delay/--kill/
+--inject-bad/--bad-record/--hang/--absent/--kill-recorder``, ``--crash-at``, ``--zenoh-dir``, ``--run``,
+``--host``, an agent id that is not the scenario's) raises :class:`~drmpc.errors.UsageError` before any process
+starts. Exit status as for ``drmpc run`` (0 safe, 1 unsafe, 2 invalid input or a missing extra, 130
+interrupted: SIGTERM or Ctrl-C, the folder of what arrived is written), plus 3 when the distributed run
+itself failed (the team was not up by the end of the start barrier and nobody moved, no initial plan from
+the recorder, the recorder was killed by the drill ...). ``drmpc record --rebuild LOGS`` writes the run
+folder from the agents' own record files.
 """
 
 from __future__ import annotations
