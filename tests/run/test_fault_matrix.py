@@ -196,11 +196,13 @@ def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path):
     assert_safe(folder)
 
 
-def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path):
-    """SIGSTOP a3 for 2 s at step 4 with a 0.6 s period: when it resumes it is behind schedule, stops its robot
-    for the rest of the run and leaves the team; the folder has every step (a3's from its own records)."""
-    sc = scenario_file(tmp_path, "paced", period=0.6)
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", "a3:4:2", steps=12)
+@pytest.mark.parametrize("clock", ["period", "lockstep"])
+def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock):
+    """SIGSTOP a3 for 3 s at step 4 (with a 0.6 s period, or in lockstep with 0.5 s deadlines): when it resumes
+    it is behind schedule (more than a period, or its neighbours already two steps ahead), stops its robot for
+    the rest of the run and leaves the team; the folder has every step (a3's from its own records)."""
+    sc = scenario_file(tmp_path, "paced", period=0.6) if clock == "period" else "paper"
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", "a3:4:3", steps=12)
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}

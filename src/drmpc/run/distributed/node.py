@@ -14,8 +14,9 @@ is reproducible) and, every step t:
 With no faults every agent computes exactly what the simulator computes for it, so ``drmpc launch``
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
 
-Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule, or that loses
-every neighbour (two or more) in the same step, stops its robot and leaves the team: from then on it applies
+Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule (in lockstep:
+a live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
+(two or more) in the same step, stops its robot and leaves the team: from then on it applies
 zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
 neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
 (status ``"stopped"``) in its own record file. Re-joining is not automatic: a stopped agent stays stopped for
@@ -47,6 +48,7 @@ from ...exchange import (
     CodecError,
     PlanBus,
     PlanCheck,
+    decode_header,
     decode_tree,
     encode_plan,
     encode_tree,
@@ -114,6 +116,7 @@ class AgentNode:
         self.plan_bytes = 0
         self.bad_record = bad_record
         self.stopped: str | None = None  # why the robot was stopped (wall-clock honesty), None while it runs
+        self.team_step: dict[str, int] = {}  # the newest step each neighbour announced a plan for (headers)
         self._rec_file = None
         if log_dir is not None:
             path = record_log_path(log_dir, agent_id)
@@ -223,6 +226,12 @@ class AgentNode:
                     self.event(t, "overrun", f"step {t} started {behind:.3f} s behind schedule")
                     self.stop_robot(t, f"step {t} started {behind:.3f} s behind schedule (period {net.period:g} s)")
                 t_begin = max(t_begin, t_sched)
+            elif net.period is None and t > 0 and self.stopped is None:
+                ahead = {k: s for k, s in self.team_step.items() if s >= t + 2 and self.inbox.nb[k].lost_at is None}
+                if ahead:
+                    who = ", ".join(f"{k} at step {s}" for k, s in sorted(ahead.items()))
+                    self.event(t, "overrun", f"step {t} started more than one step behind the team ({who})")
+                    self.stop_robot(t, f"step {t} started more than one step behind the team ({who})")
             if self.stopped is not None:
                 x = self._stopped_step(t, t_begin, x)
                 continue
@@ -356,12 +365,25 @@ class AgentNode:
 
     def start(self, initial: dict[str, Any] | None = None, *, local: bool = False) -> None:
         """Subscribe, announce liveliness, get the initial plan (given, computed here, or from the recorder)."""
-        self.bus.subscribe("agent/*/plan", self.inbox.on_plan)
+        self.bus.subscribe("agent/*/plan", self._on_plan)
         self.bus.watch_alive(self.inbox.on_alive)
         self.bus.declare_alive(self.id)
         if initial is None:
             initial = self.compute_initial() if local else self.fetch_initial(3 * self.scenario.network.first_deadline)
         self.initialise(initial)
+
+    def _on_plan(self, topic: str, payload: bytes) -> None:
+        """Bus callback: note how far ahead the neighbour is (header only), then queue it for the inbox."""
+        parts = topic.split("/")
+        if len(parts) == 3 and parts[1] in self.inbox.nb:
+            try:
+                h = decode_header(payload)
+            except CodecError:
+                h = None
+            if h is not None and h.sender == parts[1] and h.fingerprint == self.fingerprint and h.step < self.steps:
+                if h.step > self.team_step.get(h.sender, -1):
+                    self.team_step[h.sender] = int(h.step)
+        self.inbox.on_plan(topic, payload)
 
     def close(self) -> None:
         for tm in self._timers:
