@@ -304,3 +304,17 @@ def test_generated_configs_load_and_bad_inputs_are_clear(tmp_path, capsys):
     assert "'zz' is not an agent" in capsys.readouterr().err
     assert main(["agent", "paper", "--id", "a1", "--zenoh", str(tmp_path / "missing.json5")]) == 2
     assert main(["launch", "paper", "--delay", "a9:1-2", "--out", str(tmp_path / "o")]) == 2
+
+
+def test_record_needs_a_run_id_or_logs_to_rebuild_from(tmp_path, capsys):
+    assert main(["record", "paper"]) == 2
+    assert "record: --run is required" in capsys.readouterr().err
+    assert main(["record", "--run", "r"]) == 2
+    assert "record: name the scenario (or give --rebuild LOGS)" in capsys.readouterr().err
+    assert main(["record", "--rebuild", str(tmp_path / "none"), "--out", str(tmp_path / "o")]) == 2
+    assert "is not a folder of agent logs" in capsys.readouterr().err
+    assert main(["record", "--rebuild", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "has no scenario.yaml; name the scenario" in capsys.readouterr().err
+    assert main(["record", "paper", "--rebuild", str(tmp_path)]) == 2
+    assert "give the run folder to write with --out" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

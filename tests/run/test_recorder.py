@@ -145,3 +145,27 @@ def test_nobody_starts_while_an_agent_is_missing(case):
     assert all(not r for r in rec.records.values())
     for bus in buses.values():
         bus.close()
+
+
+def test_an_agent_whose_liveliness_goes_and_comes_back_is_recorded_as_lost_and_rejoined(case):
+    sc, prepared, ref = case
+    hub = MemoryHub()
+    rec = Recorder(sc, hub.connect("recorder"), prepared, run_id="t")
+    rec.start()
+    first = hub.connect("a2")
+    first.declare_alive("a2")
+    rec.collect(0.3)
+    assert rec.add("a2", message(sc, "a2", 0, record(sc, ref, 1, 0)))
+    first.close()
+    rec.collect(0.3)
+    assert rec.lost_agents == {"a2"}
+    again = hub.connect("a2")
+    again.declare_alive("a2")
+    rec.collect(0.3)
+    assert rec.lost_agents == set()
+    log = rec.runlog()
+    net = log.meta["network"]
+    assert net["lost_agents"] == ["a2"] and net["rejoined_agents"] == ["a2"]
+    ev = {(e["agent"], e["kind"], e["step"]) for e in log.events}
+    assert {("a2", "agent_lost", 1), ("a2", "agent_rejoined", 1)} <= ev
+    again.close()

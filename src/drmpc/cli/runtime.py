@@ -193,11 +193,13 @@ def cmd_launch(args: argparse.Namespace) -> int:
             raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
     absent = frozenset(args.absent or [])
     kill_recorder = None if args.kill_recorder is None else _step(args.kill_recorder, "--kill-recorder", sc.steps)
-    for aid in [*extra, *hang, *absent]:
+    for aid in extra:
         if aid not in sc.agent_ids:
-            raise UsageError(
-                f"--delay/--kill/--inject-bad/--bad-record/--hang/--absent: {aid!r} is not an agent of {sc.name!r}"
-            )
+            raise UsageError(f"--delay/--kill/--inject-bad: {aid!r} is not an agent of {sc.name!r}")
+    for flag, names in (("--hang", hang), ("--absent", absent)):
+        for aid in names:
+            if aid not in sc.agent_ids:
+                raise UsageError(f"{flag}: {aid!r} is not an agent of {sc.name!r}")
     configs = None
     if args.zenoh_dir:
         d = Path(args.zenoh_dir)
