@@ -122,6 +122,7 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
         (["--hang", "a3:4:-1"], "expected AGENT:STEP:SECONDS"),
         (["--absent", "a9"], "'a9' is not an agent"),
         (["--kill-recorder", "-1"], "the step must be >= 0"),
+        (["--forge", "a2:0"], "--forge a2: the step must be >= 1"),
         (["--run", "bad id!"], "--run: run id 'bad id!'"),
     ):
         logs = tmp_path / "logs"
@@ -222,6 +223,23 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
             "assume it follows its last plan (inbox: shifted, grown), but its robot stands still; and an "
             "infeasible neighbour's fallback does not brake out of a lost agent's set (agents)"
         )
+
+
+def test_plans_forged_under_an_agents_key_reach_the_receivers_and_the_verdict_is_honest(spawn, tmp_path):
+    """Without access rules any local process can publish under a2's key: the launcher replays a2's initial
+    plan as its plans of steps 4-8. The receivers see them (kept instead of the real ones, or refused); the
+    run's verdict agrees with the independent geometry check."""
+    code, out = launch(spawn, tmp_path, "forge", "paper", "--forge", "a2:4", steps=12)
+    folder = tmp_path / "forge"
+    s = summary(folder)
+    assert any(e["kind"] == "drill_forge" and e["agent"] == "a2" and e["step"] == 4 for e in s["events"])
+    for aid in ("a1", "a3", "a4"):
+        c = s["meta"]["network"]["agents"][aid]["counters"]
+        assert c["stale_plans"] + c["bad_messages"] >= 5, c  # every forged plan, or the real one it displaced
+    ok, smallest = geometry_safe(folder)
+    assert (s["metrics"]["verdict"] == "safe") == ok and code == (0 if ok else 1), (smallest, out)
+    if not ok:
+        pytest.xfail(f"known gap outside the runtime (smallest distance {smallest:.4g} m): receivers keep forged plans")
 
 
 def test_sigterm_writes_the_folder_and_exits_130(spawn, tmp_path):

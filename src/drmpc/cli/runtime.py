@@ -1,7 +1,7 @@
 """Command line of the distributed runtime: ``drmpc agent | launch | record | zenoh-config | export``.
 
 Registered by :func:`add_commands` from :mod:`drmpc.cli.app`. A bad flag (the drills' values ``--delay/--kill/
---inject-bad/--bad-record/--hang/--absent/--kill-recorder``, ``--crash-at``, ``--zenoh-dir``, ``--run``,
+--inject-bad/--bad-record/--hang/--absent/--kill-recorder/--forge``, ``--crash-at``, ``--zenoh-dir``, ``--run``,
 ``--host``, an agent id that is not the scenario's) raises :class:`~drmpc.errors.UsageError` before any process
 starts. Exit status as for ``drmpc run`` (0 safe, 1 unsafe, 2 invalid input or a missing extra, 130
 interrupted: SIGTERM or Ctrl-C, the folder of what arrived is written), plus 3 when the distributed run
@@ -191,12 +191,16 @@ def cmd_launch(args: argparse.Namespace) -> int:
         hang[aid] = (_step(step, f"--hang {aid}", sc.steps), seconds)
         if hang[aid][0] == 0:
             raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
+    forge = {aid: _step(step, f"--forge {aid}", sc.steps) for aid, step in _pairs(args.forge, "--forge").items()}
+    for aid, step in forge.items():
+        if step == 0:
+            raise UsageError(f"--forge {aid}: the step must be >= 1 (the plans go out once step - 1 is recorded)")
     absent = frozenset(args.absent or [])
     kill_recorder = None if args.kill_recorder is None else _step(args.kill_recorder, "--kill-recorder", sc.steps)
     for aid in extra:
         if aid not in sc.agent_ids:
             raise UsageError(f"--delay/--kill/--inject-bad: {aid!r} is not an agent of {sc.name!r}")
-    for flag, names in (("--hang", hang), ("--absent", absent)):
+    for flag, names in (("--hang", hang), ("--absent", absent), ("--forge", forge)):
         for aid in names:
             if aid not in sc.agent_ids:
                 raise UsageError(f"{flag}: {aid!r} is not an agent of {sc.name!r}")
@@ -226,6 +230,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         absent=absent,
         hang=hang,
         kill_recorder=kill_recorder,
+        forge=forge,
     )
     save_run(log, out, figures=not args.no_figures)
     (out / "progress.json").unlink(missing_ok=True)
@@ -398,6 +403,7 @@ def add_commands(sub: Any) -> None:
         "--hang", action="append", metavar="AGENT:STEP:SECONDS", help="drill: SIGSTOP an agent at a step, then SIGCONT"
     )
     p.add_argument("--kill-recorder", metavar="STEP", help="drill: the recorder stops at this step as if killed")
+    p.add_argument("--forge", action="append", metavar="AGENT:STEP", help="drill: publish plans under AGENT's key")
     p.add_argument("--timeout", type=float, help="give up waiting for the agents after this many seconds")
     p.add_argument("--logs", metavar="DIR", help="write each agent's output to DIR/<id>.log")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

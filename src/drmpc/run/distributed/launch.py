@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import RuntimeFailure
-from ...exchange import check_run_id
+from ...exchange import AssumedPlan, check_run_id, encode_plan, plan_topic
 from ...log import RunLog
 from ...scenario import Scenario
 from .initial import prepare_initial
@@ -83,6 +83,19 @@ def _wait(proc: subprocess.Popen[Any], seconds: float) -> None:
         pass
 
 
+def forged_plans(scenario: Scenario, prepared: Any, agent_id: str, step: int, steps: int, n: int = 5) -> list[bytes]:
+    """The forgery drill's messages: ``agent_id``'s part of the initial plan replayed as its plans of steps
+    ``step`` .. ``step + n - 1`` (well-formed, right fingerprint, sender and margins: only a receiver that
+    checks consistency with the sender's previous announcement, or access rules, can refuse them)."""
+    i = list(scenario.agent_ids).index(agent_id)
+    p = prepared.params[i]
+    X = prepared.init.X[i]
+    out = []
+    for t in range(step, min(step + n, steps)):
+        out.append(encode_plan(AssumedPlan(agent_id, t, X.copy(), p.s.copy(), p.body), scenario.fingerprint()))
+    return out
+
+
 def launch(
     scenario: Scenario,
     *,
@@ -99,6 +112,7 @@ def launch(
     absent: frozenset[str] = frozenset(),
     hang: dict[str, tuple[int, float]] | None = None,
     kill_recorder: int | None = None,
+    forge: dict[str, int] | None = None,
 ) -> RunLog:
     """Run ``scenario`` as one ``drmpc agent`` process per robot plus this process as the recorder, over Zenoh
     on this machine (peers, explicit loopback endpoints, multicast scouting off); returns the recorded log
@@ -112,6 +126,8 @@ def launch(
     stopped (SIGSTOP) when its record of step - 1 arrives and continued (SIGCONT) ``seconds`` later;
     ``kill_recorder``: the recorder stops at that step as if killed, the agents go on, and
     :class:`RuntimeFailure` is raised once they are done (rebuild the folder from their logs).
+    ``forge[id] = step``: once a record of step - 1 arrives, this process publishes well-formed plans under
+    id's key for the next steps (:func:`forged_plans`; with access rules its own credentials forbid it).
     """
     from ...exchange import ZenohBus, require_zenoh
 
@@ -170,7 +186,18 @@ def launch(
             procs_by_id[aid] = procs[-1]
             fh.close()
 
+        forge = dict(forge or {})
+
         def on_record(aid: str, step: int) -> None:
+            for victim, at in list(forge.items()):
+                if step == at - 1 and bus is not None:
+                    forge.pop(victim)
+                    payloads = forged_plans(scenario, prepared, victim, at, T)
+                    for payload in payloads:
+                        bus.publish(plan_topic(victim), payload)
+                    why = f"drill: this process published {len(payloads)} plans under {victim}'s key (steps {at}+)"
+                    notes.append({"step": at, "agent": victim, "kind": "drill_forge", "detail": why})
+                    log(why)
             if aid in hang and step == hang[aid][0] - 1 and aid in procs_by_id:
                 at, seconds = hang.pop(aid)
                 proc = procs_by_id[aid]

@@ -15,7 +15,7 @@ With no faults every agent computes exactly what the simulator computes for it, 
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
 
 Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule (in lockstep:
-a live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
+every live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
 (two or more) in the same step, stops its robot and leaves the team: from then on it applies
 zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
 neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
@@ -227,8 +227,9 @@ class AgentNode:
                     self.stop_robot(t, f"step {t} started {behind:.3f} s behind schedule (period {net.period:g} s)")
                 t_begin = max(t_begin, t_sched)
             elif net.period is None and t > 0 and self.stopped is None:
-                ahead = {k: s for k, s in self.team_step.items() if s >= t + 2 and self.inbox.nb[k].lost_at is None}
-                if ahead:
+                live = [k for k, nb in self.inbox.nb.items() if nb.lost_at is None]
+                ahead = {k: self.team_step.get(k, -1) for k in live}
+                if live and all(s >= t + 2 for s in ahead.values()):  # one lying sender alone cannot stop us
                     who = ", ".join(f"{k} at step {s}" for k, s in sorted(ahead.items()))
                     self.event(t, "overrun", f"step {t} started more than one step behind the team ({who})")
                     self.stop_robot(t, f"step {t} started more than one step behind the team ({who})")
