@@ -13,6 +13,7 @@ import pytest
 from drmpc.errors import RuntimeFailure
 from drmpc.exchange import INITIAL, RECORD, MemoryHub, decode_tree, encode_tree, initial_topic
 from drmpc.log import read_trajectory_csv
+from drmpc.report import save_run
 from drmpc.run import AgentNode, Recorder, prepare_initial, run
 from drmpc.run.distributed import append_record, read_records, rebuild_log, record_log_path
 from drmpc.scenario import NetworkSpec, load_scenario
@@ -59,7 +60,7 @@ def message(sc, sender: str, step: int, tree: dict) -> bytes:
     return encode_tree(RECORD, sc.fingerprint(), sender, step, tree)
 
 
-def test_every_bad_record_is_dropped_with_a_reason_and_the_first_valid_one_is_kept(case):
+def test_every_bad_record_is_dropped_with_a_reason_and_the_first_valid_one_is_kept(case, tmp_path):
     sc, prepared, ref = case
     rec = Recorder(sc, None, prepared, run_id="t")
     good = message(sc, "a1", 1, record(sc, ref, 0, 1))
@@ -71,6 +72,10 @@ def test_every_bad_record_is_dropped_with_a_reason_and_the_first_valid_one_is_ke
         "status": message(sc, "a1", 2, record(sc, ref, 0, 2, status="teleported")),
         "events": message(sc, "a1", 2, record(sc, ref, 0, 2, events=["not an event"])),
         "missing key": message(sc, "a1", 2, {k: v for k, v in record(sc, ref, 0, 2).items() if k != "u"}),
+        "event step": message(sc, "a1", 2, record(sc, ref, 0, 2, events=[{"kind": "x", "step": "2"}])),
+        "event nan": message(sc, "a1", 2, record(sc, ref, 0, 2, events=[{"kind": "x", "step": 2, "v": np.nan}])),
+        "counters": message(sc, "a1", 2, record(sc, ref, 0, 2, counters={"bad_messages": 1.5})),
+        "plan bytes": message(sc, "a1", 2, record(sc, ref, 0, 2, plan_bytes=np.inf)),
         "garbage": b"\x00\xff" * 40,
     }
     assert rec.add("a1", good)
@@ -82,12 +87,13 @@ def test_every_bad_record_is_dropped_with_a_reason_and_the_first_valid_one_is_ke
     assert not rec.add("a1", later)
     assert set(rec.records["a1"]) == {1}
     np.testing.assert_array_equal(rec.records["a1"][1]["u"], ref.inputs[0, 1])
-    assert rec.bad == {"content": 7, "magic": 1, "sender": 1, "duplicate": 1}, rec.bad
-    assert [e["kind"] for e in rec.drops] == ["bad_record"] * 10
+    assert rec.bad == {"content": 11, "magic": 1, "sender": 1, "duplicate": 1}, rec.bad
+    assert [e["kind"] for e in rec.drops] == ["bad_record"] * 14
     assert all(e["detail"].startswith("record dropped:") for e in rec.drops)
-    # they reach the log's events, and the log still builds (never a crash)
+    # they reach the log's events, and the log still builds and writes (never a crash)
     log = rec.runlog()
-    assert log.meta["network"]["event_counts"]["bad_record"] == 10
+    save_run(log, tmp_path / "folder", figures=False)
+    assert log.meta["network"]["event_counts"]["bad_record"] == 14
     assert log.meta["network"]["recorder"]["bad_records"] == rec.bad
 
 

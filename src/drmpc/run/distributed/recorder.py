@@ -83,12 +83,25 @@ def check_record(tree: dict[str, Any], step: int, steps: int, horizon: int) -> s
     """Why a decoded record of header step ``step`` cannot be used (``None``: it can)."""
     if not isinstance(tree, dict):
         return "not a tree of values"
-    if not isinstance(tree.get("events", []), list) or not all(
-        isinstance(e, dict) and isinstance(e.get("kind"), str) for e in tree.get("events", [])
+    events = tree.get("events", [])
+    if not isinstance(events, list) or not all(
+        isinstance(e, dict)
+        and isinstance(e.get("kind"), str)
+        and isinstance(e.get("step"), int)
+        and not isinstance(e.get("step"), bool)
+        for e in events
     ):
-        return "events: expected a list of events"
-    if not isinstance(tree.get("counters", {}), dict):
-        return "counters: expected a mapping"
+        return "events: expected a list of events (a kind and a step each)"
+    counters = tree.get("counters", {})
+    if not isinstance(counters, dict) or not isinstance(counters.get("bad_messages", 0), int):
+        return "counters: expected a mapping with an integer bad_messages"
+    plan_bytes = tree.get("plan_bytes", 0)
+    if isinstance(plan_bytes, bool) or not isinstance(plan_bytes, int):
+        return "plan_bytes: expected an integer"
+    try:  # what goes into summary.json must be plain, finite JSON
+        json.dumps([events, counters], allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        return f"events/counters are not plain finite JSON ({exc})"
     if tree.get("step") != step:
         return f"step {tree.get('step')!r} in a message of step {step}"
     if tree.get("done"):
