@@ -2,10 +2,10 @@
 
 The :class:`Recorder` computes the joint initial plan once (:func:`~drmpc.run.prepare_initial`, so every
 agent starts from bit-identical numbers, also across machines) and serves it to the agents (``initial/<id>``)
-only once the whole team is up (the start barrier): an agent still missing after ``network.first_deadline``
-aborts the run before anybody moves (:attr:`Recorder.aborted`). It gathers the agents' RECORD messages and
-turns them into the same :class:`~drmpc.log.RunLog` as ``drmpc run`` (:meth:`RunLog.from_records`), with the
-network's statistics in ``meta["network"]``.
+only once the whole team is up (the start barrier): an agent still missing ``network.first_deadline`` seconds
+after the first one came up aborts the run before anybody moves (:attr:`Recorder.aborted`). It gathers the
+agents' RECORD messages and turns them into the same :class:`~drmpc.log.RunLog` as ``drmpc run``
+(:meth:`RunLog.from_records`), with the network's statistics in ``meta["network"]``.
 
 Nothing is trusted as sent: a record is kept only when its shapes, step (0..T-1, the header's) and sender (the
 key's) are right, and the first valid record of an (agent, step) is never replaced; anything else is dropped
@@ -177,6 +177,7 @@ class Recorder:
         self.start_time = 0.0
         self._lock = threading.Lock()
         self.t_ready = time.time()
+        self.t_first: float | None = None  # when the first agent came up
 
     def start(self) -> None:
         assert self.bus is not None, "a recorder without a bus only rebuilds"
@@ -189,11 +190,16 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------ start barrier
     def _barrier(self) -> None:
-        """Release when every agent is up; abort when one is still missing after ``first_deadline`` (lock held)."""
+        """Release when every agent is up; abort when one is still missing ``first_deadline`` seconds after the
+        first came up (lock held)."""
         if self.released is not None or self.aborted:
             return
         missing = [a for a in self.ids if not self.alive.get(a)]
-        waited = time.time() - self.t_ready
+        if self.t_first is None:
+            if len(missing) == len(self.ids):
+                return  # the barrier's clock starts when the first agent is up
+            self.t_first = time.time()
+        waited = time.time() - self.t_first
         if not missing:
             self.released = time.time()
             period = self.scenario.network.period
