@@ -13,6 +13,17 @@ is reproducible) and, every step t:
 
 With no faults every agent computes exactly what the simulator computes for it, so ``drmpc launch``
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
+
+Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule (in lockstep:
+every live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
+(two or more) in the same step, stops its robot and leaves the team: from then on it applies
+zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
+neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
+(status ``"stopped"``) in its own record file. Re-joining is not automatic: a stopped agent stays stopped for
+the rest of the run and says so (an ``agent_stopped`` event); a re-join is a new run. Every record goes to the
+agent's own record file (``log_dir``, :func:`~drmpc.run.distributed.recorder.append_record`), from which the
+launcher completes the recorded log and ``drmpc record --rebuild`` makes the run folder when the recorder is
+gone.
 """
 
 from __future__ import annotations
@@ -37,6 +48,7 @@ from ...exchange import (
     CodecError,
     PlanBus,
     PlanCheck,
+    decode_header,
     decode_tree,
     encode_plan,
     encode_tree,
@@ -49,6 +61,7 @@ from ...scenario import Scenario
 from ..faults import Faults, bad_messages
 from .inbox import Inbox
 from .initial import own_start, prepare_initial
+from .recorder import append_record, record_log_path
 
 #: keep at most this many events of one kind per agent in the log (all are counted)
 MAX_EVENTS_PER_KIND = 200
@@ -67,6 +80,8 @@ class AgentNode:
         steps: int | None = None,
         faults: Faults | None = None,
         log: Callable[[str], None] | None = None,
+        log_dir: str | os.PathLike[str] | None = None,
+        bad_record: int | None = None,
     ) -> None:
         ids = list(scenario.agent_ids)
         if agent_id not in ids:
@@ -99,6 +114,14 @@ class AgentNode:
         self.step_ms: list[float] = []
         self.wait_ms: list[float] = []
         self.plan_bytes = 0
+        self.bad_record = bad_record
+        self.stopped: str | None = None  # why the robot was stopped (wall-clock honesty), None while it runs
+        self.team_step: dict[str, int] = {}  # the newest step each neighbour announced a plan for (headers)
+        self._rec_file = None
+        if log_dir is not None:
+            path = record_log_path(log_dir, agent_id)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._rec_file = open(path, "wb")  # noqa: SIM115 - closed in close()
 
     # ---------------------------------------------------------------------------------------- events
     def event(self, step: int, kind: str, detail: str, **extra: Any) -> None:
@@ -114,6 +137,11 @@ class AgentNode:
     def initialise(self, tree: dict[str, Any]) -> None:
         """Start from an INITIAL message's content (see :func:`initial_message`)."""
         N, A = self.scenario.horizon, self.scenario.n_agents
+        if tree.get("abort"):
+            raise RuntimeFailure(
+                f"{self.id}: the run does not start: {', '.join(tree['abort'])} not up by the end of the start "
+                "barrier (network.first_deadline); nobody moves"
+            )
         X = np.asarray(tree["X"], float)
         U = np.asarray(tree["U"], float)
         if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
@@ -193,9 +221,21 @@ class AgentNode:
                 t_sched = self.start_time + t * net.period
                 if t_sched > t_begin:
                     time.sleep(t_sched - t_begin)
-                elif t > 0 and t_begin - t_sched > net.period:
-                    self.event(t, "overrun", f"step {t} started {t_begin - t_sched:.3f} s behind schedule")
+                elif t > 0 and t_begin - t_sched > net.period and self.stopped is None:
+                    behind = t_begin - t_sched
+                    self.event(t, "overrun", f"step {t} started {behind:.3f} s behind schedule")
+                    self.stop_robot(t, f"step {t} started {behind:.3f} s behind schedule (period {net.period:g} s)")
                 t_begin = max(t_begin, t_sched)
+            elif net.period is None and t > 0 and self.stopped is None:
+                live = [k for k, nb in self.inbox.nb.items() if nb.lost_at is None]
+                ahead = {k: self.team_step.get(k, -1) for k in live}
+                if live and all(s >= t + 2 for s in ahead.values()):  # one lying sender alone cannot stop us
+                    who = ", ".join(f"{k} at step {s}" for k, s in sorted(ahead.items()))
+                    self.event(t, "overrun", f"step {t} started more than one step behind the team ({who})")
+                    self.stop_robot(t, f"step {t} started more than one step behind the team ({who})")
+            if self.stopped is not None:
+                x = self._stopped_step(t, t_begin, x)
+                continue
             plan = self.agent.assumed_plan(t)
             payload = encode_plan(plan, self.fingerprint)
             self.plan_bytes = len(payload)
@@ -206,6 +246,11 @@ class AgentNode:
             if t == 0:
                 self.inbox.lose_unseen()
             wait_ms = (time.time() - t_wait) * 1e3
+            nbs = list(self.inbox.nb.values())
+            if len(nbs) >= 2 and all(nb.lost_at == t for nb in nbs):
+                self.stop_robot(t, f"lost all {len(nbs)} neighbours at once")
+                x = self._stopped_step(t, t_begin, x, wait_ms)
+                continue
             plans = self.assumed_neighbours(t)
             res = self.agent.step(t, x, plans)
             x_next, w = self.plant.step(self.index, x, res.u)
@@ -234,7 +279,9 @@ class AgentNode:
                 "done": False,
             }
             self._new_events = []
-            self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, t, record))
+            if self.bad_record == t:
+                self._publish_bad_record(t, record)
+            self._publish_record(t, record)
             late = [k for k, p in plans.items() if p.step != t]
             self.log(
                 f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms, waited {wait_ms:.1f} ms"
@@ -253,20 +300,97 @@ class AgentNode:
             "plan_bytes": self.plan_bytes,
         }
         self._new_events = []
-        self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, self.steps, final))
+        self._publish_record(self.steps, final)
         return final
+
+    # ---------------------------------------------------------------------------------------- records
+    def _publish_record(self, t: int, record: dict[str, Any]) -> None:
+        """Publish a RECORD for the recorder and append it to this agent's own record file."""
+        payload = encode_tree(RECORD, self.fingerprint, self.id, t, record)
+        if self._rec_file is not None:
+            append_record(self._rec_file, payload)
+        if self.stopped is None:
+            self.bus.publish(record_topic(self.id), payload)
+
+    def _publish_bad_record(self, t: int, record: dict[str, Any]) -> None:
+        """Drill: one well-formed record of the wrong shape under this agent's own key (the recorder drops it)."""
+        bad = {**record, "X": np.zeros((2, 2)), "events": [], "x_next": np.zeros(5)}
+        self.bus.publish(record_topic(self.id), encode_tree(RECORD, self.fingerprint, self.id, t, bad))
+        self.event(t, "injected_bad_record", f"fault injection: published a record of step {t} with wrong shapes")
+
+    # ---------------------------------------------------------------------------------------- stopping
+    def stop_robot(self, t: int, why: str) -> None:
+        """Wall-clock honesty: stop the robot for the rest of the run (zero input) and leave the team."""
+        self.log(f"{self.id}: stopping the robot at step {t}: {why}")
+        self.event(
+            t,
+            "agent_stopped",
+            f"{why}: the robot stops (zero input) and stays stopped for the rest of the run; it leaves the team "
+            "(no more plans, its liveliness goes: its neighbours treat it as lost); re-joining takes a new run",
+        )
+        if self._rec_file is not None:  # the recorder gets this event from the agent's own records
+            self._rec_file.flush()
+        self.stopped = why
+        self.bus.close()
+
+    def _stopped_step(self, t: int, t_begin: float, x: np.ndarray, wait_ms: float = 0.0) -> np.ndarray:
+        """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
+        u = np.zeros(2)
+        x_next, w = self.plant.step(self.index, x, u)
+        step_ms = (time.time() - t_begin) * 1e3
+        self.step_ms.append(step_ms)
+        self.wait_ms.append(wait_ms)
+        record = {
+            "step": t,
+            "x": x,
+            "u": u,
+            "w": w,
+            "x_next": x_next,
+            "X": np.repeat(np.asarray(x, float)[None, :], self.scenario.horizon + 1, axis=0),
+            "status": "stopped",
+            "detail": self.stopped or "",
+            "solve_ms": 0.0,
+            "iterations": 0,
+            "cost": 0.0,
+            "wait_ms": wait_ms,
+            "step_ms": step_ms,
+            "plan_bytes": self.plan_bytes,
+            "events": self._new_events,
+            "counters": self.counters,
+            "done": False,
+        }
+        self._new_events = []
+        self._publish_record(t, record)
+        self.log(f"{self.id}: step {t} stopped")
+        return x_next
 
     def start(self, initial: dict[str, Any] | None = None, *, local: bool = False) -> None:
         """Subscribe, announce liveliness, get the initial plan (given, computed here, or from the recorder)."""
-        self.bus.subscribe("agent/*/plan", self.inbox.on_plan)
+        self.bus.subscribe("agent/*/plan", self._on_plan)
         self.bus.watch_alive(self.inbox.on_alive)
         self.bus.declare_alive(self.id)
         if initial is None:
             initial = self.compute_initial() if local else self.fetch_initial(3 * self.scenario.network.first_deadline)
         self.initialise(initial)
 
+    def _on_plan(self, topic: str, payload: bytes) -> None:
+        """Bus callback: note how far ahead the neighbour is (header only), then queue it for the inbox."""
+        parts = topic.split("/")
+        if len(parts) == 3 and parts[1] in self.inbox.nb:
+            try:
+                h = decode_header(payload)
+            except CodecError:
+                h = None
+            if h is not None and h.sender == parts[1] and h.fingerprint == self.fingerprint and h.step < self.steps:
+                if h.step > self.team_step.get(h.sender, -1):
+                    self.team_step[h.sender] = int(h.step)
+        self.inbox.on_plan(topic, payload)
+
     def close(self) -> None:
         for tm in self._timers:
             tm.join(timeout=5.0)
         time.sleep(0.2)  # let the final record leave before the liveliness token goes
         self.bus.close()
+        if self._rec_file is not None:
+            self._rec_file.close()
+            self._rec_file = None
