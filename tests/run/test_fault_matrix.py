@@ -225,21 +225,27 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
         )
 
 
-def test_plans_forged_under_an_agents_key_reach_the_receivers_and_the_verdict_is_honest(spawn, tmp_path):
-    """Without access rules any local process can publish under a2's key: the launcher replays a2's initial
-    plan as its plans of steps 4-8. The receivers see them (kept instead of the real ones, or refused); the
-    run's verdict agrees with the independent geometry check."""
-    code, out = launch(spawn, tmp_path, "forge", "paper", "--forge", "a2:4", steps=12)
+@pytest.mark.parametrize("mode", ["tls", "insecure"])
+def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
+    """The launcher replays a2's initial plan as its plans of steps 4-8, published under a2's key. With the
+    default mutual TLS and access rules the launcher's own certificate may not publish there, so no receiver
+    sees them; with --insecure every receiver gets them and its checks drop each one (incompatible with a2's
+    previous announcement, or for a future step). Either way the real plans are kept and the run is safe by
+    its own verdict and by the independent geometry check."""
+    extra = ["--insecure"] if mode == "insecure" else []
+    code, out = launch(spawn, tmp_path, "forge", "paper", "--forge", "a2:4", *extra, steps=12)
     folder = tmp_path / "forge"
     s = summary(folder)
     assert any(e["kind"] == "drill_forge" and e["agent"] == "a2" and e["step"] == 4 for e in s["events"])
     for aid in ("a1", "a3", "a4"):
         c = s["meta"]["network"]["agents"][aid]["counters"]
-        assert c["stale_plans"] + c["bad_messages"] >= 5, c  # every forged plan, or the real one it displaced
+        if mode == "insecure":
+            assert c["bad_messages"] >= 5 and set(c["bad_by_reason"]) <= {"incompatible", "future"}, c
+        else:
+            assert c["bad_messages"] == 0, c  # refused by the access rules before any receiver saw them
+        assert c["replaced_plans"] == 0, c
     ok, smallest = geometry_safe(folder)
-    assert (s["metrics"]["verdict"] == "safe") == ok and code == (0 if ok else 1), (smallest, out)
-    if not ok:
-        pytest.xfail(f"known gap outside the runtime (smallest distance {smallest:.4g} m): receivers keep forged plans")
+    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
 
 
 def test_sigterm_writes_the_folder_and_exits_130(spawn, tmp_path):
