@@ -21,6 +21,7 @@ from drmpc.scenario import (
     INITIAL_PLANS,
     INTEGRATORS,
     METHODS,
+    MODELS,
     TERMINAL_MODES,
     TUBES,
     CommunicationSpec,
@@ -135,6 +136,26 @@ def test_round_trip_of_every_builtin(name, tmp_path):
     assert load_scenario(d).fingerprint() == s.fingerprint()
 
 
+def test_model_and_intersample_defaults_and_choices():
+    d = doc()
+    for sec, key in (("controller", "model"), ("controller", "intersample"), ("plant", "integrator")):
+        d.get(sec, {}).pop(key, None)
+    s = load_scenario(d)
+    assert (s.controller.model, s.controller.intersample, s.plant.integrator) == ("exact", True, "exact")
+    assert MODELS == ("exact", "euler") and INTEGRATORS == ("exact", "euler", "rk4")
+    for model in MODELS:
+        for integrator in INTEGRATORS:
+            d["controller"]["model"], d["controller"]["intersample"] = model, False
+            d.setdefault("plant", {})["integrator"] = integrator
+            s = load_scenario(d)
+            assert (s.controller.model, s.controller.intersample, s.plant.integrator) == (model, False, integrator)
+            out = s.to_dict()
+            assert (out["controller"]["model"], out["controller"]["intersample"]) == (model, False)
+            assert load_scenario(out) == s
+    err = raises_at(with_value("controller.model", "exakt"), "controller.model")
+    assert "did you mean 'exact'" in str(err)
+
+
 def test_round_trip_with_every_option_set():
     d = doc()
     d["agents"][1].update(offset=0.25, v_max=0.8, footprint={"polygon": [[0, 0], [-0.3, 0.1], [-0.3, -0.1]]})
@@ -148,6 +169,8 @@ def test_round_trip_with_every_option_set():
         "tube": "lipschitz",
         "initial_plan": "sequential",
         "require_guarantees": False,
+        "model": "euler",
+        "intersample": False,
         "solver": {
             "name": "ipopt",
             "tol": 1e-8,
@@ -459,6 +482,8 @@ def test_required_agent_keys(key):
         ("controller.weights.P", None, "controller.weights.P"),
         ("controller.require_guarantees", "yes", "controller.require_guarantees"),
         ("controller.require_guarantees", 1, "controller.require_guarantees"),
+        ("controller.intersample", "yes", "controller.intersample"),
+        ("controller.intersample", 0, "controller.intersample"),
         ("controller.solver", "ipopt", "controller.solver"),
         ("controller.solver.name", "", "controller.solver.name"),
         ("controller.solver.options", [["print_level", 0]], "controller.solver.options"),
@@ -687,6 +712,7 @@ def test_unknown_method_lists_methods():
         ("controller.initial_plan", INITIAL_PLANS),
         ("controller.terminal.mode", TERMINAL_MODES),
         ("plant.integrator", INTEGRATORS),
+        ("controller.model", MODELS),
         ("plant.draw", DRAWS),
     ],
 )

@@ -24,8 +24,10 @@ TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 INITIAL_PLANS: tuple[str, ...] = ("joint", "sequential", "stationary")
 #: terminal modes (``controller.terminal.mode``), §7 and §9
 TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
-#: plant integrators (``plant.integrator``)
-INTEGRATORS: tuple[str, ...] = ("euler", "rk4")
+#: plant integrators (``plant.integrator``): the closed-form arc (default), the paper's Euler step, RK4
+INTEGRATORS: tuple[str, ...] = ("exact", "euler", "rk4")
+#: prediction models (``controller.model``): the closed-form arc (default) or the paper's Euler step, §1
+MODELS: tuple[str, ...] = ("exact", "euler")
 #: how the plant draws the disturbance from W (``plant.draw``)
 DRAWS: tuple[str, ...] = ("uniform", "bound", "adversarial")
 
@@ -95,8 +97,9 @@ class DisturbanceSpec:
 class PlantSpec:
     """How the simulated plant moves.
 
-    ``integrator``: ``euler`` (the nominal model plus w) or ``rk4`` (exact unicycle under zero-order hold;
-    the model mismatch then counts against W). ``draw``: ``uniform`` in W, ``bound`` (always on the
+    ``integrator``: ``exact`` (the closed-form motion under zero-order hold, default), ``euler`` (the paper's
+    step) or ``rk4`` (the exact motion integrated numerically); when it differs from ``controller.model``
+    the model mismatch counts against W (condition 0a). ``draw``: ``uniform`` in W, ``bound`` (always on the
     boundary of W) or ``adversarial`` (on the boundary, pushing each robot toward its nearest obstacle,
     neighbour or wall, see :func:`drmpc.design.tube.adversarial_disturbance`). ``jitter`` [degrees] turns the
     adversarial push by a random angle in ``[-jitter, jitter]`` (seeded; 0: deterministic). ``scale``
@@ -104,7 +107,7 @@ class PlantSpec:
     assumes: the guarantees then do not hold and the report says so).
     """
 
-    integrator: str = "euler"
+    integrator: str = "exact"
     draw: str = "uniform"
     scale: float = 1.0
     jitter: float = 15.0
@@ -210,6 +213,8 @@ class ControllerSpec:
     tube: str = "componentwise"  # or "lipschitz"
     initial_plan: str = "joint"  # or "sequential", "stationary"
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
+    model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
+    intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
     solver: SolverSpec = field(default_factory=SolverSpec)
     capf: CapfSpec = field(default_factory=CapfSpec)
 
@@ -336,6 +341,8 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
         "tube": c.tube,
         "initial_plan": c.initial_plan,
         "require_guarantees": bool(c.require_guarantees),
+        "model": c.model,
+        "intersample": bool(c.intersample),
         "solver": {
             "name": s.name,
             "tol": float(s.tol),
