@@ -1,5 +1,6 @@
 import casadi as ca
 import numpy as np
+import pytest
 
 from drmpc.core import model
 
@@ -90,3 +91,30 @@ def test_euler_is_the_exact_step_only_to_first_order():
     xi, u = np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.5])
     gap = np.linalg.norm(model.euler_np(xi, u, 0.2, 0.6)[:2] - model.exact_np(xi, u, 0.2, 0.6)[:2])
     assert 0.2 < gap <= model.euler_mismatch_bound(1.0, 1.5, 0.2, 0.6)  # 0.27 m of 0.28 m: the number
+
+
+def test_inputs_from_states_inverts_both_models(rng):
+    for name in ("exact", "euler"):
+        for _ in range(20):
+            N = 8
+            ell, dt = rng.uniform(0.05, 0.5), rng.uniform(0.05, 1.0)
+            U = np.column_stack([rng.uniform(-1, 1, N), rng.uniform(-2, 2, N)])
+            U[0, 1] = 0.0  # a straight step (the small-turn series)
+            U[1, 1] = 1e-5  # an almost straight one
+            X = np.empty((N + 1, 3))
+            X[0] = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+            for k in range(N):
+                X[k + 1] = model.step_np(name, X[k], U[k], ell, dt)
+            np.testing.assert_allclose(model.inputs_from_states(name, X, ell, dt), U, rtol=0, atol=1e-10)
+
+
+def test_inputs_from_states_needs_the_right_model(rng):
+    # an exact plan read with the Euler inverse gives different inputs (the turning steps differ)
+    ell, dt = 0.2, 0.6
+    U = np.array([[0.5, 1.0], [0.3, -1.5]])
+    X = np.zeros((3, 3))
+    for k in range(2):
+        X[k + 1] = model.exact_np(X[k], U[k], ell, dt)
+    assert np.max(np.abs(model.inputs_from_states("euler", X, ell, dt) - U)) > 1e-2
+    with pytest.raises(ValueError, match="unknown model 'rk9'"):
+        model.inputs_from_states("rk9", X, ell, dt)

@@ -113,6 +113,33 @@ def step_np(name: str, xi: np.ndarray, u: np.ndarray, ell: float, dt: float) -> 
     return model_step(np, name, np.asarray(xi, float), np.asarray(u, float), ell, dt)
 
 
+def inputs_from_states(model: str, X: np.ndarray, ell: float, dt: float) -> np.ndarray:
+    """The inputs ``(N, 2)`` that move a plan ``X (N+1, 3)`` of the named model (``exact`` or ``euler``).
+
+    ``euler``: ``u = B(theta_k)^-1 (p_k+1 - p_k) / dt`` (det B = ell). ``exact``: omega from the heading change,
+    ``omega = (theta_k+1 - theta_k) / dt``; with the input held the head point moves by
+    ``dt S(a) R(theta_k) (v, ell omega)``, ``a = omega dt``, ``S(a) = int_0^1 R(a s) ds = sinc(a/2) R(a/2)``, so
+    ``v`` is the first component of ``S(a)^-1 R(theta_k)^T (p_k+1 - p_k) / dt`` (``|a| < 2 pi``).
+    A plan of the model is reproduced exactly (up to rounding); for other ``X`` the ``v`` of the exact inverse
+    is the along-heading part of the displacement and the remaining component is not matched.
+    """
+    X = np.asarray(X, float)
+    if model not in STEPS:
+        raise ValueError(f"unknown model {model!r}; expected one of {tuple(STEPS)}")
+    th0 = X[:-1, 2]
+    dp = (X[1:, :2] - X[:-1, :2]) / dt
+    c, s = np.cos(th0), np.sin(th0)
+    # body-frame head velocity R(theta_k)^T dp
+    bx, by = c * dp[:, 0] + s * dp[:, 1], -s * dp[:, 0] + c * dp[:, 1]
+    if model == "euler":
+        return np.stack([bx, by / ell], axis=-1)
+    w = (X[1:, 2] - th0) / dt
+    sa, ca_ = _sinc_terms(np, w * dt)
+    # S(a) = [[sa, -ca], [ca, sa]] with det sa^2 + ca^2; first row of S^-1 is (sa, ca) / det
+    v = (sa * bx + ca_ * by) / (sa * sa + ca_ * ca_)
+    return np.stack([v, w], axis=-1)
+
+
 def arc_poses(xi: np.ndarray, u: np.ndarray, ell: float, dt: float, fractions: np.ndarray) -> np.ndarray:
     """Exact poses ``(len(fractions), 3)`` at times ``f dt`` into a step from ``xi`` with ``u`` held."""
     f = np.asarray(fractions, float)
