@@ -78,7 +78,8 @@ def test_huge_disturbance_empties_every_terminal_set():
     assert all(p.terminal_empty for p in params)
     for c in report.conditions:
         if c.id in TERMINAL:
-            assert not c.passed and c.detail.startswith("terminal set is empty")
+            # alpha or (disc growth leaves more room) only beta is <= 0
+            assert not c.passed and c.detail.startswith(("terminal set is empty", "tightened terminal set is empty"))
         else:
             assert c.passed  # 0a: the plant stays inside the (bigger) W
 
@@ -100,7 +101,7 @@ def test_given_radius_inside_the_tube_empties_the_tightened_set():
 def test_slow_turning_leaves_the_terminal_controller_no_admissible_radius():
     def slow(doc):
         for a in doc["agents"]:
-            a["omega_max"] = 0.03  # ell omega_max = 6 mm/s: kappa cannot cover the candidate's deviation
+            a["omega_max"] = 0.01  # ell omega_max = 2 mm/s: kappa cannot cover the candidate's deviation
 
     sc = paper_with(slow)
     derived = derive_numbers(sc)
@@ -198,3 +199,56 @@ def test_initial_plan_into_an_empty_terminal_set_fails():
     c = condition_6(sc, params, states, inputs)[0]
     assert params[0].terminal_empty and not c.passed
     assert c.detail.startswith(f"terminal set is empty (beta = {params[0].beta:.4g} <= 0")
+
+
+def test_condition_6_is_the_exact_distance_of_un_grown_bodies_minus_the_disc_margins():
+    from drmpc.core import polygon_distance
+
+    params, _ = derive_params(PAPER)
+    states, inputs = initial_at_goals(params, PAPER.horizon)
+    conds = condition_6(PAPER, params, states, inputs)
+    d_min = PAPER.controller.d_min
+    for i, (p, c) in enumerate(zip(params, conds, strict=True)):
+        Ei = p.body.transform(states[i, 0, :2], states[i, 0, 2])
+        slacks = [polygon_distance(Ei, o.polytope) - d_min - p.m[k] for o in PAPER.obstacles for k in range(len(p.m))]
+        for j, q in enumerate(params):
+            if j != i:
+                Ej = q.body.transform(states[j, 0, :2], states[j, 0, 2])
+                slacks += [polygon_distance(Ei, Ej) - d_min - p.m[k] - q.s[k] for k in range(len(p.m))]
+        assert c.values["separation_slack"] == pytest.approx(min(slacks), abs=1e-12)
+
+
+def test_condition_6_checks_the_starts_with_the_inter_sample_margins():
+    params, _ = derive_params(PAPER)
+    N = PAPER.horizon
+    states, inputs = initial_at_goals(params, N)
+    # a1 starts next to a2's goal, at a distance between d_min and d_min + sigma_1 + sigma_2, then leaves
+    from drmpc.core import polygon_distance
+
+    gap = PAPER.controller.d_min + 0.5 * (params[0].sigma + params[1].sigma)
+    E2 = params[1].body.transform(states[1, 0, :2], 0.0)
+    lo, hi = 0.0, 5.0  # bisection on the x offset: the un-grown bodies exactly gap apart
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        near = polygon_distance(params[0].body.transform(params[1].goal + [mid, 0.0], 0.0), E2) < gap
+        lo, hi = (mid, hi) if near else (lo, mid)
+    states[0, 0, :2] = params[1].goal + [hi, 0.0]
+    c = condition_6(PAPER, params, states, inputs)[0]
+    assert not c.passed and "(tightest: agent a2 at k=0)" in c.detail
+    want = gap - PAPER.controller.d_min - params[0].sigma - params[1].sigma
+    assert c.values["separation_slack"] == pytest.approx(want, abs=1e-9)
+    off = replace(PAPER, controller=replace(PAPER.controller, intersample=False))
+    p_off, _ = derive_params(off)
+    assert all(p.m[0] == 0 for p in p_off)
+
+
+def test_condition_1_is_checked_at_every_stage():
+    # explicit bounds that cover stages 1..N-1 but not the terminal controller's heading step at N
+    x = derive_numbers(PAPER)[0]
+    ep, et = float(np.max(x.eps_p_min)), float(x.eps_theta_min[1]) * 1.5
+    sc = paper_with(lambda d: d["controller"].update(compatibility={"position": ep, "heading": et}))
+    params, report = derive_params(sc)
+    assert np.all(params[0].eps_p[1:] == ep) and np.all(params[0].eps_theta[1:] == et)
+    c1 = by_agent(report, "a1")["1"]
+    assert not c1.passed and c1.values["slack_theta"] < 0 and c1.values["slack_p"] >= 0
+    assert "at k = N: eps_p = " in c1.detail

@@ -1,17 +1,18 @@
 """The error tube bounds the worst case of a brute-force disturbance simulation."""
 
 import numpy as np
+import pytest
 
 from drmpc.core import box, model
 from drmpc.design import body_margins, neighbour_margins, tube_radii
 from drmpc.plant import sample_disturbance
 
 
-def rollouts(rng, U, xi0, ell, dt, gp, gt, n, mode):
+def rollouts(rng, U, xi0, ell, dt, gp, gt, n, mode, name="euler"):
     X = np.repeat(xi0[None], n, axis=0)
     out = [X.copy()]
     for k in range(len(U)):
-        X = np.array([model.euler_np(x, U[k], ell, dt) for x in X])
+        X = np.array([model.step_np(name, x, U[k], ell, dt) for x in X])
         if mode == "random":
             W = np.array([sample_disturbance(rng, gp, gt, "bound") for _ in range(n)])
         else:  # heading pushed one way every step, position pushed sideways: the growth the tube models
@@ -23,7 +24,17 @@ def rollouts(rng, U, xi0, ell, dt, gp, gt, n, mode):
     return np.stack(out, axis=1)  # (n, K+1, 3)
 
 
-def test_componentwise_tube_bounds_brute_force(rng):
+def rollout(name, xi0, U, ell, dt):
+    X = [np.asarray(xi0, float)]
+    for u in U:
+        X.append(model.step_np(name, X[-1], u, ell, dt))
+    return np.array(X)
+
+
+@pytest.mark.parametrize("name", ["euler", "exact"])
+def test_componentwise_tube_bounds_brute_force(rng, name):
+    """The same tube holds for both prediction models (docs/theory.md: the exact step's position part is
+    R(theta) dt S(omega dt) (v, ell omega) with |S| <= 1)."""
     ell, dt, vmax, wmax = 0.2, 0.6, 1.0, 1.5
     gp, gt, N = 0.01, 0.01, 12
     sbar = model.speed_bound(vmax, wmax, ell)
@@ -37,9 +48,9 @@ def test_componentwise_tube_bounds_brute_force(rng):
         if trial % 3 == 0:  # extreme inputs: full speed and turn
             U = np.column_stack([np.full(N, vmax), np.full(N, wmax * rng.choice([-1, 1]))])
         xi0 = rng.uniform([-1, -1, -np.pi], [1, 1, np.pi])
-        nominal = model.rollout_np(xi0, U, ell, dt)
+        nominal = rollout(name, xi0, U, ell, dt)
         for mode in ("random", "adversarial"):
-            R = rollouts(rng, U, xi0, ell, dt, gp, gt, 40, mode)
+            R = rollouts(rng, U, xi0, ell, dt, gp, gt, 40, mode, name)
             ep = np.linalg.norm(R[:, :, :2] - nominal[None, :, :2], axis=2)
             et = np.abs(R[:, :, 2] - nominal[None, :, 2])
             assert np.all(et <= tube.r_theta[None] + 1e-12)
@@ -55,8 +66,8 @@ def test_componentwise_tube_bounds_brute_force(rng):
     # the tube is not loose: driving straight at full speed, consistent pushes reach nearly all of it
     U = np.column_stack([np.full(N, vmax), np.zeros(N)])
     xi0 = np.zeros(3)
-    R = rollouts(rng, U, xi0, ell, dt, gp, gt, 2, "adversarial")
-    ep = np.linalg.norm(R[:, :, :2] - model.rollout_np(xi0, U, ell, dt)[None, :, :2], axis=2)
+    R = rollouts(rng, U, xi0, ell, dt, gp, gt, 2, "adversarial", name)
+    ep = np.linalg.norm(R[:, :, :2] - rollout(name, xi0, U, ell, dt)[None, :, :2], axis=2)
     assert ep[:, N].max() > 0.9 * tube.r_p[N]
 
 
@@ -71,8 +82,15 @@ def test_announced_margins_nest():
     m = body_margins(t, 0.38)
     e = 0.03
     s = neighbour_margins(m, e)
-    # Q_j(k|t+1) inside Q_j(k+1|t): s(k) + e <= s(k+1)
-    assert np.all(s[:-1] + e <= s[1:] + 1e-15)
+    # s(0) = m(0), s(k) = m(1) + k e: Q_j(k|t+1) inside Q_j(k+1|t) needs s(k) + e(k+1) <= s(k+1)
+    assert s[0] == m[0] and np.all(s[:-1] + e <= s[1:] + 1e-15)
+    np.testing.assert_allclose(s[1:], m[1] + 0.03 * np.arange(1, 13))
+    # stage-wise e: s(k+1) = s(k) + e(k+1) exactly
+    ek = np.linspace(0.0, 0.05, 13)
+    s = neighbour_margins(m + 0.2, ek)
+    assert s[0] == m[0] + 0.2
+    np.testing.assert_allclose(np.diff(s)[1:], ek[2:], rtol=0, atol=1e-15)
+    assert s[1] == m[1] + 0.2 + ek[1]
     # the tube increments are exactly the candidate's deviation bound (docs/formulation.md §8)
     np.testing.assert_allclose(np.diff(m), t.d_p + 0.38 * t.d_theta)
     np.testing.assert_allclose(t.d_p, 0.005 + np.arange(12) * 0.6 * 1.04 * 0.002)

@@ -19,7 +19,6 @@ from ..errors import GuaranteeError
 from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .params import Derived, derive_numbers, model_mismatch
 from .terminal import AgentParams
-from .tube import grown_radii
 
 #: the order of the conditions in :func:`format_report`
 CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
@@ -121,8 +120,8 @@ def plant_condition(scenario: Scenario, agent: AgentSpec) -> Condition:
         "0a",
         "plant disturbance inside W",
         plant.scale <= 1.0 + 1e-12 and need_p <= gp + 1e-12,
-        f"plant draws scale {plant.scale:g} x W with {plant.integrator} integration (model mismatch "
-        f"<= {mismatch:.4g} m/step): needs {need_p:.4g} <= gamma_p = {gp:.4g}"
+        f"plant draws scale {plant.scale:g} x W with {plant.integrator} integration, {scenario.controller.model} "
+        f"prediction model (model mismatch <= {mismatch:.4g} m/step): needs {need_p:.4g} <= gamma_p = {gp:.4g}"
         + ("" if plant.scale <= 1 else f" and scale {plant.scale:g} <= 1"),
         agent.id,
         {"needed_position": need_p, "gamma_p": gp, "mismatch": mismatch, "scale": plant.scale},
@@ -142,32 +141,53 @@ def tube_condition(scenario: Scenario) -> Condition:
 
 
 def compatibility_condition(x: Derived) -> Condition:
-    """1: the compatibility bound covers the shifted candidate's deviation."""
+    """1: the stage-wise compatibility radii cover the shifted candidate's deviation at every stage k = 1..N."""
     p = x.params
+    N = p.N
+    ep, et = np.asarray(p.eps_p, float), np.asarray(p.eps_theta, float)
     lp, lt = x.eps_p_min, x.eps_theta_min
+    with np.errstate(invalid="ignore"):
+        slack_p, slack_t = ep[1:] - lp[1:], et[1:] - lt[1:]
+    ok = bool(np.all(slack_p >= -1e-15) and np.all(slack_t >= -1e-15))
+    kp, kt = int(np.argmin(slack_p)) + 1, int(np.argmin(slack_t)) + 1
+    stages = (
+        f"eps_p(k) >= d_p(k), eps_theta(k) >= d_theta(k) for k < N (tightest: eps_p({kp}) = {ep[kp]:.4g} >= "
+        f"{lp[kp]:.4g}, eps_theta({kt}) = {et[kt]:.4g} >= {lt[kt]:.4g})"
+        if N > 1
+        else "N = 1: the terminal stage only"
+    )
+    pos = "rho_kappa d + dt k_f (beta + d) dt dw / 2" if p.model == "exact" else "|1 - dt k_f| d"
     return _on_terminal_set(
         x,
         "1",
         "compatibility bound covers the shifted candidate",
-        p.eps_p >= lp - 1e-15 and p.eps_theta >= lt - 1e-15,
-        f"eps_p = {p.eps_p:.4g} >= d = {lp:.4g}; eps_theta = {p.eps_theta:.4g} >= "
-        f"gamma_theta + dt (k_f/ell)(d + gamma_theta (beta + d)) = {lt:.4g}",
-        {"eps_p": p.eps_p, "eps_p_min": lp, "eps_theta": p.eps_theta, "eps_theta_min": lt},
+        ok,
+        f"{stages}; at k = N: eps_p = {ep[N]:.4g} >= {pos} = {lp[N]:.4g}, eps_theta = {et[N]:.4g} >= "
+        f"gamma_theta + dt dw = {lt[N]:.4g} with dw = (k_f/ell)(d + gamma_theta (beta + d))",
+        {
+            "eps_p": float(ep[N]),
+            "eps_p_min": float(lp[N]),
+            "eps_theta": float(et[N]),
+            "eps_theta_min": float(lt[N]),
+            "slack_p": float(np.min(slack_p)),
+            "slack_theta": float(np.min(slack_t)),
+        },
     )
 
 
 def invariance_condition(x: Derived, dt: float) -> Condition:
     """2: the tightened terminal set is invariant under kappa despite the candidate's deviation."""
     p = x.params
-    beta, d, rN, a = p.beta, x.d, x.r_p_N, dt * p.k_f
+    beta, d, rN, a, rk = p.beta, x.d, x.r_p_N, dt * p.k_f, x.rho_kappa
+    what = "rho_kappa(beta + d)" if p.model == "exact" else "|1 - dt k_f|"
     return _on_terminal_set(
         x,
         "2",
         "terminal set invariant under kappa despite the disturbance",
-        beta > 0 and 0 < a < 2 and abs(1 - a) * (beta + d) <= beta * (1 + 1e-12),
+        beta > 0 and 0 < a < 2 and rk * (beta + d) <= beta * (1 + 1e-12),
         f"beta = alpha - r_p(N) = {p.alpha:.4g} - {rN:.4g} = {beta:.4g} > 0; dt k_f = {a:.4g} in (0, 2); "
-        f"|1 - dt k_f| (beta + d) = {abs(1 - a) * (beta + d):.4g} <= beta = {beta:.4g}",
-        {"alpha": p.alpha, "beta": beta, "dt_kf": a, "d": d},
+        f"{what} (beta + d) = {rk:.4g} x {beta + d:.4g} = {rk * (beta + d):.4g} <= beta = {beta:.4g}",
+        {"alpha": p.alpha, "beta": beta, "dt_kf": a, "d": d, "rho_kappa": rk},
     )
 
 
@@ -188,14 +208,16 @@ def admissibility_condition(x: Derived) -> Condition:
 def decrease_condition(x: Derived, dt: float) -> Condition:
     """4: the terminal cost decreases along kappa by at least the stage cost."""
     p = x.params
-    a = dt * p.k_f
-    lhs = p.p_f * (1 - (1 - a) ** 2)
+    rk = x.rho_kappa
+    lhs = p.p_f * (1 - rk**2)
+    what = "rho_kappa(beta + d)" if p.model == "exact" else "|1 - dt k_f|"
     return _on_terminal_set(
         x,
         "4",
         "terminal cost decreases along kappa",
         lhs >= x.stage_bound * (1 - 1e-12),
-        f"P (1 - (1 - dt k_f)^2) = {lhs:.4g} >= q + k_f^2 max(r_v, r_w/ell^2) = {x.stage_bound:.4g} (P = {p.p_f:.4g})",
+        f"P (1 - rho^2) = {lhs:.4g} >= q + k_f^2 max(r_v, r_w/ell^2) = {x.stage_bound:.4g} (P = {p.p_f:.4g}, "
+        f"rho = {what} = {rk:.4g}, dt k_f = {dt * p.k_f:.4g})",
         {"P": p.p_f, "P_min": x.p_min},
     )
 
@@ -274,6 +296,12 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     if not strict:
         report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
     report.conditions.extend(communication_conditions(scenario, [x.params for x in derived]))
+    notes = {x.scan_note for x in derived if x.scan_note}
+    report.notes.extend(sorted(notes))
+    if not scenario.controller.intersample:
+        report.notes.append(
+            "controller.intersample = false: the margins hold at the sampling instants only, not between them"
+        )
     if scenario.communication.mode == "radius":
         report.notes.append(
             "communication radius: neighbours are the agents whose announced sets can come within "
@@ -318,50 +346,49 @@ def initial_feasibility(
     report: Report,
     tol: float = 1e-6,
 ) -> None:
-    """Condition 6, checked with exact polygon distances (independent of the optimiser).
+    """Condition 6, checked with exact polygon distances of the UN-GROWN bodies (independent of the optimiser).
 
-    ``states (A, N+1, 3)`` and ``inputs (A, N, 2)`` form the t = 0 plan. Every pair must be separated by
-    d_min with margins m_i(k) + s_j(k); every body grown by m_i(k) must keep d_min from the obstacles; the
-    head points must stay in the tightened workspace, the inputs in U, the last state in the terminal set
-    (which must not be empty). Each of these may miss by ``tol``.
+    ``states (A, N+1, 3)`` and ``inputs (A, N, 2)`` form the t = 0 plan. At every stage k = 0..N (k = 0: the
+    starts) every pair must be d_min + m_i(k) + s_j(k) apart and every body d_min + m_i(k) from the obstacles
+    (disc growth: dist(E_i + B(m_i), E_j + B(s_j)) = dist(E_i, E_j) - m_i - s_j); at k = 0 the margins are the
+    inter-sample ones, sigma_i + sigma_j and sigma_i. The head points must stay in the tightened workspace,
+    the inputs in U, the last state in the terminal set (which must not be empty). Each may miss by ``tol``.
     """
     N = scenario.horizon
     d_min = scenario.controller.d_min
     obstacles = [(o.id, o.polytope) for o in scenario.obstacles]
     nb = neighbour_graph(scenario)
     x0, x1, y0, y1 = scenario.workspace
-    grown: dict[tuple[int, float], Polytope] = {}
+    placed: dict[tuple[int, int], Polytope] = {}
 
-    def body(i: int, margin: float) -> Polytope:
-        key = (i, round(float(margin), 15))
-        if key not in grown:
-            grown[key] = params[i].body.grow(margin) if margin > 0 else params[i].body
-        return grown[key]
+    def body(i: int, k: int) -> Polytope:
+        if (i, k) not in placed:
+            placed[(i, k)] = params[i].body.transform(states[i, k, :2], states[i, k, 2])
+        return placed[(i, k)]
 
-    R_m = [grown_radii(q.body, q.m) for q in params]
-    R_s = [grown_radii(q.body, q.s) for q in params]
     for i, p in enumerate(params):
-        # lower bounds of every slack from bounding discs; exact distances only where they can set the minimum
+        # lower bounds of every slack from the bodies' bounding discs; exact distances only where they can
+        # set the minimum
         cands: list[tuple[float, str, int, int]] = []
-        for k in range(1, N + 1):
+        for k in range(N + 1):
+            need_o = d_min + float(p.m[k])
             for o, (_, O) in enumerate(obstacles):
-                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - R_m[i][k] - d_min
+                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - p.rho - need_o
                 cands.append((lb, "o", o, k))
             for j in nb[i]:
-                lb = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2])) - R_m[i][k] - R_s[j][k] - d_min
-                cands.append((lb, "a", j, k))
+                need = d_min + float(p.m[k]) + float(params[j].s[k])
+                gap = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2]))
+                cands.append((gap - p.rho - params[j].rho - need, "a", j, k))
         cands.sort(key=lambda c: c[0])
         worst, where = np.inf, ""
         for lb, kind, idx, k in cands:
             if lb >= worst:
                 break
-            Di = body(i, p.m[k]).transform(states[i, k, :2], states[i, k, 2])
             if kind == "o":
-                dist = polygon_distance(Di, obstacles[idx][1]) - d_min
+                dist = polygon_distance(body(i, k), obstacles[idx][1]) - d_min - float(p.m[k])
                 name = f"obstacle {obstacles[idx][0]} at k={k}"
             else:
-                Qj = body(idx, params[idx].s[k]).transform(states[idx, k, :2], states[idx, k, 2])
-                dist = polygon_distance(Di, Qj) - d_min
+                dist = polygon_distance(body(i, k), body(idx, k)) - d_min - float(p.m[k]) - float(params[idx].s[k])
                 name = f"agent {params[idx].id} at k={k}"
             if dist < worst:
                 worst, where = dist, name

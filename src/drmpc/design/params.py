@@ -1,8 +1,11 @@
-"""Deriving the controller's numbers from a scenario (docs/formulation.md §4, §7–§8).
+"""Deriving the controller's numbers from a scenario (docs/formulation.md §3–§5, §7–§8).
 
-Tube and margins, the shifted candidate's deviation, the compatibility bound, the room around each goal and
-the terminal fixed point that chooses the ``auto`` gain k_f, radius, compatibility bound eps and weight P.
-Every function here returns numbers; :mod:`drmpc.design.conditions` judges them and writes the §8 report.
+Tube and disc margins (with the inter-sample margin sigma), the shifted candidate's stage-wise deviation, the
+stage-wise compatibility radii eps(k), the room around each goal, and the ``auto`` terminal ingredients: a
+scan over the terminal gain k_f (a per-second floor, dt k_f <= 1) that, for each gain, finds the largest
+radius conditions 3 and 5 allow (a fixed point, since eps(N) depends on the radius) and keeps the passing
+choice with the smallest announced margin s(N). Every function here returns numbers;
+:mod:`drmpc.design.conditions` judges them and writes the §8 report.
 """
 
 from __future__ import annotations
@@ -11,17 +14,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import Polytope, euler_mismatch_bound, point_polygon_distance, speed_bound
+from ..core import Polytope, euler_mismatch_bound, point_polygon_distance, speed_bound, stagewise
 from ..scenario import AgentSpec, CompatibilitySpec, Scenario, neighbour_graph
-from .terminal import AgentParams
-from .tube import Tube, body_margins, compatibility_body_bound, grown_radius, neighbour_margins, tube_radii
+from .terminal import AgentParams, terminal_contraction
+from .tube import Tube, body_margins, compatibility_body_bound, intersample_margin, neighbour_margins, tube_radii
 
-#: auto terminal gain: the smallest with dt * k_f >= KF_MIN_DT (at least a 25 % contraction per step) that
-#: passes condition 2; the auto radius is then the largest condition 3 admits for it (and the room allows)
-KF_MIN_DT = 0.25
+#: auto terminal gain: the scan's floor in s^-1 (a rate, independent of dt); the ceiling is 1 / dt
+KF_MIN = 0.2
+#: auto terminal gain: how many gains the scan tries between KF_MIN and 1 / dt (geometric grid)
+KF_GRID = 40
+#: auto terminal gain: choices whose largest s(N) is within this many metres of the smallest count as a tie
+#: (the tie goes to the largest smallest beta)
+SCAN_TIE = 1e-3
 #: auto terminal radius uses this fraction of the geometric room of condition 5 (the rest is slack)
 ROOM_FRACTION = 0.95
-#: the terminal fixed point stops after this many rounds or when no beta or k_f moves by more than FIXED_POINT_TOL
+#: the radius fixed point stops after this many rounds or when no beta moves by more than FIXED_POINT_TOL
 FIXED_POINT_ROUNDS = 30
 FIXED_POINT_TOL = 1e-12
 
@@ -33,17 +40,23 @@ class AgentTube:
     spec: AgentSpec
     index: int
     body: Polytope
-    rho: float  # body radius
-    s_bar: float  # speed bound of every body point
+    rho: float  # largest distance of a body vertex from the head point
+    s_bar: float  # largest head-point speed
     tube: Tube  # the tube the controller tightens with (zero for the nominal method)
     true_tube: Tube  # the disturbance's tube (the candidate's deviation, for the nominal method too)
-    m: np.ndarray  # body margins m(k), k = 0..N
+    m: np.ndarray  # disc margins m(k), k = 0..N, including sigma
     c_adm: float  # min(v_max, ell omega_max): the speed the terminal controller may use (condition 3)
-    R_m: float  # radius of the body grown by m(N)
+    sigma: float  # inter-sample margin (§5)
+    model: str  # prediction model
 
     @property
     def r_p_N(self) -> float:
         return float(self.tube.r_p[-1])
+
+    @property
+    def R_m(self) -> float:
+        """Radius of the body grown by the disc B(m(N)) around the head point: rho + m(N)."""
+        return float(self.rho + self.m[-1])
 
 
 @dataclass(frozen=True)
@@ -63,14 +76,14 @@ class Room:
 
 @dataclass(frozen=True)
 class TerminalChoice:
-    """The terminal fixed point's outcome for one agent."""
+    """The terminal ingredients chosen for one agent."""
 
     k_f: float
     beta: float
-    eps_p: float
-    eps_theta: float
+    eps_p: np.ndarray  # stage-wise compatibility radii, index 0 unused
+    eps_theta: np.ndarray
     radius_from: str  # what set beta: "terminal.radius", "room" (condition 5) or "admissibility" (condition 3)
-    k_min: float  # the gain the auto radius was sized for (condition 3)
+    k_min: float  # the gain the auto radius was sized for (condition 3): the chosen k_f
 
 
 @dataclass(frozen=True)
@@ -81,13 +94,15 @@ class Derived:
     c_adm: float
     d: float  # position deviation of the shifted candidate at step N-1
     d_theta: float  # its heading deviation
-    eps_p_min: float  # the compatibility bound condition 1 asks for
-    eps_theta_min: float
+    eps_p_min: np.ndarray  # the stage-wise compatibility radii condition 1 asks for (index 0 unused)
+    eps_theta_min: np.ndarray
+    rho_kappa: float  # kappa's contraction factor on ||p - p_r|| <= beta + d (conditions 2 and 4)
     stage_bound: float  # q + k_f^2 max(r_v, r_w / ell^2): the stage cost along kappa per ||p - p_r||^2
     p_min: float  # the smallest P condition 4 admits
-    room: Room  # for the final eps of every agent (what condition 5 is checked on)
+    room: Room  # for the final margins of every agent (what condition 5 is checked on)
     radius_from: str  # see TerminalChoice
     k_min: float
+    scan_note: str | None = None  # what the auto gain scan found when nothing passed
 
     @property
     def r_p_N(self) -> float:
@@ -100,15 +115,18 @@ class Derived:
 
 
 def model_mismatch(scenario: Scenario, agent: AgentSpec) -> float:
-    """Per-step position mismatch between the plant's integrator and the Euler model (0 for Euler)."""
-    rb = agent.robot
-    if scenario.plant.integrator != "rk4":
+    """Per-step position mismatch between the plant's integrator and the prediction model: 0 when they are the
+    same (exact/exact, euler/euler), else the Euler-vs-arc bound omega_max s_bar dt^2 / 2 (RK4 integrates the
+    arc, far closer than that bound)."""
+    if scenario.plant.integrator == scenario.controller.model:
         return 0.0
+    rb = agent.robot
     return euler_mismatch_bound(rb.v_max, rb.omega_max, rb.offset, float(scenario.dt))
 
 
 def agent_tubes(scenario: Scenario, method: str) -> list[AgentTube]:
-    """Tube, margins and body numbers of every agent; ``method`` ``nominal`` zeroes the tube and margins."""
+    """Tube, disc margins and body numbers of every agent; ``method`` ``nominal`` zeroes the tube (its sigma
+    covers the motion between samples only, not the disturbance)."""
     ctrl = scenario.controller
     dt, N = float(scenario.dt), int(scenario.horizon)
     gp, gt = float(scenario.disturbance.position), float(scenario.disturbance.heading)
@@ -121,7 +139,10 @@ def agent_tubes(scenario: Scenario, method: str) -> list[AgentTube]:
         tube = tube_radii(N, gp, gt, dt, sb, tube_kind)
         body = ag.body
         rho = body.radius()
-        m = body_margins(tube, rho)
+        sigma = 0.0
+        if ctrl.intersample:
+            w = (gp, gt) if method != "nominal" else (0.0, 0.0)
+            sigma = intersample_margin(dt, sb, rho, rb.omega_max, *w)
         out.append(
             AgentTube(
                 spec=ag,
@@ -131,9 +152,10 @@ def agent_tubes(scenario: Scenario, method: str) -> list[AgentTube]:
                 s_bar=sb,
                 tube=tube,
                 true_tube=true_tube,
-                m=m,
+                m=body_margins(tube, rho, sigma),
                 c_adm=min(rb.v_max, rb.offset * rb.omega_max),
-                R_m=grown_radius(body, float(m[N])),
+                sigma=sigma,
+                model=ctrl.model,
             )
         )
     return out
@@ -145,17 +167,53 @@ def candidate_deviation(a: AgentTube) -> tuple[float, float]:
     return float(tt.d_p[-1]), float(tt.d_theta[-1])
 
 
-def compatibility_min(d: float, d_theta: float, k_f: float, beta: float, dt: float, ell: float) -> tuple[float, float]:
-    """The compatibility bound condition 1 asks for: (d, d_theta + dt (k_f/ell)(d + d_theta (beta + d)))."""
-    beta = max(beta, 0.0)
-    return d, d_theta + dt * (k_f / ell) * (d + d_theta * (beta + d))
+def terminal_stage_need(
+    d: float, d_theta: float, k_f: float, beta: float, dt: float, ell: float, model: str, omega_max: float
+) -> tuple[float, float]:
+    """(eps_p(N), eps_theta(N)) before the factor: the deviation of the candidate's kappa step at stage N.
+
+    Heading: d_theta + dt (k_f/ell)(d + d_theta (beta + d)) (kappa's omega moves by at most the bracket).
+    Position: Euler |1 - dt k_f| d; exact rho_kappa(beta + d) d + (dt k_f (beta + d) / 2) dt (k_f/ell)(...)
+    (the held-input step's |S(a) - S(a')| <= |a - a'| / 2).
+    """
+    b = max(beta, 0.0)
+    dw = (k_f / ell) * (d + d_theta * (b + d))
+    rk = terminal_contraction(model, dt, k_f, ell, omega_max, b + d)
+    p = rk * d + (dt * k_f * (b + d) / 2.0) * dt * dw if model == "exact" else rk * d
+    return float(p), float(d_theta + dt * dw)
 
 
-def compatibility(spec: CompatibilitySpec, bound: tuple[float, float]) -> tuple[float, float]:
-    """(eps_p, eps_theta): ``factor`` times ``bound`` when auto, else the scenario's numbers."""
+def compatibility_min(a: AgentTube, k_f: float, beta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The stage-wise compatibility radii condition 1 asks for, index k = 0..N (index 0 unused, 0).
+
+    Stage k < N: the shifted candidate's deviation (d_p(k), d_theta(k)); stage N: :func:`terminal_stage_need`.
+    """
+    tt = a.true_tube
+    N = tt.N
+    need_p, need_t = np.zeros(N + 1), np.zeros(N + 1)
+    need_p[1:N], need_t[1:N] = tt.d_p[1:N], tt.d_theta[1:N]
+    rb = a.spec.robot
+    need_p[N], need_t[N] = terminal_stage_need(
+        float(tt.d_p[-1]), float(tt.d_theta[-1]), k_f, beta, dt, rb.offset, a.model, rb.omega_max
+    )
+    return need_p, need_t
+
+
+def compatibility(spec: CompatibilitySpec, need: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(eps_p(k), eps_theta(k)): ``factor`` times ``need`` when auto, else the scenario's numbers at every
+    stage k >= 1 (index 0 is 0)."""
     if spec.auto:
-        return spec.factor * bound[0], spec.factor * bound[1]
-    return float(spec.position), float(spec.heading)
+        return spec.factor * need[0], spec.factor * need[1]
+    N = len(need[0]) - 1
+    ep, et = stagewise(float(spec.position), N), stagewise(float(spec.heading), N)
+    ep[0] = et[0] = 0.0
+    return ep, et
+
+
+def announced_margins(a: AgentTube, eps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """s(k) of agent ``a`` for the compatibility radii ``eps``."""
+    e = np.asarray(compatibility_body_bound(eps[0], eps[1], a.rho), float)
+    return neighbour_margins(a.m, e)
 
 
 def workspace_room(goal: np.ndarray, ws: tuple[float, float, float, float]) -> float:
@@ -164,31 +222,39 @@ def workspace_room(goal: np.ndarray, ws: tuple[float, float, float, float]) -> f
     return float(min(goal[0] - x0, x1 - goal[0], goal[1] - y0, y1 - goal[1]))
 
 
-def goal_room(
-    scenario: Scenario,
-    agents: list[AgentTube],
-    eps: list[tuple[float, float]],
-    i: int,
-    neighbours: list[list[int]],
-) -> Room:
-    """The largest beta_i each wall, obstacle and neighbour's terminal region leaves (condition 5), given the
-    compatibility bound ``eps`` of every agent."""
-    a = agents[i]
-    N = a.tube.N
+def _fixed_limits(scenario: Scenario, a: AgentTube) -> list[tuple[str, float]]:
+    """The limits of condition 5 that do not depend on the compatibility radii: walls and obstacles."""
     d_min = float(scenario.controller.d_min)
     goal = a.spec.goal_array
     limits = [("the workspace boundary", workspace_room(goal, scenario.workspace) - a.r_p_N)]
     for o in scenario.obstacles:
         limits.append((f"obstacle {o.id}", point_polygon_distance(goal, o.polytope) - a.R_m - d_min))
-    e_i = compatibility_body_bound(eps[i][0], eps[i][1], a.rho)
-    s_iN = float(a.m[N] + N * e_i)
+    return limits
+
+
+def _pair_limit(scenario: Scenario, a: AgentTube, b: AgentTube, s_a: float, s_b: float) -> float:
+    """beta_a = beta_b that the two goals' disc-grown terminal regions leave (condition 5), halved."""
+    need = a.rho + b.rho + max(float(a.m[-1]) + s_b, float(b.m[-1]) + s_a)
+    gap = float(np.linalg.norm(a.spec.goal_array - b.spec.goal_array))
+    return (gap - need - float(scenario.controller.d_min)) / 2.0
+
+
+def goal_room(
+    scenario: Scenario,
+    agents: list[AgentTube],
+    eps: list[tuple[np.ndarray, np.ndarray]],
+    i: int,
+    neighbours: list[list[int]],
+) -> Room:
+    """The largest beta_i each wall, obstacle and neighbour's terminal region leaves (condition 5, disc
+    growth), given the compatibility radii ``eps`` of every agent."""
+    a = agents[i]
+    limits = _fixed_limits(scenario, a)
+    s_N = [float(announced_margins(b, eps[j])[-1]) for j, b in enumerate(agents)]
     for j in neighbours[i]:
-        b = agents[j]
-        e_j = compatibility_body_bound(eps[j][0], eps[j][1], b.rho)
-        s_jN = float(b.m[N] + N * e_j)
-        need = max(a.R_m + grown_radius(b.body, s_jN), b.R_m + grown_radius(a.body, s_iN))
-        gap = float(np.linalg.norm(goal - b.spec.goal_array))
-        limits.append((f"the terminal region of agent {b.spec.id}", (gap - need - d_min) / 2.0))
+        limits.append(
+            (f"the terminal region of agent {agents[j].spec.id}", _pair_limit(scenario, a, agents[j], s_N[i], s_N[j]))
+        )
     return Room(tuple(limits))
 
 
@@ -198,12 +264,14 @@ def auto_radius(room: float, c_adm: float, k_min: float, d: float) -> tuple[floa
     return (by_room, "room") if by_room <= by_input else (by_input, "admissibility")
 
 
-def auto_gain(d: float, beta: float, dt: float) -> float:
-    """The smallest gain that keeps the terminal set invariant (condition 2) and contracts by at least
-    KF_MIN_DT per step, at most 1/dt: a smaller gain means a smaller heading compatibility bound (condition 1),
-    hence smaller announced margins; condition 3 caps it from above."""
-    k2 = d / (dt * (beta + d)) if beta > 0 else 1.0 / dt
-    return min(max(KF_MIN_DT / dt, k2), 1.0 / dt)
+def gain_grid(dt: float, gain: float | None = None) -> np.ndarray:
+    """The terminal gains the auto scan tries: ``gain`` when given, else KF_GRID gains from
+    min(KF_MIN, 1/dt) to 1/dt (geometric, both ends included; dt k_f <= 1)."""
+    if gain is not None:
+        return np.array([float(gain)])
+    hi = 1.0 / dt
+    lo = min(KF_MIN, hi)
+    return np.array([hi]) if lo == hi else np.geomspace(lo, hi, KF_GRID)
 
 
 def terminal_stage_bound(q: float, r_v: float, r_w: float, k_f: float, ell: float) -> float:
@@ -211,51 +279,136 @@ def terminal_stage_bound(q: float, r_v: float, r_w: float, k_f: float, ell: floa
     return q + k_f**2 * max(r_v, r_w / ell**2)
 
 
-def terminal_weight_min(q: float, r_v: float, r_w: float, k_f: float, dt: float, ell: float) -> float:
-    """The smallest P with P (1 - (1 - dt k_f)^2) >= the stage bound (condition 4)."""
-    a = dt * k_f
-    return terminal_stage_bound(q, r_v, r_w, k_f, ell) / max(1.0 - (1.0 - a) ** 2, 1e-300)
+def terminal_weight_min(q: float, r_v: float, r_w: float, k_f: float, ell: float, rho_kappa: float) -> float:
+    """The smallest P with P (1 - rho_kappa^2) >= the stage bound (condition 4)."""
+    return terminal_stage_bound(q, r_v, r_w, k_f, ell) / max(1.0 - rho_kappa**2, 1e-300)
+
+
+def contraction_at(a: AgentTube, k_f: float, beta: float, dt: float) -> float:
+    """rho_kappa(beta + d) of agent ``a``: kappa's contraction on the disc the candidate's last stage lies in."""
+    d = float(a.true_tube.d_p[-1])
+    rb = a.spec.robot
+    return terminal_contraction(a.model, dt, k_f, rb.offset, rb.omega_max, max(beta, 0.0) + d)
+
+
+def _pair_rooms(
+    scenario: Scenario, agents: list[AgentTube], neighbours: list[list[int]]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per agent: the neighbours' indices and the goal gaps to them (what :func:`_pair_limit` needs)."""
+    goals = np.array([a.spec.goal_array for a in agents])
+    out = []
+    for i in range(len(agents)):
+        idx = np.asarray(neighbours[i], dtype=int)
+        out.append((idx, np.linalg.norm(goals[idx] - goals[i], axis=1) if len(idx) else np.zeros(0)))
+    return out
 
 
 def terminal_fixed_point(
-    scenario: Scenario, agents: list[AgentTube], neighbours: list[list[int]]
+    scenario: Scenario,
+    agents: list[AgentTube],
+    neighbours: list[list[int]],
+    k_f: float,
+    fixed: list[float] | None = None,
 ) -> list[TerminalChoice]:
-    """(eps, k_f, beta) of every agent: eps depends on k_f and beta (condition 1), beta on everybody's eps
-    (condition 5) and k_f on beta (condition 2); iterated until nothing moves."""
-    ctrl = scenario.controller
-    term, comp = ctrl.terminal, ctrl.compatibility
-    dt = float(scenario.dt)
-    dev = [candidate_deviation(a) for a in agents]
-    k_min = term.gain if term.gain is not None else KF_MIN_DT / dt
-    k_f = [term.gain if term.gain is not None else 1.0 / dt for _ in agents]
+    """(eps, beta) of every agent for the terminal gain ``k_f``: eps(N) depends on beta (condition 1), beta on
+    everybody's s(N) (condition 5); iterated from beta = 0 until nothing moves. ``fixed``: each agent's
+    tightest wall or obstacle limit (computed when omitted)."""
+    term, comp = scenario.controller.terminal, scenario.controller.compatibility
+    dt, d_min = float(scenario.dt), float(scenario.controller.d_min)
+    if fixed is None:
+        fixed = [min(lim for _, lim in _fixed_limits(scenario, a)) for a in agents]
+    pairs = _pair_rooms(scenario, agents, neighbours)
+    rho = np.array([a.rho for a in agents])
+    m_N = np.array([float(a.m[-1]) for a in agents])
     beta = [0.0 for _ in agents]
     source = ["terminal.radius" if term.radius is not None else "room" for _ in agents]
 
-    def all_eps() -> list[tuple[float, float]]:
-        return [
-            compatibility(comp, compatibility_min(d, dth, kf, b, dt, a.spec.robot.offset))
-            for a, (d, dth), kf, b in zip(agents, dev, k_f, beta, strict=True)
-        ]
+    def all_eps() -> list[tuple[np.ndarray, np.ndarray]]:
+        return [compatibility(comp, compatibility_min(a, k_f, b, dt)) for a, b in zip(agents, beta, strict=True)]
 
     for _ in range(FIXED_POINT_ROUNDS):
         eps = all_eps()
+        s_N = np.array([float(announced_margins(a, e)[-1]) for a, e in zip(agents, eps, strict=True)])
         changed = 0.0
+        new = []
         for i, a in enumerate(agents):
-            d = dev[i][0]
             if term.radius is not None:
                 b = float(term.radius) - a.r_p_N
             else:
-                b, source[i] = auto_radius(goal_room(scenario, agents, eps, i, neighbours).value, a.c_adm, k_min, d)
-            kf = float(term.gain) if term.gain is not None else auto_gain(d, b, dt)
-            changed = max(changed, abs(b - beta[i]), abs(kf - k_f[i]))
-            beta[i], k_f[i] = b, kf
+                idx, gap = pairs[i]
+                need = rho[i] + rho[idx] + np.maximum(m_N[i] + s_N[idx], m_N[idx] + s_N[i])
+                room = min([fixed[i], *((gap - need - d_min) / 2.0)])
+                b, source[i] = auto_radius(room, a.c_adm, k_f, float(a.true_tube.d_p[-1]))
+            changed = max(changed, abs(b - beta[i]))
+            new.append(b)
+        beta = new
         if changed < FIXED_POINT_TOL:
             break
     eps = all_eps()
     return [
-        TerminalChoice(k_f=kf, beta=b, eps_p=e[0], eps_theta=e[1], radius_from=src, k_min=k_min)
-        for kf, b, e, src in zip(k_f, beta, eps, source, strict=True)
+        TerminalChoice(k_f=k_f, beta=b, eps_p=e[0], eps_theta=e[1], radius_from=src, k_min=k_f)
+        for b, e, src in zip(beta, eps, source, strict=True)
     ]
+
+
+def choice_miss(scenario: Scenario, agents: list[AgentTube], choices: list[TerminalChoice]) -> tuple[float, str]:
+    """How far the choice misses conditions 2, 3 and 5 (and 4 when P is given), worst agent first: <= 0 passes."""
+    dt = float(scenario.dt)
+    wts = scenario.controller.weights
+    q, r_v, r_w = float(wts.Q), float(wts.R[0]), float(wts.R[1])
+    worst, what = -np.inf, ""
+    for a, c in zip(agents, choices, strict=True):
+        d = float(a.true_tube.d_p[-1])
+        rk = contraction_at(a, c.k_f, c.beta, dt)
+        misses = [
+            (-c.beta, "beta <= 0"),
+            (rk * (c.beta + d) - c.beta * (1 + 1e-12), "condition 2"),
+            (c.k_f * (c.beta + d) - a.c_adm * (1 + 1e-9), "condition 3"),
+        ]
+        if wts.P is not None:
+            p_min = terminal_weight_min(q, r_v, r_w, c.k_f, a.spec.robot.offset, rk)
+            misses.append(((p_min - float(wts.P)) / p_min, "condition 4"))
+        for m, w in misses:
+            if m > worst:
+                worst, what = m, f"{w} for agent {a.spec.id}"
+    return float(worst), what
+
+
+def terminal_scan(
+    scenario: Scenario, agents: list[AgentTube], neighbours: list[list[int]]
+) -> tuple[list[TerminalChoice], str | None]:
+    """The terminal ingredients of every agent: for each gain of :func:`gain_grid` the radius fixed point;
+    keep the passing choice with the smallest largest s(N) (within SCAN_TIE: the largest smallest beta, then
+    the smallest gain). When none
+    passes, the closest miss and a note that says so."""
+    dt = float(scenario.dt)
+    grid = gain_grid(dt, scenario.controller.terminal.gain)
+    fixed = [min(lim for _, lim in _fixed_limits(scenario, a)) for a in agents]
+    passing: list[tuple[float, float, list[TerminalChoice]]] = []
+    closest: tuple[float, str, list[TerminalChoice]] | None = None
+    for k_f in grid:
+        choices = terminal_fixed_point(scenario, agents, neighbours, float(k_f), fixed)
+        miss, what = choice_miss(scenario, agents, choices)
+        if miss <= 0:
+            s_N = max(
+                float(announced_margins(a, (c.eps_p, c.eps_theta))[-1]) for a, c in zip(agents, choices, strict=True)
+            )
+            passing.append((s_N, min(c.beta for c in choices), choices))
+        elif closest is None or miss < closest[0]:
+            closest = (miss, what, choices)
+    if passing:
+        s_best = min(s for s, _, _ in passing)
+        tied = [(b, -k, c) for k, (s, b, c) in enumerate(passing) if s <= s_best + SCAN_TIE]
+        return max(tied, key=lambda t: (t[0], t[1]))[2], None
+    assert closest is not None
+    if len(grid) == 1:
+        return closest[2], None
+    note = (
+        f"auto terminal gain: no passing parameters for any of {len(grid)} gains k_f in "
+        f"[{grid[0]:.4g}, {grid[-1]:.4g}] 1/s; the closest miss is k_f = {closest[2][0].k_f:.4g} 1/s "
+        f"({closest[1]} by {closest[0]:.3g})"
+    )
+    return closest[2], note
 
 
 def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derived]:
@@ -267,13 +420,15 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
     q, r_v, r_w = float(wts.Q), float(wts.R[0]), float(wts.R[1])
     agents = agent_tubes(scenario, method)
     neighbours = neighbour_graph(scenario)
-    choices = terminal_fixed_point(scenario, agents, neighbours)
+    choices, note = terminal_scan(scenario, agents, neighbours)
     eps = [(c.eps_p, c.eps_theta) for c in choices]
     out = []
     for i, (a, c) in enumerate(zip(agents, choices, strict=True)):
         ag, ell = a.spec, a.spec.robot.offset
-        e = compatibility_body_bound(c.eps_p, c.eps_theta, a.rho)
-        p_min = terminal_weight_min(q, r_v, r_w, c.k_f, dt, ell)
+        e = np.asarray(compatibility_body_bound(c.eps_p, c.eps_theta, a.rho), float)
+        e[0] = 0.0
+        rk = contraction_at(a, c.k_f, c.beta, dt)
+        p_min = terminal_weight_min(q, r_v, r_w, c.k_f, ell, rk)
         params = AgentParams(
             id=ag.id,
             index=i,
@@ -299,9 +454,11 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
             p_f=float(wts.P) if wts.P is not None else p_min * (1.0 + 1e-9),
             goal=ag.goal_array,
             start=ag.start_array,
+            sigma=a.sigma,
+            model=a.model,
         )
         d, dth = candidate_deviation(a)
-        lp, lt = compatibility_min(d, dth, c.k_f, c.beta, dt, ell)
+        lp, lt = compatibility_min(a, c.k_f, c.beta, dt)
         out.append(
             Derived(
                 params=params,
@@ -310,11 +467,13 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
                 d_theta=dth,
                 eps_p_min=lp,
                 eps_theta_min=lt,
+                rho_kappa=rk,
                 stage_bound=terminal_stage_bound(q, r_v, r_w, c.k_f, ell),
                 p_min=p_min,
                 room=goal_room(scenario, agents, eps, i, neighbours),
                 radius_from=c.radius_from,
                 k_min=c.k_min,
+                scan_note=note,
             )
         )
     return out

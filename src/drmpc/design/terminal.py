@@ -31,12 +31,41 @@ def kappa_np(xi: np.ndarray, goal: np.ndarray, k_f: float, ell: float) -> np.nda
     return kappa(np, np.asarray(xi, float), np.asarray(goal, float), k_f, ell)
 
 
+#: grid points over the half turn phi when maximising the exact model's contraction factor
+CONTRACTION_GRID = 257
+
+
+def terminal_contraction(model: str, dt: float, k_f: float, ell: float, omega_max: float, r: float) -> float:
+    """rho_kappa(r): the factor by which one kappa step shrinks ||p - p_r|| for ||p - p_r|| <= r.
+
+    Euler: |1 - dt k_f|. Exact (held input, e+ = (I - dt k_f S(a)) e, a = omega dt with
+    |omega| <= min(omega_max, k_f r / ell), S(a) = sinc(a/2) R(a/2)): the largest
+    ||I - c R(phi)|| = sqrt(1 - 2 c cos(phi) + c^2), c = dt k_f sinc(phi), over |phi| <= dt min(...) / 2,
+    evaluated on a grid that includes the end point (the norm grows with |phi| there).
+    """
+    a = dt * k_f
+    if model == "euler":
+        return float(abs(1.0 - a))
+    if model != "exact":
+        raise ValueError(f"unknown model {model!r}; expected 'exact' or 'euler'")
+    phi_max = dt * min(omega_max, k_f * max(r, 0.0) / ell) / 2.0
+    phi = np.linspace(0.0, phi_max, CONTRACTION_GRID)
+    c = a * np.sinc(phi / np.pi)  # numpy's sinc is sin(pi x) / (pi x)
+    return float(np.sqrt(np.max(1.0 - 2.0 * c * np.cos(phi) + c * c)))
+
+
 @dataclass(frozen=True)
 class AgentParams:
     """Every number agent i's controller uses, derived once from the scenario.
 
     ``alpha`` and ``beta`` are what the derivation arrived at even when they are not a radius (<= 0): then
     :attr:`terminal_empty` is true and the §8 report fails the terminal conditions, saying why.
+
+    Stage-indexed numbers are float arrays of length N + 1 (index k = stage): the disc margins ``m`` (with
+    the inter-sample margin, m[0] = sigma), the compatibility radii ``eps_p``, ``eps_theta`` (index 0 unused,
+    ``inf`` = no row at that stage), ``e = eps_p + rho eps_theta`` (e[0] = 0) and the announced disc margins
+    ``s`` (s[0] = m[0], s[k] = m[1] + sum_{l<=k} e[l]). ``model`` names the prediction model
+    (:func:`drmpc.core.model_step`). Bodies are never grown: every margin is a disc radius (§3–§4).
     """
 
     id: str
@@ -48,11 +77,11 @@ class AgentParams:
     rho: float
     s_bar: float
     tube: Tube
-    m: np.ndarray  # body margins m(k), k = 0..N (zero for the nominal method)
-    eps_p: float
-    eps_theta: float
-    e: float  # eps_p + rho eps_theta
-    s: np.ndarray  # announced margins s(k) = m(k) + k e
+    m: np.ndarray  # disc margins m(k), k = 0..N, including sigma (tube zero for the nominal method)
+    eps_p: np.ndarray  # compatibility radii eps_p(k), index 0 unused
+    eps_theta: np.ndarray
+    e: np.ndarray  # eps_p(k) + rho eps_theta(k), e[0] = 0
+    s: np.ndarray  # announced disc margins s(k) = m(1) + sum_{l=1..k} e(l), s(0) = m(0)
     k_f: float
     alpha: float
     beta: float  # alpha - r_p(N): radius of the tightened terminal constraint
@@ -63,6 +92,8 @@ class AgentParams:
     p_f: float
     goal: np.ndarray
     start: np.ndarray
+    sigma: float = 0.0  # the inter-sample margin (0 when controller.intersample is false)
+    model: str = "exact"  # the prediction model, "exact" or "euler"
 
     @property
     def N(self) -> int:
@@ -78,9 +109,11 @@ class AgentParams:
             "alpha": self.alpha,
             "beta": self.beta,
             "k_f": self.k_f,
-            "eps_p": self.eps_p,
-            "eps_theta": self.eps_theta,
-            "e": self.e,
+            "model": self.model,
+            "sigma": self.sigma,
+            "eps_p": [float(x) for x in self.eps_p],
+            "eps_theta": [float(x) for x in self.eps_theta],
+            "e": [float(x) for x in self.e],
             "rho": self.rho,
             "s_bar": self.s_bar,
             "P": self.p_f,

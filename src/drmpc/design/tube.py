@@ -1,7 +1,9 @@
-"""Disturbance set, error tube, constraint tightening and announced neighbour sets (docs/formulation.md §3–§4).
+"""Disturbance set, error tube, disc margins and announced neighbour sets (docs/formulation.md §3–§4).
 
-Everything here is plain numpy: the tube and margins are computed once, offline, and enter the compiled
-problem as numbers.
+Margins are DISC margins: a body is never grown; the true body lies in E(xi(k)) + B(m(k)) (Minkowski sum with
+a disc), and every margin goes on the right-hand side of a distance row, because
+dist(A + B(r1), C + B(r2)) = max(0, dist(A, C) - r1 - r2). Everything here is plain numpy: the tube and the
+margins are computed once, offline, and enter the compiled problem as numbers.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import Polytope
+from ..core import Polytope, stagewise
 
 
 @dataclass(frozen=True)
@@ -63,29 +65,55 @@ def tube_radii(
     return Tube(r_p=r_p, r_theta=r_th, kind=kind)
 
 
-def body_margins(tube: Tube, rho: float) -> np.ndarray:
-    """m(k) = r_p(k) + rho r_theta(k): every body point moves at most this far (Assumption 3)."""
-    return tube.r_p + rho * tube.r_theta
+def intersample_margin(
+    dt: float, s_bar: float, rho: float, omega_max: float, gamma_p: float = 0.0, gamma_theta: float = 0.0
+) -> float:
+    """sigma = (dt (s_bar + rho omega_max) + gamma_p + rho gamma_theta) / 2 (docs/formulation.md §5).
+
+    Every body point moves at most s_bar + rho omega_max per second along the exact arc, plus the step's
+    disturbance spread over the step; a distance that is >= D + L dt / 2 at both ends of a step is >= D in
+    between, so sigma added to every margin of a body makes the sampled rows hold along the whole motion.
+    """
+    return float((dt * (s_bar + rho * omega_max) + gamma_p + rho * gamma_theta) / 2.0)
 
 
-def compatibility_body_bound(eps_p: float, eps_theta: float, rho: float) -> float:
-    """e = eps_p + rho eps_theta: how far a compatible body deviates from the assumed one."""
-    return float(eps_p + rho * eps_theta)
+def body_margins(tube: Tube, rho: float, sigma: float = 0.0) -> np.ndarray:
+    """m(k) = r_p(k) + rho r_theta(k) + sigma: the disc around the planned body that holds the true body
+    (Assumption 3; ``sigma`` the inter-sample margin, m(0) = sigma)."""
+    return tube.r_p + rho * tube.r_theta + float(sigma)
 
 
-def neighbour_margins(m: np.ndarray, e: float) -> np.ndarray:
-    """Announced margins s(k) = m(k) + k e, k = 0..N (nest from one step to the next: s(k) + e <= s(k+1))."""
-    k = np.arange(len(m), dtype=float)
-    return np.asarray(m, float) + k * e
+def compatibility_body_bound(eps_p: object, eps_theta: object, rho: float) -> float | np.ndarray:
+    """e = eps_p + rho eps_theta: how far a compatible body deviates from the assumed one (stage-wise when
+    the bounds are arrays; a float for scalars)."""
+    e = np.asarray(eps_p, float) + rho * np.asarray(eps_theta, float)
+    return float(e) if e.ndim == 0 else e
+
+
+def neighbour_margins(m: np.ndarray, e: object) -> np.ndarray:
+    """Announced disc margins s(0) = m(0), s(k) = m(1) + sum_{l=1..k} e(l), k = 1..N.
+
+    ``e`` is one value per stage (index 0 unused) or a scalar (the same at every stage k >= 1). With disc
+    growth they nest exactly: s(k+1) = s(k) + e(k+1), so Q_j(k|t+1) lies in Q_j(k+1|t) (docs/theory.md).
+    """
+    m = np.asarray(m, float)
+    N = len(m) - 1
+    ek = stagewise(e, N)
+    s = np.empty(N + 1)
+    s[0] = m[0]
+    if N >= 1:
+        s[1:] = m[1] + np.cumsum(ek[1:])
+    return s
 
 
 def neighbour_halfspaces(
     G: np.ndarray, g: np.ndarray, states: np.ndarray, s: np.ndarray, n_faces: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World-frame H-representations of the announced sets Q_j(k) for every row of ``states``.
+    """World-frame H-representations of the bodies at ``states``, each face shifted by ``s(k)``.
 
-    Q(k) = {y : G R(theta_k)^T (y - p_k) <= g + s(k) 1}. Returns ``A (K, F, 2)`` and ``b (K, F)``; rows beyond
-    the body's own faces (up to ``n_faces``) are the trivially satisfied ``0 y <= 1``.
+    {y : G R(theta_k)^T (y - p_k) <= g + s(k) 1}; with disc growth the announced polygon is the UN-GROWN body
+    (``s = 0``) and the margin goes on the right-hand side of the row. Returns ``A (K, F, 2)`` and ``b (K, F)``;
+    rows beyond the body's own faces (up to ``n_faces``) are the trivially satisfied ``0 y <= 1``.
     """
     states = np.asarray(states, float)
     K, nf = states.shape[0], G.shape[0]
@@ -100,8 +128,14 @@ def neighbour_halfspaces(
     return A, b
 
 
+def disc_radius(body: Polytope, margin: float) -> float:
+    """max ||y|| over the body grown by the disc B(``margin``): rho + margin."""
+    return float(body.radius() + max(float(margin), 0.0))
+
+
 def grown_radius(body: Polytope, margin: float) -> float:
-    """max ||y|| over the body grown by ``margin`` (H-rep growth: corners move by margin / sin(angle/2))."""
+    """max ||y|| over the body grown face-wise by ``margin`` (H-rep growth: corners move by
+    margin / sin(angle/2)); the face-wise sets do not nest (docs/theory.md), kept for comparisons."""
     return body.grow(margin).radius() if margin > 0 else body.radius()
 
 
