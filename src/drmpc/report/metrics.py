@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import Polytope, plain, signed_distance, stats_of
+from .batch import batch_signed_distance, pad_polygons, place_polygons
+from .intersample import continuous_distances, continuous_minima, event_counts, intersample_info
 
 if TYPE_CHECKING:
     from ..log import RunLog
@@ -64,76 +66,20 @@ def obstacle_index(log: RunLog, obstacle: int | str) -> int:
     return m
 
 
-def _pad(polys: list[np.ndarray]) -> np.ndarray:
-    """Stack vertex arrays of different lengths by repeating each polygon's last vertex.
-
-    The repeated vertices add zero-length edges only, which the batch kernel ignores, so the padded
-    polygon is the same set.
-    """
-    k = max((len(p) for p in polys), default=0)
-    out = np.empty((len(polys), k, 2))
-    for i, p in enumerate(polys):
-        out[i, : len(p)] = p
-        out[i, len(p) :] = p[-1]
-    return out
-
-
 def body_vertices(log: RunLog) -> np.ndarray:
     """World-frame body polygons ``(A, T+1, K, 2)`` at every sampling instant (padded to K vertices).
 
     At state (x, y, theta) the body is ``p + R(theta) B`` with B in the robot frame (origin at the head
     point), the same map as :meth:`drmpc.core.geometry.Polytope.transform`.
     """
-    local = _pad([a.body.vertices for a in log.scenario.agents])  # (A, K, 2)
-    X = np.asarray(log.states, float)
-    c, s = np.cos(X[..., 2]), np.sin(X[..., 2])  # (A, T+1)
-    lx, ly = local[:, None, :, 0], local[:, None, :, 1]  # (A, 1, K)
-    wx = X[..., 0, None] + c[..., None] * lx - s[..., None] * ly
-    wy = X[..., 1, None] + s[..., None] * lx + c[..., None] * ly
-    return np.stack([wx, wy], axis=-1)
+    local = pad_polygons([a.body.vertices for a in log.scenario.agents])  # (A, K, 2)
+    return place_polygons(local[:, None], np.asarray(log.states, float))
 
 
 def _world_body(log: RunLog, i: int, t: int) -> Polytope:
     """Agent i's body at instant t, exactly as the geometry module places it."""
     x, y, theta = (float(v) for v in log.states[i, t])
     return log.scenario.agents[i].body.transform((x, y), theta)
-
-
-def _sat(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Largest separation along an edge normal of either polygon, per row (batch of geometry's SAT)."""
-    best = np.full(P.shape[0], -np.inf)
-    for X in (P, Q):
-        e = np.roll(X, -1, axis=1) - X
-        length = np.hypot(e[..., 0], e[..., 1])
-        valid = length > 0.0
-        nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1) / np.where(valid, length, 1.0)[..., None]
-        pp = np.einsum("nvj,nkj->nvk", P, nrm)
-        pq = np.einsum("nvj,nkj->nvk", Q, nrm)
-        gap = np.maximum(pq.min(axis=1) - pp.max(axis=1), pp.min(axis=1) - pq.max(axis=1))
-        gap = np.where(valid, gap, -np.inf)
-        best = np.maximum(best, gap.max(axis=1))
-    return best
-
-
-def _vertex_edge(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """min over vertices of X and edges of Y of the point-segment distance, per row."""
-    ab = np.roll(Y, -1, axis=1) - Y  # (n, m, 2)
-    denom = np.einsum("nmj,nmj->nm", ab, ab)
-    d = X[:, :, None, :] - Y[:, None, :, :]  # (n, v, m, 2)
-    t = np.einsum("nvmj,nmj->nvm", d, ab) / np.where(denom > 0.0, denom, 1.0)[:, None, :]
-    t = np.where(denom[:, None, :] > 0.0, np.clip(t, 0.0, 1.0), 0.0)
-    r = d - t[..., None] * ab[:, None, :, :]
-    return np.hypot(r[..., 0], r[..., 1]).min(axis=(1, 2))
-
-
-def _batch_signed_distance(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Signed distances between the convex polygons ``P[n]`` and ``Q[n]`` (counter-clockwise, padded)."""
-    out = _sat(P, Q)
-    sep = out > 0.0
-    if np.any(sep):
-        Ps, Qs = P[sep], Q[sep]
-        out[sep] = np.minimum(_vertex_edge(Ps, Qs), _vertex_edge(Qs, Ps))
-    return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -159,7 +105,7 @@ def pairwise_distances(log: RunLog, *, exact_below: float = EXACT_BELOW) -> np.n
     vals = np.empty(len(tt))
     for lo in range(0, len(tt), _CHUNK):
         sl = slice(lo, lo + _CHUNK)
-        vals[sl] = _batch_signed_distance(W[ii[sl], tt[sl]], W[jj[sl], tt[sl]])
+        vals[sl] = batch_signed_distance(W[ii[sl], tt[sl]], W[jj[sl], tt[sl]])
     for n in np.flatnonzero(vals < exact_below):
         i, j, t = ii[n], jj[n], tt[n]
         vals[n] = signed_distance(_world_body(log, i, t), _world_body(log, j, t))
@@ -178,12 +124,12 @@ def obstacle_distances(log: RunLog, *, exact_below: float = EXACT_BELOW) -> np.n
     if A == 0 or M == 0 or T1 == 0:
         return D
     W = body_vertices(log)
-    O = _pad(obs)  # noqa: E741  (M, K_o, 2)
+    O = pad_polygons(obs)  # noqa: E741  (M, K_o, 2)
     tt, aa, mm = (g.ravel() for g in np.meshgrid(np.arange(T1), np.arange(A), np.arange(M), indexing="ij"))
     vals = np.empty(len(tt))
     for lo in range(0, len(tt), _CHUNK):
         sl = slice(lo, lo + _CHUNK)
-        vals[sl] = _batch_signed_distance(W[aa[sl], tt[sl]], O[mm[sl]])
+        vals[sl] = batch_signed_distance(W[aa[sl], tt[sl]], O[mm[sl]])
     for n in np.flatnonzero(vals < exact_below):
         a, t, m = aa[n], tt[n], mm[n]
         vals[n] = signed_distance(_world_body(log, a, t), obs[m])
@@ -335,14 +281,18 @@ def summarize(
     distance_tol: float = 1e-9,
     input_tol: float = 1e-6,
     state_tol: float = 1e-9,
+    substeps: int | None = None,
 ) -> dict[str, Any]:
     """Everything a reader wants to know about a run, as JSON-able plain Python data (no numpy scalars).
 
-    ``verdict`` is ``"safe"`` iff no collision (a distance <= 0), no safe-distance violation (a distance
-    < d_min - distance_tol) and no state violation (> state_tol). Inputs are reported separately as
-    ``inputs_in_bounds`` (max violation <= input_tol, which absorbs solvers' bound relaxation), because
-    baselines such as potential fields violate them by design. ``guarantees_hold`` is the §8 report's
-    ``all_pass``.
+    ``verdict`` is ``"safe"`` iff no collision (a distance <= 0) and no safe-distance violation (a distance
+    < d_min - distance_tol), neither at the sampling instants nor over the continuous motion between them
+    (:mod:`drmpc.report.intersample`, sub-sampled ``substeps`` times per step, default: enough for a bound
+    of max(d_min / 10, 1 mm)), and no state violation (> state_tol) at the instants. A continuous distance
+    that only the bound of sub-sampling brings below a threshold is counted as ``possible``, not as a
+    violation. Inputs are reported separately as ``inputs_in_bounds`` (max violation <= input_tol, which
+    absorbs solvers' bound relaxation), because baselines such as potential fields violate them by design.
+    ``guarantees_hold`` is the §8 report's ``all_pass``.
     """
     sc = log.scenario
     ids = list(log.agent_ids)
@@ -382,6 +332,12 @@ def summarize(
     safe_viol = int(np.sum(per_step < dmin - distance_tol))
     collisions = int(np.sum(per_step <= 0.0))
 
+    # the continuous motion between the instants (drmpc.report.intersample)
+    cont = continuous_distances(log, D, O, d_min=dmin, substeps=substeps)
+    cont_agent, cont_obs = continuous_minima(log, cont, D, O)
+    events = event_counts(D, O, cont, d_min=dmin, distance_tol=distance_tol)
+    cont_unsafe = events["continuous"]["collisions"] > 0 or events["continuous"]["d_min_violations"] > 0
+
     # constraints
     iv = input_violation(log)
     max_iv = float(iv.max()) if iv.size else 0.0
@@ -414,7 +370,8 @@ def summarize(
     it = it[np.isfinite(it)]
     iterations = {"median": float(np.median(it)), "max": int(it.max())} if it.size else {"median": None, "max": None}
 
-    verdict = "safe" if (collisions == 0 and safe_viol == 0 and max_sv <= state_tol) else "unsafe"
+    sampled_safe = collisions == 0 and safe_viol == 0 and max_sv <= state_tol
+    verdict = "safe" if sampled_safe and not cont_unsafe else "unsafe"
     report = log.report if isinstance(log.report, dict) else {}
     summary = {
         "scenario": sc.name,
@@ -428,6 +385,14 @@ def summarize(
         "min_obstacle_distance": min_obs,
         "safe_distance_violations": safe_viol,
         "collisions": collisions,
+        "min_agent_distance_continuous": cont_agent,
+        "min_obstacle_distance_continuous": cont_obs,
+        "safety_events": {
+            **events,
+            "counted": "(step, pair) events, a pair being two agents or an agent and an obstacle; sampled: "
+            "the instants 0..T; continuous: the motions t -> t+1, sub-sampled (see intersample)",
+        },
+        "intersample": intersample_info(cont, substeps),
         "max_input_violation": max_iv,
         "max_input_index": float(ii.max()) if ii.size else None,
         "inputs_in_bounds": bool(max_iv <= input_tol),
