@@ -57,6 +57,37 @@ def add_plant_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: the plants ``--plant`` chooses from: the scenario's own, or ir-sim's differential drives
+PLANTS = ("default", "irsim")
+
+
+def add_plant_choice(p: argparse.ArgumentParser) -> None:
+    """``--plant``: which plant the closed loop drives (:func:`plant_choice` checks it)."""
+    p.add_argument(
+        "--plant",
+        choices=PLANTS,
+        default="default",
+        help="the robots the controllers drive: default (the scenario's own plant) or irsim (ir-sim's "
+        "differential drives; needs the irsim extra)",
+    )
+
+
+def plant_choice(args: argparse.Namespace) -> str | None:
+    """``None`` for the scenario's own plant, else the plant's name; ir-sim missing is a clean error (exit 2)
+    naming the extra, before anything is run."""
+    name = getattr(args, "plant", None) or "default"
+    if name == "default":
+        return None
+    from ..errors import MissingExtra
+    from ..plant import import_irsim
+
+    try:
+        import_irsim()
+    except MissingExtra as exc:
+        raise UsageError(f"--plant irsim: {exc}") from None
+    return name
+
+
 class Progress:
     """A one-line progress bar on stderr (only when it is a terminal, unless forced)."""
 
@@ -145,6 +176,8 @@ def run_flags(args: argparse.Namespace) -> list[str]:
         v = getattr(args, key, None)
         if v is not None:
             out += [flag, str(v)]
+    if getattr(args, "plant", None) not in (None, "default"):
+        out += ["--plant", str(args.plant)]
     for f in getattr(args, "fail", None) or []:
         out += ["--fail", f]
     if getattr(args, "fail_prob", None) is not None:
@@ -154,25 +187,84 @@ def run_flags(args: argparse.Namespace) -> list[str]:
     return out
 
 
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``"1 obstacle"``, ``"2 obstacles"``, ``"0 obstacles"``."""
+    return f"{n} {word if n == 1 else (many or word + 's')}"
+
+
+def _distance_line(value: Any, where: str) -> str:
+    return f"{value:.4g} m ({where})"
+
+
+def verdict_lines(summary: dict[str, Any]) -> list[str]:
+    """The safety part of a run's summary, as printed: the verdict, the collision and d_min-violation counts
+    (continuous and sampled), the minimum distances (sampled, then continuous) and ir-sim's own flags."""
+    m = summary
+    lines = [f"  verdict: {str(m.get('verdict', '?')).upper()}"]
+    ev = m.get("safety_events") or {}
+    sam, con = ev.get("sampled"), ev.get("continuous")
+    if sam is None:  # a summary without the continuous check: the instant counts
+        sam = {"collisions": m.get("collisions"), "d_min_violations": m.get("safe_distance_violations")}
+    if con is not None:
+        line = (
+            f"  collisions: {con['collisions']} continuous, {sam['collisions']} sampled; d_min violations: "
+            f"{con['d_min_violations']} continuous, {sam['d_min_violations']} sampled"
+        )
+        pc, pv = int(con.get("possible_collisions", 0)), int(con.get("possible_d_min_violations", 0))
+        if pc or pv:
+            info = m.get("intersample") or {}
+            bound = max((info.get(k) or 0.0 for k in ("bound_agents_m", "bound_obstacles_m")), default=0.0)
+            line += (
+                f"; possible within the sub-sampling bound {bound:.2g} m: {plural(pc, 'collision')}, "
+                f"{plural(pv, 'd_min violation')}"
+            )
+        lines.append(line)
+    else:
+        lines.append(f"  collisions: {sam['collisions']} sampled; d_min violations: {sam['d_min_violations']} sampled")
+    ma, mo = m.get("min_agent_distance") or {}, m.get("min_obstacle_distance") or {}
+    ca, co = m.get("min_agent_distance_continuous") or {}, m.get("min_obstacle_distance_continuous") or {}
+    if ma.get("value") is None:
+        lines.append("  min agent-agent distance:    no other agent")
+    else:
+        text = _distance_line(ma["value"], f"step {ma.get('step')}, {' / '.join(ma.get('agents') or [])}")
+        if ca.get("value") is not None:
+            where = f"step {ca['step']} + {ca['fraction']:.2f}, {' / '.join(ca.get('agents') or [])}"
+            text += "; continuous " + _distance_line(ca["value"], where)
+        lines.append(f"  min agent-agent distance:    {text}")
+    if mo.get("value") is None:
+        lines.append("  min agent-obstacle distance: no obstacles")
+    else:
+        text = _distance_line(mo["value"], f"step {mo.get('step')}, {mo.get('agent')} / {mo.get('obstacle')}")
+        if co.get("value") is not None:
+            where = f"step {co['step']} + {co['fraction']:.2f}, {co.get('agent')} / {co.get('obstacle')}"
+            text += "; continuous " + _distance_line(co["value"], where)
+        lines.append(f"  min agent-obstacle distance: {text}")
+    flags = m.get("plant_collision_flags")
+    if flags:
+        n = int(flags.get("collision_robot_steps", 0))
+        line = f"  ir-sim collision flags: {plural(n, 'robot-step')}"
+        if flags.get("objects"):
+            line += f" ({', '.join(flags['objects'])})"
+        if flags.get("clipped_inputs"):
+            line += f"; {plural(int(flags['clipped_inputs']), 'input')} clipped by ir-sim"
+        lines.append(line)
+    return lines
+
+
 def print_verdict(summary: dict[str, Any], out: Path | None) -> None:
     m = summary
-    ma, mo = m.get("min_agent_distance") or {}, m.get("min_obstacle_distance") or {}
     sm = m.get("solve_ms") or {}
 
     def fmt(x: Any) -> str:
         return "n/a" if x is None else f"{x:.4g}"
 
-    print(f"  verdict: {str(m.get('verdict', '?')).upper()}")
-    print(f"  min agent-agent distance:    {fmt(ma.get('value'))} m (step {ma.get('step')}, {ma.get('agents')})")
-    print(
-        f"  min agent-obstacle distance: {fmt(mo.get('value'))} m (step {mo.get('step')}, "
-        f"{mo.get('agent')} / {mo.get('obstacle')})"
-    )
+    for line in verdict_lines(m):
+        print(line)
     print(f"  max input-bound violation:   {fmt(m.get('max_input_violation'))}")
     print(f"  total cost:                  {fmt(m.get('total_cost'))}")
     print(f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}")
     inj = m.get("injected_failures")
-    print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({inj} injected failures)"))
+    print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({plural(int(inj), 'injected failure')})"))
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
     print(

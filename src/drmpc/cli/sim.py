@@ -11,7 +11,17 @@ from typing import Any
 from ..errors import ScenarioError
 from ..report import save_run
 from ..scenario import Scenario, builtin_scenarios
-from .common import Progress, add_plant_args, add_scenario_args, error, load_arg, print_verdict
+from .common import (
+    Progress,
+    add_plant_args,
+    add_plant_choice,
+    add_scenario_args,
+    error,
+    load_arg,
+    plant_choice,
+    plural,
+    print_verdict,
+)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -19,13 +29,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     from ..run import run
 
     sc = load_arg(args)
+    plant = plant_choice(args)
     out = Path(args.out) if args.out else Path("runs") / sc.name
     print(
-        f"drmpc run: scenario '{sc.name}' ({sc.n_agents} agents, {len(sc.obstacles)} obstacles, "
-        f"dt = {sc.dt:g} s, N = {sc.horizon}, {sc.steps} steps, method {sc.controller.method}, seed {sc.seed})"
+        f"drmpc run: scenario '{sc.name}' ({plural(sc.n_agents, 'agent')}, {plural(len(sc.obstacles), 'obstacle')}, "
+        f"dt = {sc.dt:g} s, N = {sc.horizon}, {plural(sc.steps, 'step')}, method {sc.controller.method}, "
+        f"seed {sc.seed})" + ("" if plant is None else f", plant {plant}")
     )
     prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
-    log = run(sc, workers=args.workers, force=args.force, progress=prog)
+    log = run(sc, workers=args.workers, force=args.force, progress=prog, plant=plant)
     if log.events and any(e.get("detail") == "injected failure" for e in log.events):
         hits = [f"{e['agent']}@{e['step']}" for e in log.events if e.get("detail") == "injected failure"]
         print(f"  injected solver failures ({len(hits)}): {', '.join(hits)}; the fallback of §9 ran each time")
@@ -66,7 +78,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     sc = load_arg(args)
     ctrl = prepare(sc)
-    print(f"drmpc check: scenario '{sc.name}' is valid ({sc.n_agents} agents, {len(sc.obstacles)} obstacles)")
+    print(
+        f"drmpc check: scenario '{sc.name}' is valid ({plural(sc.n_agents, 'agent')}, "
+        f"{plural(len(sc.obstacles), 'obstacle')})"
+    )
     if not args.no_initial and hasattr(ctrl, "plan_initial"):
         try:
             init = ctrl.plan_initial()
@@ -103,6 +118,7 @@ def add_run(sub: Any) -> None:
     add_scenario_args(p)
     p.add_argument("--out", help="output folder (default: runs/<scenario name>)")
     add_plant_args(p)
+    add_plant_choice(p)
     p.add_argument("--workers", type=int, default=1, help="solve the agents in K worker processes")
     p.add_argument("--force", action="store_true", help="run even when the §8 conditions fail")
     p.add_argument("--animate", action="store_true", help="also write animation.gif")

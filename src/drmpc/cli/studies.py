@@ -12,13 +12,23 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UsageError
-from .common import Progress, add_plant_args, add_scenario_args, flag_errors, load_arg, run_flags
+from .common import (
+    Progress,
+    add_plant_args,
+    add_plant_choice,
+    add_scenario_args,
+    flag_errors,
+    load_arg,
+    plant_choice,
+    run_flags,
+)
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     from ..studies import batch_progress, format_summary, run_batch
 
     sc = load_arg(args)
+    plant = plant_choice(args)
     out = Path(args.out) if args.out else Path("runs") / "montecarlo" / f"{sc.name}-{sc.plant.draw}"
     workers = args.workers if args.workers is not None else min(os.cpu_count() or 1, args.seeds)
     if workers < 1:
@@ -28,10 +38,19 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     print(
         f"drmpc montecarlo: scenario '{sc.name}', seeds {sc.seed}..{sc.seed + args.seeds - 1}, disturbance "
         f"{sc.plant.draw} x {sc.plant.scale:g}, {workers} workers, output {out}/"
+        + ("" if plant is None else f", plant {plant}")
     )
     prog = batch_progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
     res = run_batch(
-        sc, args.seeds, out, workers=workers, resume=args.resume, force=args.force, reproduce=reproduce, progress=prog
+        sc,
+        args.seeds,
+        out,
+        workers=workers,
+        resume=args.resume,
+        force=args.force,
+        reproduce=reproduce,
+        progress=prog,
+        plant=plant,
     )
     if res.interrupted:
         sys.stderr.write("\n")
@@ -60,12 +79,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from ..studies import compare, parse_methods, print_progress
 
     sc = load_arg(args)
+    plant = plant_choice(args)
     with flag_errors():
         methods = parse_methods(args.methods)
     out = Path(args.out) if args.out else Path("runs") / f"compare-{sc.name}"
     print(
         f"drmpc compare: scenario '{sc.name}', methods {', '.join(methods)}, {args.seeds} seed(s) from "
         f"{sc.seed}, disturbance scale {args.disturbance_scale:g}, {args.workers} worker(s)"
+        + ("" if plant is None else f", plant {plant}")
     )
     command = "drmpc compare " + " ".join(sys.argv[2:] if args.argv is None else args.argv)
     res = compare(
@@ -79,6 +100,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         progress=None if args.quiet else print_progress,
         command=command,
+        plant=plant,
     )
     print((out / "table1.md").read_text(encoding="utf-8"))
     print(f"  outputs in {out}/ ({res.wall_s:.1f} s)")
@@ -108,6 +130,7 @@ def add_compare(sub: Any) -> None:
         help="scale the disturbance bound W: the plant's draws and the controllers' assumed bound together",
     )
     p.add_argument("--force", action="store_true", help="run robust even when the §8 conditions fail")
+    add_plant_choice(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures of the run folders")
     p.add_argument("--quiet", action="store_true", help="no line per finished run")
     p.set_defaults(func=cmd_compare)
@@ -119,6 +142,7 @@ def add_montecarlo(sub: Any) -> None:
     )
     add_scenario_args(p)
     add_plant_args(p)
+    add_plant_choice(p)
     p.add_argument("--seeds", type=int, required=True, help="number of runs K (seeds: scenario seed + 0..K-1)")
     p.add_argument("--workers", type=int, help="worker processes (default: the number of CPUs)")
     p.add_argument("--out", help="output folder (default: runs/montecarlo/<scenario>-<draw>)")

@@ -373,6 +373,18 @@ def summarize(
     sampled_safe = collisions == 0 and safe_viol == 0 and max_sv <= state_tol
     verdict = "safe" if sampled_safe and not cont_unsafe else "unsafe"
     report = log.report if isinstance(log.report, dict) else {}
+    plant = log.meta.get("plant") if isinstance(log.meta, dict) else None
+    plant_flags = None
+    if isinstance(plant, dict) and "collisions" in plant:  # a plant that flags collisions itself (ir-sim)
+        flags = np.asarray(plant["collisions"], dtype=bool).reshape(-1, A)
+        hit = {n for step in plant.get("collision_objects", []) for names in step for n in names}
+        plant_flags = {
+            "plant": plant.get("name"),
+            "collision_robot_steps": int(flags.sum()),
+            "collision_steps": int(flags.any(axis=1).sum()),
+            "objects": sorted(hit),
+            "clipped_inputs": len(plant.get("clipped", [])),
+        }
     summary = {
         "scenario": sc.name,
         "method": log.method,
@@ -409,5 +421,6 @@ def summarize(
         "tolerances": {"distance": distance_tol, "input": input_tol, "state": state_tol},
         "verdict": verdict,
         "guarantees_hold": report.get("all_pass"),
+        "plant_collision_flags": plant_flags,
     }
     return plain(summary, finite=False)  # plain Python numbers, whatever the log's arrays hold

@@ -3,6 +3,11 @@
 :func:`run` drives any team controller (:mod:`drmpc.run.team`, picked by name in :mod:`drmpc.run.methods`)
 through the shared plant, records every agent's step and returns the :class:`~drmpc.log.RunLog`
 (:meth:`RunLog.from_records`, the same builder the distributed recorder uses). Ctrl-C ends it early, cleanly.
+
+The plant is the scenario's own (:class:`~drmpc.plant.Plant`) unless another is passed: any object with
+``step_all(states, inputs) -> (next states, disturbances)``, or a factory ``plant(scenario)`` of one (such as
+:class:`~drmpc.plant.IrsimPlant`). What a plant reports about itself -- ir-sim's own collision flags and
+the inputs it clipped -- goes into ``meta["plant"]`` (:func:`plant_meta`).
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import numpy as np
 from ..agents import AgentStep
 from ..design import require_guarantees
 from ..log import RunLog
-from ..plant import Plant
+from ..plant import IrsimPlant, Plant
 from ..scenario import Scenario
 from .faults import failure_steps
 from .methods import prepare
@@ -37,6 +42,7 @@ def run(
     progress: Callable[[int, int, list[AgentStep]], None] | None = None,
     failures: dict[str, set[int]] | None = None,
     controller: TeamController | None = None,
+    plant: Any = None,
 ) -> RunLog:
     """Run the closed loop and return its :class:`RunLog`.
 
@@ -47,8 +53,13 @@ def run(
     ``failures`` (agent id -> steps) forces those solves to fail, on top of the scenario's ``faults``
     (:func:`failure_steps`); the agents then apply their fallback (docs/formulation.md §9) and the events say
     ``"injected failure"``.
+
+    ``plant``: ``None`` or ``"default"`` (the scenario's own :class:`~drmpc.plant.Plant`), ``"irsim"``
+    (:class:`~drmpc.plant.IrsimPlant`; :class:`~drmpc.errors.MissingExtra` without the extra), an object with
+    ``step_all``, or a callable that builds one from the scenario (called once, before the first step).
     """
     t_start = time.perf_counter()
+    plant = _make_plant(plant, scenario)  # first: a missing extra fails before anything is compiled
     ctrl = controller or prepare(scenario, method, workers=workers)
     method = ctrl.method
     A = scenario.n_agents
@@ -60,7 +71,6 @@ def run(
         if failures:
             ctrl.inject_failures(failures)
         require_guarantees(scenario, method, ctrl.report, force=force, field="controller.initial_plan")
-    plant = Plant(scenario)
     records: list[dict[int, dict[str, Any]]] = [{} for _ in range(A)]
     events: list[dict[str, Any]] = []
     x = np.array([a.start_array for a in scenario.agents], dtype=float).reshape(A, 3)
@@ -130,9 +140,57 @@ def run(
             "wall_s": time.perf_counter() - t_start,
         },
         # avoidance slots in each agent's problem at each step (obstacles and neighbours that could matter)
-        meta_tail={"slots": [[records[i][t]["slots"] for t in range(done)] for i in range(A)]},
+        meta_tail={
+            "slots": [[records[i][t]["slots"] for t in range(done)] for i in range(A)],
+            "plant": _plant_meta(plant, scenario, done),
+        },
         interrupted=interrupted,
     )
+
+
+def _make_plant(plant: Any, scenario: Scenario) -> Any:
+    """The plant :func:`run` drives: the scenario's own, the object given, or what the factory builds."""
+    if plant is None or plant == "default":
+        return Plant(scenario)
+    if plant == "irsim":
+        return IrsimPlant(scenario)
+    if isinstance(plant, str):
+        raise ValueError(f"unknown plant {plant!r}; expected 'default' (the scenario's own) or 'irsim'")
+    if hasattr(plant, "step_all") and not isinstance(plant, type):  # a class is a factory
+        return plant
+    if callable(plant):
+        built = plant(scenario)
+        if not hasattr(built, "step_all"):
+            raise TypeError(f"the plant factory returned {type(built).__name__}, which has no step_all")
+        return built
+    raise TypeError(f"plant must have step_all or build such an object from the scenario, got {type(plant).__name__}")
+
+
+def _plant_meta(plant: Any, scenario: Scenario, steps: int) -> dict[str, Any]:
+    """What the run's ``meta["plant"]`` says about the plant: its name, and for a plant that flags collisions
+    itself (ir-sim) those flags per step and agent (the ``steps`` steps recorded), the objects hit and the
+    inputs it clipped."""
+    if type(plant) is Plant:
+        return {"name": "drmpc", "integrator": scenario.plant.integrator}
+    name = "irsim" if isinstance(plant, IrsimPlant) else getattr(plant, "name", type(plant).__name__)
+    out: dict[str, Any] = {"name": name}
+    if hasattr(plant, "substeps"):
+        out["substeps"] = int(plant.substeps)
+    flags = getattr(plant, "collisions", None)
+    if flags is not None:
+        flags = np.asarray(flags, dtype=bool)[:steps]
+        out["collisions"] = flags.tolist()  # (steps, agents)
+        out["collision_robot_steps"] = int(flags.sum())
+        objects = list(getattr(plant, "collision_objects", []))[:steps]
+        out["collision_objects"] = [[list(names) for names in step] for step in objects]
+    clipped = getattr(plant, "clipped", None)
+    if clipped is not None:
+        out["clipped"] = [
+            {k: (np.asarray(v, float).tolist() if k in ("u", "applied") else v) for k, v in c.items()}
+            for c in clipped
+            if int(c.get("step", 0)) < steps
+        ]
+    return out
 
 
 class _StopFlag:

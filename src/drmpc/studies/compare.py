@@ -166,11 +166,13 @@ def run_case(
     *,
     force: bool = False,
     figures: bool = True,
+    plant: str | None = None,
 ) -> dict[str, Any]:
     """Run one method on one seed; return its ``runs.csv`` row (``status`` says why a run did not complete).
 
     ``doc`` is the scenario document (plain data, so this runs in a worker process); with ``out_dir`` the run
-    folder is written there (with figures; CAPF's also with Figs. 8-10).
+    folder is written there (with figures; CAPF's also with Figs. 8-10). ``plant`` names the plant
+    (:func:`drmpc.run.run`: None or ``"default"`` the scenario's own, ``"irsim"``).
     """
     from ..design import derive_params
     from ..report import metrics
@@ -181,7 +183,7 @@ def run_case(
     t0 = time.perf_counter()
     sc = load_scenario({**doc, "seed": int(seed)})
     try:
-        log = run(sc, method=method, force=force)
+        log = run(sc, method=method, force=force, plant=plant)
     except ScenarioError as exc:  # guarantees fail (robust), no initial plan ...
         row.update(
             status=f"error: {type(exc).__name__}: {exc.message.splitlines()[0]}", wall_s=time.perf_counter() - t0
@@ -232,9 +234,11 @@ def compare(
     figures: bool = True,
     progress: Callable[[dict[str, Any], int, int], None] | None = None,
     command: str = "",
+    plant: str | None = None,
 ) -> CompareResult:
     """Run every method on seeds ``scenario.seed, scenario.seed + 1, ...`` (``seeds`` of them), in ``workers``
-    processes, and aggregate; with ``out`` also write the outputs (:func:`write_outputs`)."""
+    processes, and aggregate; with ``out`` also write the outputs (:func:`write_outputs`). ``plant`` names the
+    plant every run drives (:func:`run_case`)."""
     t0 = time.perf_counter()
     methods = parse_methods(methods)
     if seeds < 1:
@@ -253,14 +257,14 @@ def compare(
     rows: list[dict[str, Any]] = []
     if workers == 1 or len(tasks) == 1:
         for n, (d, m, s, f) in enumerate(tasks, start=1):
-            rows.append(run_case(d, m, s, f, force=force, figures=figures))
+            rows.append(run_case(d, m, s, f, force=force, figures=figures, plant=plant))
             if progress is not None:
                 progress(rows[-1], n, len(tasks))
     else:
         import multiprocessing as mp
 
         with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn")) as ex:
-            futs = [ex.submit(run_case, d, m, s, f, force=force, figures=figures) for d, m, s, f in tasks]
+            futs = [ex.submit(run_case, d, m, s, f, force=force, figures=figures, plant=plant) for d, m, s, f in tasks]
             for n, fut in enumerate(as_completed(futs), start=1):
                 rows.append(fut.result())
                 if progress is not None:

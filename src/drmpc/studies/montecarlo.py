@@ -86,11 +86,11 @@ def _pair(names: list[str] | None) -> str:
     return "-".join(names) if names else ""
 
 
-def run_seed(scenario: Scenario, seed: int, *, force: bool = False) -> dict[str, Any] | None:
+def run_seed(scenario: Scenario, seed: int, *, force: bool = False, plant: str | None = None) -> dict[str, Any] | None:
     """Run one seed of a batch and return its record (``None`` when the run was interrupted).
 
     The record holds the table ``row``, the guarantee ``check`` (:func:`drmpc.report.guarantees.check_run`) and
-    the fallback ``events``.
+    the fallback ``events``. ``plant`` names the plant (:func:`drmpc.run.run`; None: the scenario's own).
     """
     from ..report import metrics
 
@@ -103,7 +103,7 @@ def run_seed(scenario: Scenario, seed: int, *, force: bool = False) -> dict[str,
         plan_inputs.append(np.array([r.U for r in results], float))
 
     t0 = time.perf_counter()
-    log = run(sc, controller=team, force=force, progress=collect)
+    log = run(sc, controller=team, force=force, progress=collect, plant=plant)
     wall = time.perf_counter() - t0
     if log.interrupted:
         return None
@@ -152,14 +152,19 @@ def run_seed(scenario: Scenario, seed: int, *, force: bool = False) -> dict[str,
     for aid, v in summ["final_goal_distance"].items():
         row[f"final_error_{aid}"] = v
     events = [e for e in log.events if e.get("kind") != "interrupted"]
-    return plain({"seed": int(seed), "row": row, "check": chk, "events": events}, finite=True)
+    rec = {"seed": int(seed), "row": row, "check": chk, "events": events}
+    if summ.get("plant_collision_flags") is not None:  # a plant that flags collisions itself (ir-sim)
+        rec["plant_collision_flags"] = summ["plant_collision_flags"]
+    return plain(rec, finite=True)
 
 
 # ---------------------------------------------------------------------------------------------------------
 # the batch
 
 
-def _worker(doc: dict[str, Any], force: bool, out: str, bid: str, tasks: Any, results: Any) -> None:
+def _worker(
+    doc: dict[str, Any], force: bool, out: str, bid: str, tasks: Any, results: Any, plant: str | None = None
+) -> None:
     """A batch worker process: runs seeds from ``tasks``, writes each seed file, reports on ``results``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business; it kills us
     try:
@@ -169,7 +174,7 @@ def _worker(doc: dict[str, Any], force: bool, out: str, bid: str, tasks: Any, re
             if seed is None:
                 break
             try:
-                rec = run_seed(scenario, seed, force=force)
+                rec = run_seed(scenario, seed, force=force, plant=plant)
             except ScenarioError as exc:
                 results.put(("scenario_error", seed, exc.path, exc.message))
                 break
@@ -194,6 +199,7 @@ def run_batch(
     force: bool = False,
     reproduce: str | None = None,
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+    plant: str | None = None,
 ) -> BatchResult:
     """Run seeds ``scenario.seed + k`` (k < ``seeds``) into ``out``; see the module docstring.
 
@@ -210,6 +216,8 @@ def run_batch(
     params, report = derive_params(scenario)
     require_guarantees(scenario, scenario.controller.method, report, force=force)
     bid = batch_id(scenario, force)
+    if plant not in (None, "default"):  # another plant is another batch (the default's id is unchanged)
+        bid = f"{bid}-{plant}"
     all_seeds = [int(scenario.seed) + k for k in range(int(seeds))]
     done = read_seed_files(out, bid)
     if done and not resume:
@@ -224,7 +232,15 @@ def run_batch(
     write_text_atomic(
         out / "batch.json",
         json.dumps(
-            plain({"format": FORMAT_VERSION, "batch": bid, "force": force, "scenario": scenario.to_dict()}),
+            plain(
+                {
+                    "format": FORMAT_VERSION,
+                    "batch": bid,
+                    "force": force,
+                    "scenario": scenario.to_dict(),
+                    **({} if plant in (None, "default") else {"plant": plant}),
+                }
+            ),
             indent=1,
         )
         + "\n",
@@ -245,7 +261,7 @@ def run_batch(
     if todo and workers <= 1:
         try:
             for s in todo:
-                rec = run_seed(scenario, s, force=force)
+                rec = run_seed(scenario, s, force=force, plant=plant)
                 if rec is None:
                     interrupted = True
                     break
@@ -254,7 +270,7 @@ def run_batch(
         except KeyboardInterrupt:
             interrupted = True
     elif todo:
-        interrupted = _run_parallel(scenario, todo, out, bid, force, min(workers, len(todo)), finished)
+        interrupted = _run_parallel(scenario, todo, out, bid, force, min(workers, len(todo)), finished, plant)
     wall = time.perf_counter() - t0
     summary = summarize_batch(
         scenario,
@@ -267,6 +283,15 @@ def run_batch(
         workers=workers,
         interrupted=interrupted,
     )
+    if plant not in (None, "default"):
+        flags = [r["plant_collision_flags"] for r in records.values() if r.get("plant_collision_flags")]
+        summary["plant"] = {
+            "name": plant,
+            "collision_robot_steps": sum(int(f["collision_robot_steps"]) for f in flags),
+            "seeds_with_collision_flags": sorted(
+                s for s, r in records.items() if (r.get("plant_collision_flags") or {}).get("collision_robot_steps")
+            ),
+        }
     write_table(table_rows(records), out / "runs.csv")
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return BatchResult(rows=table_rows(records), summary=summary, ran=ran, interrupted=interrupted)
@@ -280,6 +305,7 @@ def _run_parallel(
     force: bool,
     workers: int,
     finished: Callable[[dict[str, Any]], None],
+    plant: str | None = None,
 ) -> bool:
     """Run ``todo`` over ``workers`` processes; returns True when interrupted."""
     ctx = mp.get_context("spawn")
@@ -291,7 +317,7 @@ def _run_parallel(
         tasks.put(None)
     doc = scenario.to_dict()
     procs = [
-        ctx.Process(target=_worker, args=(doc, force, str(out), bid, tasks, results), daemon=True)
+        ctx.Process(target=_worker, args=(doc, force, str(out), bid, tasks, results, plant), daemon=True)
         for _ in range(workers)
     ]
     pending = set(todo)
