@@ -404,7 +404,11 @@ def summarize(
             "counted": "(step, pair) events, a pair being two agents or an agent and an obstacle; sampled: "
             "the instants 0..T; continuous: the motions t -> t+1, sub-sampled (see intersample)",
         },
-        "intersample": intersample_info(cont, substeps),
+        "intersample": {
+            **intersample_info(cont, substeps),
+            # whether the controller's margins covered the motion between the instants (THEORY §5)
+            "controller_intersample": getattr(sc.controller, "intersample", None),
+        },
         "max_input_violation": max_iv,
         "max_input_index": float(ii.max()) if ii.size else None,
         "inputs_in_bounds": bool(max_iv <= input_tol),
