@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 
 from drmpc.agents import SLOT_SIZES, SlotPlanner, assign, slot_count, slot_geometry, slot_sizes
-from drmpc.core import box, point_polygon_distance
-from drmpc.design import grown_radii
+from drmpc.core import box, point_polygon_distance, polygon_distance
 from drmpc.exchange import AssumedPlan
 
 N = 4
 D_MIN = 0.1
-R = 0.3  # own culling radius at every stage: grown body about the head point plus eps_p
+R = 0.3  # own culling radius at every stage: the un-grown body about the head point plus eps_p
 
 
 def straight(y: float = 0.0, step: float = 0.4) -> np.ndarray:
@@ -24,8 +23,8 @@ def straight(y: float = 0.0, step: float = 0.4) -> np.ndarray:
     return X
 
 
-def planner(obstacles, bodies=None, radius=R):
-    return SlotPlanner(N, obstacles, bodies or {}, np.full(N + 1, radius), D_MIN)
+def planner(obstacles, bodies=None, radius=R, margins=None):
+    return SlotPlanner(N, obstacles, bodies or {}, np.full(N + 1, radius), D_MIN, margins)
 
 
 def test_far_obstacle_is_culled_and_near_one_kept_stage_by_stage():
@@ -63,10 +62,11 @@ def test_a_culled_obstacle_keeps_d_min_from_every_point_within_reach():
 def test_neighbours_culled_by_their_announced_sets():
     body = box(0.2, 0.2)
     margins = np.linspace(0.0, 0.2, N + 1)
-    Rj = grown_radii(body, margins)
-    pl = planner([], {1: body, 2: body, 3: body})
+    own = np.linspace(0.0, 0.05, N + 1)  # own disc margins m_i(k), added to d_min (disc growth)
+    Rj = body.radius() + margins  # disc about p_hat_j(k) holding j's body plus its announced disc s_j(k)
+    pl = planner([], {1: body, 2: body, 3: body}, margins=own)
     X = straight()
-    gap = R + D_MIN + Rj  # centre distance below which neighbour j is within reach at stage k
+    gap = R + D_MIN + own + Rj  # centre distance below which neighbour j is within reach at stage k
     close = X.copy()
     close[:, 1] = gap - 0.01  # always just within reach
     off = X.copy()
@@ -80,6 +80,34 @@ def test_neighbours_culled_by_their_announced_sets():
     assert rel[("a", 1)].all()
     assert not rel[("a", 2)].any()
     np.testing.assert_array_equal(pl.neighbour_radii(1, margins), Rj)
+
+
+def test_a_culled_neighbour_keeps_the_disc_margins_from_every_body_within_reach():
+    """Disc growth: a culled (neighbour, stage) keeps d_min + m_i(k) + s_j(k) between the UN-GROWN bodies, for
+    every own body whose head point is within the compatibility radius of the assumed one (R = rho + eps_p)."""
+    body = box(0.3, 0.2)
+    eps = R - body.radius()
+    own = np.linspace(0.0, 0.08, N + 1)
+    margins = np.linspace(0.02, 0.3, N + 1)
+    X = straight()
+    rng = np.random.default_rng(0)
+    culled = 0
+    for _trial in range(40):
+        Y = X.copy()
+        Y[:, 1] = rng.uniform(0.3, 1.4)
+        Y[:, 2] = rng.uniform(-np.pi, np.pi, N + 1)
+        plan = AssumedPlan("b", 0, Y, margins, body)
+        rel = planner([], {1: body}, margins=own).relevance(X, {1: plan}, exact=True)
+        for k in range(1, N + 1):
+            if rel[("a", 1)][k - 1]:
+                continue
+            culled += 1
+            Qj = body.transform(Y[k, :2], Y[k, 2])
+            for _ in range(20):  # any compatible pose of the own body
+                r, a, th = eps * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi), rng.uniform(-np.pi, np.pi)
+                own_body = body.transform(X[k, :2] + r * np.array([np.cos(a), np.sin(a)]), th)
+                assert polygon_distance(own_body, Qj) >= D_MIN + own[k] + margins[k]
+    assert culled
 
 
 def test_without_exact_culling_everything_matters_everywhere():

@@ -1,5 +1,8 @@
 """The sets a receiver assumes for a late or lost neighbour (docs/formulation.md §4), checked on a real closed loop:
-they contain the neighbour's true body, and they nest from one step to the next."""
+they contain the neighbour's true body, and they nest from one step to the next.
+
+Disc growth (THEORY10 §3-§4): the set of stage k is the un-grown body at the announced pose plus the disc of
+radius margins(k); a polygon lies inside it iff each of its vertices is within margins(k) of that body."""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from drmpc.core import point_polygon_distance
 from drmpc.exchange import AssumedPlan, reach_per_step
 from drmpc.plant import Plant
 from drmpc.run import DistributedTeam
@@ -33,13 +37,16 @@ def loop():
     return sc, team.params, np.array(states), announced
 
 
-def _inside(P, vertices: np.ndarray, tol: float = 1e-9) -> bool:
-    return bool(np.all(vertices @ P.A.T <= P.b[None, :] + tol))
-
-
-def _stage_set(plan: AssumedPlan, k: int):
+def _stage_body(plan: AssumedPlan, k: int):
     xs = plan.states[k]
-    return plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
+    return plan.body.transform(xs[:2], xs[2])
+
+
+def _inside(plan: AssumedPlan, k: int, vertices: np.ndarray, radius: float | None = None, tol: float = 1e-9) -> bool:
+    """The polygon with these vertices lies in the body of stage k plus the disc ``radius`` (default its margin)."""
+    E = _stage_body(plan, k)
+    r = float(plan.margins[k]) if radius is None else radius
+    return max(point_polygon_distance(v, E) for v in vertices) <= r + tol
 
 
 def _body_at(params, i: int, x: np.ndarray) -> np.ndarray:
@@ -53,11 +60,14 @@ def test_shift_indexes_states_and_margins_as_formulated():
     X = np.arange(3 * (N + 1), dtype=float).reshape(N + 1, 3)
     s = np.array([0.0, 0.1, 0.25, 0.4, 0.6, 0.9])
     p = AssumedPlan("a", 4, X, s, box(0.4, 0.3))
-    q = p.shifted(2, e=0.05, reach=1.0)
+    q = p.shifted(2, reach=1.0)
     assert q.step == 6
     assert np.array_equal(q.states, X[[2, 3, 4, 5, 5, 5]])
-    # stage k keeps s(k), grows by n e, and by reach for every step past the horizon
-    assert np.allclose(q.margins, s + 2 * 0.05 + np.array([0, 0, 0, 0, 1, 2]) * 1.0)
+    # states and margins shift by n; past the horizon the margin grows by reach + s(N) - s(N-1) per step
+    idx = [2, 3, 4, 5, 5, 5]
+    assert np.allclose(q.margins, s[idx] + np.array([0, 0, 0, 0, 1, 2]) * (1.0 + 0.3))
+    # the old e argument is accepted and ignored (the margins carry the compatibility part)
+    np.testing.assert_array_equal(p.shifted(2, 0.05, 1.0).margins, q.margins)
     assert p.shifted(0, 0.05) is p
     r = p.reachable(7, reach=1.0, m1=0.01, stop_steps=4)
     n = np.minimum(np.arange(N + 1) + 3, 4)
@@ -75,19 +85,21 @@ def test_shifted_sets_contain_the_true_body_and_nest(loop):
             reach = reach_per_step(sc.dt, p.s_bar, p.rho, p.omega_max)
             P = announced[t][a.id]
             for n in range(1, 5):
-                Q = P.shifted(n, p.e, reach)
-                Qn = P.shifted(n + 1, p.e, reach)
+                Q = P.shifted(n, reach=reach)
+                Qn = P.shifted(n + 1, reach=reach)
                 for k in range(1, N + 1):
                     tau = t + n + k
                     if tau <= T:  # the true body at t+n+k lies in the shifted set of stage k
-                        assert _inside(_stage_set(Q, k), _body_at(params, i, states[tau][i])), (t, a.id, n, k)
+                        assert _inside(Q, k, _body_at(params, i, states[tau][i])), (t, a.id, n, k)
                         checked += 1
                     if k < N:  # nesting: one more missed step, one stage less, a set inside the old one
                         assert Qn.margins[k] <= Q.margins[k + 1] + 1e-12
                         assert np.array_equal(Qn.states[k], Q.states[k + 1])
-                        if t + n + 1 < T:  # and the plan that does arrive then lies inside it too
-                            fresh = _stage_set(announced[t + n + 1][a.id], k)
-                            assert _inside(_stage_set(Q, k + 1), fresh.vertices), (t, a.id, n, k)
+                        if t + n + 1 < T:  # and the plan that does arrive then lies inside it too: its body
+                            fresh = announced[t + n + 1][a.id]  # is within Q's margin minus its own of Q's body
+                            room = float(Q.margins[k + 1] - fresh.margins[k])
+                            verts = _stage_body(fresh, k).vertices
+                            assert _inside(Q, k + 1, verts, radius=room), (t, a.id, n, k)
     assert checked > 1000
 
 
@@ -102,4 +114,4 @@ def test_reachable_set_contains_the_true_body(loop):
             R = announced[t][a.id].reachable(t, reach, m1, stop_steps=None)
             for k in range(0, N + 1):
                 if t + k <= T:
-                    assert _inside(_stage_set(R, k), _body_at(params, i, states[t + k][i])), (t, a.id, k)
+                    assert _inside(R, k, _body_at(params, i, states[t + k][i])), (t, a.id, k)

@@ -62,19 +62,22 @@ def test_nominal_builds_the_same_problem_with_other_numbers(paper):
         assert br["problem"] is bn["problem"] and br["solver"] is bn["solver"]  # one compiled structure serves both
         prob = br["problem"]
         ir, inn = br["args"], bn["args"]
-        # parameters: only the body margins m(k) differ
+        # parameters: only the terminal radius may differ (beta vs alpha - r_p(N), a parameter of the scaled row)
         diff = np.flatnonzero(ir["p"] != inn["p"])
-        m_slice = prob.params.slices["m"][0]
-        assert diff.size and set(diff) <= set(range(m_slice.start, m_slice.stop))
+        beta_slice = prob.params.slices["inv_beta"][0]
+        assert set(diff) <= set(range(beta_slice.start, beta_slice.stop))
         # variable bounds: only the tightened workspace rows of the positions
         pos = {prob.x_slice(k).start + c for k in range(1, paper.horizon + 1) for c in (0, 1)}
         for key in ("lbx", "ubx"):
             d = np.flatnonzero(ir[key] != inn[key])
             assert d.size and set(d) <= pos, key
-        # constraint bounds: only the terminal row (beta vs alpha - r_p(N)) may differ
-        for key in ("lbg", "ubg"):
-            d = np.flatnonzero(ir[key] != inn[key])
-            assert set(d) <= {prob.n_g - 1}, key
+        # constraint bounds (disc growth): only the distance rows' lower bounds, by the body margin m(k)
+        rows = {prob.distance_row(s, k): (s, k) for s in range(len(table)) for k in range(1, N + 1)}
+        d = np.flatnonzero(ir["lbg"] != inn["lbg"])
+        assert d.size and set(d) <= set(rows)
+        for r, (_, k) in rows.items():
+            assert ir["lbg"][r] - inn["lbg"][r] == pytest.approx(rob[i].m[k] - nom[i].m[k], abs=1e-15)
+        np.testing.assert_array_equal(ir["ubg"], inn["ubg"])
         # and the neighbours see the announced margins s, which differ by m
         np.testing.assert_allclose(ar.assumed_plan(0).margins - an.assumed_plan(0).margins, rob[i].m, atol=1e-15)
 

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from builders import make_scenario
-from drmpc.core import euler_np
+from drmpc.core import euler_np, stagewise, step_np
 from drmpc.core import geometry as geo
 from drmpc.design import kappa_np
 from drmpc.errors import GuaranteeError
 from drmpc.run import DistributedTeam, run
 from drmpc.scenario import PlantSpec
+from drmpc.solve import SCALED_TOL
 
 
 @pytest.fixture(scope="module")
@@ -37,29 +38,31 @@ def test_solutions_satisfy_compatibility_and_tightened_constraints(team_t0):
         X, U = r.X, r.U
         xhat = plans[ag.id].states
         np.testing.assert_allclose(X[0], states[ag.index], atol=1e-12)
-        # dynamics
+        # dynamics: the agent's prediction model
         for k in range(sc.horizon):
-            np.testing.assert_allclose(X[k + 1], euler_np(X[k], U[k], p.ell, sc.dt), atol=1e-7)
-        # compatibility, k = 1..N
-        assert np.all(np.linalg.norm(X[1:, :2] - xhat[1:, :2], axis=1) <= p.eps_p + 1e-7)
-        assert np.all(np.abs(X[1:, 2] - xhat[1:, 2]) <= p.eps_theta + 1e-7)
+            np.testing.assert_allclose(X[k + 1], step_np(ag.model, X[k], U[k], p.ell, sc.dt), atol=1e-7)
+        # stage-wise compatibility, k = 1..N, within the radius itself (checked in metres on acceptance)
+        eps_p, eps_th = stagewise(p.eps_p, sc.horizon), stagewise(p.eps_theta, sc.horizon)
+        assert np.all(np.linalg.norm(X[1:, :2] - xhat[1:, :2], axis=1) <= eps_p[1:] + SCALED_TOL)
+        assert np.all(np.abs(X[1:, 2] - xhat[1:, 2]) <= eps_th[1:] + SCALED_TOL)
         # inputs and tightened workspace
         assert np.all(np.abs(U[:, 0]) <= p.v_max + 1e-9) and np.all(np.abs(U[:, 1]) <= p.omega_max + 1e-9)
         r_p = p.tube.r_p
         assert np.all(X[:, 0] >= x0 + r_p - 1e-7) and np.all(X[:, 0] <= x1 - r_p + 1e-7)
         assert np.all(X[:, 1] >= y0 + r_p - 1e-7) and np.all(X[:, 1] <= y1 - r_p + 1e-7)
         # tightened terminal constraint
-        assert np.linalg.norm(X[-1, :2] - p.goal) <= p.beta + 1e-7
-        # avoidance, checked with exact polygon distances of the grown bodies (not the dual rows)
+        assert np.linalg.norm(X[-1, :2] - p.goal) <= p.beta + SCALED_TOL
+        # avoidance with disc growth, checked with exact polygon distances of the UN-GROWN bodies (not the
+        # dual rows): d_min + m_i(k) from obstacles, d_min + m_i(k) + s_j(k) from announced neighbours
         for k in range(1, sc.horizon + 1):
-            Di = p.body.grow(p.m[k]).transform(X[k, :2], X[k, 2])
+            Di = p.body.transform(X[k, :2], X[k, 2])
             for o in sc.obstacles:
-                assert geo.polygon_distance(Di, o.polytope) >= d_min - 1e-6
+                assert geo.polygon_distance(Di, o.polytope) >= d_min + p.m[k] - 1e-6
             for j in ag.neighbours:
                 pj = team.params[j]
                 xj = plans[pj.id].states[k]
-                Qj = pj.body.grow(pj.s[k]).transform(xj[:2], xj[2])
-                assert geo.polygon_distance(Di, Qj) >= d_min - 1e-6
+                Qj = pj.body.transform(xj[:2], xj[2])
+                assert geo.polygon_distance(Di, Qj) >= d_min + p.m[k] + plans[pj.id].margins[k] - 1e-6
 
 
 def test_assumed_trajectory_is_the_shifted_plan_with_kappa(team_t0):
@@ -69,7 +72,7 @@ def test_assumed_trajectory_is_the_shifted_plan_with_kappa(team_t0):
         np.testing.assert_array_equal(ag.Uhat[:-1], r.U[1:])
         uN = kappa_np(r.X[-1], ag.p.goal, ag.p.k_f, ag.p.ell)
         np.testing.assert_allclose(ag.Uhat[-1], uN)
-        np.testing.assert_allclose(ag.Xhat[-1], euler_np(r.X[-1], uN, ag.p.ell, sc.dt))
+        np.testing.assert_allclose(ag.Xhat[-1], step_np(ag.model, r.X[-1], uN, ag.p.ell, sc.dt))
         # what the agent announces next is exactly that, with its margins s(k)
         nxt = ag.assumed_plan(1)
         np.testing.assert_array_equal(nxt.states, ag.Xhat)
@@ -208,12 +211,14 @@ def test_culled_constraints_hold_anyway_over_several_steps():
             slots_used.append(r.slots)
             p = ag.p
             for k in range(1, sc.horizon + 1):
-                Di = p.body.grow(p.m[k]).transform(r.X[k, :2], r.X[k, 2])
+                Di = p.body.transform(r.X[k, :2], r.X[k, 2])
                 for o in sc.obstacles:
-                    assert geo.polygon_distance(Di, o.polytope) >= d_min - 1e-6
+                    assert geo.polygon_distance(Di, o.polytope) >= d_min + p.m[k] - 1e-6
                 for j in ag.neighbours:
-                    pj, xj = team.params[j], plans[team.params[j].id].states[k]
-                    assert geo.polygon_distance(Di, pj.body.grow(pj.s[k]).transform(xj[:2], xj[2])) >= d_min - 1e-6
+                    pj, plan = team.params[j], plans[team.params[j].id]
+                    xj = plan.states[k]
+                    need = d_min + p.m[k] + plan.margins[k]
+                    assert geo.polygon_distance(Di, pj.body.transform(xj[:2], xj[2])) >= need - 1e-6
         states = np.array([euler_np(states[i], res[i].u, team.params[i].ell, sc.dt) for i in range(4)])
     # culling really removed work: fewer slots than the 2 obstacles + 3 neighbours on average
     assert np.mean(slots_used) < 5

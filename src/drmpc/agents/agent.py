@@ -3,7 +3,15 @@
 The agent owns its previous solution and its assumed trajectory; each step it takes the measured state and
 the neighbours' assumed plans, solves Problem 2 with a warm start from the shifted previous solution and
 returns the input to apply. A failed solve never raises: the agent applies its assumed (shifted) plan from the
-measured state, announces it, and reports ``status = "fallback"``.
+measured state, announces it, and reports ``status = "fallback"``; before it does, that candidate is checked
+with exact geometry against the rows of the problem it replaces (:meth:`Agent.check_plan`), and a candidate
+that breaks one is still applied (nothing better exists) but reported (``fallback_infeasible``).
+
+The prediction model is the agent's ``model`` (``exact`` ZOH or ``euler``): the problem's dynamics rows, the
+candidate, the assumed trajectory's extension and the initial plan's guesses all use it. Margins follow disc
+growth (THEORY10 §3): the own body and the neighbours' bodies are never grown, m_i(k) and s_j(k) are added to
+d_min on the right-hand side of the distance rows. A measured heading is unwrapped to the branch of the
+assumed one before use.
 
 Which obstacles and neighbours enter the problem at which stage, and in which slot, is decided every step,
 exactly, by the agent's :class:`~drmpc.agents.slots.SlotPlanner` (culling by the compatibility bound); what
@@ -17,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from ..core import euler_np
-from ..design import AgentParams, grown_radii, kappa_np
+from ..core import stagewise, step_np
+from ..design import AgentParams, kappa_np
 from ..exchange import AssumedPlan
 from ..scenario import Scenario, SolverSpec, neighbour_graph
-from ..solve import CompiledSolver, LocalProblem, ProblemShape, SolveResult
+from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
+from .check import PlanCheck, check_plan
 from .guess import dual_guess
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
 from .warm import SlotMemory, WarmStart
@@ -99,14 +108,25 @@ class Agent:
         self.obstacles = [o.polytope for o in scenario.obstacles]
         self.F = max([O.n_faces for O in self.obstacles] + [params[j].body.n_faces for j in self.neighbours] + [3])
         self.nG = p.body.n_faces
+        #: the prediction model (DESIGN's AgentParams.model; the paper's Euler model for params without one)
+        self.model = str(getattr(p, "model", "euler"))
+        #: stage-wise compatibility radii and disc margins, k = 0..N (index 0 of eps unused)
+        self.eps_p = stagewise(p.eps_p, N)
+        self.eps_theta = stagewise(p.eps_theta, N)
+        self.m = stagewise(p.m, N)
         self.obs_A = np.zeros((len(self.obstacles), self.F, 2))
         self.obs_b = np.ones((len(self.obstacles), self.F))
         for o, O in enumerate(self.obstacles):
             self.obs_A[o], self.obs_b[o] = O.padded(self.F)
-        # culling radii: own grown body about the head point plus eps_p
-        self.R_own = grown_radii(p.body, p.m) + (p.eps_p if np.isfinite(p.eps_p) else np.inf)
+        # culling radii: the own un-grown body about the head point plus eps_p(k) (inf: no bound at that stage)
+        self.R_own = float(p.body.radius()) + np.where(np.isfinite(self.eps_p), self.eps_p, np.inf)
         self.slots = SlotPlanner(
-            N, self.obstacles, {j: params[j].body for j in self.neighbours}, self.R_own, scenario.controller.d_min
+            N,
+            self.obstacles,
+            {j: params[j].body for j in self.neighbours},
+            self.R_own,
+            scenario.controller.d_min,
+            self.m,
         )
         self.max_slots = self.slots.max_slots
         self.sizes = self.slots.sizes
@@ -120,7 +140,7 @@ class Agent:
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int) -> ProblemShape:
-        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F)
+        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F, model=self.model)
 
     @property
     def full_shape(self) -> ProblemShape:
@@ -162,7 +182,7 @@ class Agent:
         X[0] = measured
         for k in range(N):
             U[k] = self.Uhat[k] if (k < N - 1 or self._fresh) else self.kappa(X[k])
-            X[k + 1] = euler_np(X[k], U[k], self.p.ell, self.scenario.dt)
+            X[k + 1] = step_np(self.model, X[k], U[k], self.p.ell, self.scenario.dt)
         return X, U
 
     def force_failure(self, steps: set[int]) -> None:
@@ -178,9 +198,9 @@ class Agent:
     def relevance(self, plans: dict[str, AssumedPlan], compat: bool = True) -> dict[Key, np.ndarray]:
         """For every obstacle and neighbour with a plan: the stages k = 1..N (bool mask) where it can matter.
 
-        Exact culling needs the compatibility constraint (``compat``) and a finite eps_p; without them, or
-        with ``cull = False``, everything matters everywhere."""
-        exact = self.cull and compat and np.isfinite(self.p.eps_p)
+        Exact culling needs the compatibility constraint (``compat``) and a finite eps_p(k) (a stage without
+        one keeps everything); without them, or with ``cull = False``, everything matters everywhere."""
+        exact = self.cull and compat and bool(np.any(np.isfinite(self.eps_p[1:])))
         by_index = {j: plans.get(self.all[j].id) for j in self.neighbours}
         return self.slots.relevance(self.Xhat, {j: plan for j, plan in by_index.items() if plan is not None}, exact)
 
@@ -223,11 +243,12 @@ class Agent:
             weights=self.weights,
             G=p.body.A,
             g=p.body.b,
-            m=p.m,
             slot_A=slot_A,
             slot_b=slot_b,
+            **self.radii(compat),
         )
-        lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat)
+        margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)
+        lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat, margins=margins)
         w0 = prob.join_w(Xc, Uc, D)
         lam_x0, lam_g0 = self.warm.multipliers(prob, LX, LG)
         return dict(
@@ -235,46 +256,120 @@ class Agent:
             solver=solver,
             table=table,
             candidate=(Xc, Uc),
-            args=dict(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0),
+            margins=margins,
+            args=dict(
+                x0=w0,
+                p=pv,
+                lbx=lbx,
+                ubx=ubx,
+                lbg=lbg,
+                ubg=ubg,
+                lam_g0=lam_g0,
+                lam_x0=lam_x0,
+                scaled=self.scaled(prob, compat),
+            ),
         )
 
+    def radii(self, compat: bool = True) -> dict[str, Any]:
+        """The radii of the scaled rows (:meth:`LocalProblem.param_vector` keywords)."""
+        p = self.p
+        return dict(
+            eps_p=self.eps_p if compat else np.inf,
+            eps_theta=self.eps_theta if compat else np.inf,
+            beta=p.beta if p.strict else None,
+        )
+
+    def scaled(self, prob: LocalProblem, compat: bool = True) -> ScaledRows:
+        """The scaled rows of this agent's problem ``prob`` with their radii (checked in metres)."""
+        return prob.scaled(**self.radii(compat), compat=compat)
+
+    def slot_margins(self, table: SlotTable, margins_of: Any) -> np.ndarray:
+        """Disc margins ``(slots, N)`` added to d_min on the distance rows: m_i(k) for an obstacle,
+        m_i(k) + s_j(k) for neighbour j (``margins_of(j)`` = its announced margins, k = 0..N)."""
+        N = self.N
+        out = np.zeros((len(table), N))
+        cache: dict[int, np.ndarray] = {}
+        for s, row in enumerate(table):
+            for k0, key in enumerate(row):
+                if key is None:
+                    continue
+                kind, idx = key
+                out[s, k0] = self.m[k0 + 1]
+                if kind == "a":
+                    if idx not in cache:
+                        cache[idx] = stagewise(margins_of(idx), N)
+                    out[s, k0] += cache[idx][k0 + 1]
+        return out
+
     def bounds(
-        self, prob: LocalProblem, active: np.ndarray, *, compat: bool = True
+        self,
+        prob: LocalProblem,
+        active: np.ndarray,
+        *,
+        compat: bool = True,
+        margins: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lbx, ubx, lbg, ubg) of this agent's problem ``prob`` with the slot activity ``active (slots, N)``;
-        ``compat = False`` drops the compatibility constraint."""
+        """(lbx, ubx, lbg, ubg) of this agent's problem ``prob`` with the slot activity ``active (slots, N)``
+        and the slots' disc margins ``margins (slots, N)`` (see :meth:`slot_margins`); ``compat = False``
+        drops the compatibility constraint."""
         p = self.p
         return prob.bounds(
             v_max=p.v_max,
             omega_max=p.omega_max,
             workspace=self.scenario.workspace,
             r_p=p.tube.r_p,
-            eps_p=p.eps_p if compat else np.inf,
-            eps_theta=p.eps_theta if compat else np.inf,
+            eps_p=self.eps_p if compat else np.inf,
+            eps_theta=self.eps_theta if compat else np.inf,
             beta=p.beta if p.strict else None,
             d_min=self.scenario.controller.d_min,
             active=active,
+            margins=margins,
         )
 
     def dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:
-        """Exact duals of slot ``key`` at stage k for this agent's body at ``pose`` (a warm start without memory)."""
+        """Exact duals of slot ``key`` at stage k for this agent's UN-GROWN body at ``pose`` and the un-grown
+        obstacle or neighbour body (disc growth: the margins are not in the dual rows), a warm start without
+        memory."""
         kind, idx = key
         if kind == "o":
             other = self.obstacles[idx]
         else:
             plan = plans[self.all[idx].id]
             xs = plan.states[k]
-            other = plan.body.grow(float(plan.margins[k])).transform(xs[:2], xs[2])
-        return dual_guess(self.p.body, pose, float(self.p.m[k]), other, self.F)
+            other = plan.body.transform(xs[:2], xs[2])
+        return dual_guess(self.p.body, pose, 0.0, other, self.F)
 
     def remember(self, prob: LocalProblem, table: SlotTable, res: SolveResult, *, shift: bool = True) -> None:
         """Keep the solution's duals and multipliers per key, shifted one stage for the next step
         (``shift=False``: as they are, for a solve whose stages the next one shares, the initial plan)."""
         self.warm.remember(prob, table, res.w, res.lam_x, res.lam_g, shift=shift)
 
+    def unwrap(self, measured: np.ndarray) -> np.ndarray:
+        """The measured state with its heading on the branch of the assumed one: theta_hat(0) + wrap(theta -
+        theta_hat(0)) (a robot's heading reported modulo 2 pi is the same pose). Written as theta minus whole
+        turns, so a heading already on the branch is returned bit for bit."""
+        x = np.array(measured, float)
+        turns = np.round((x[2] - float(self.Xhat[0, 2])) / (2.0 * np.pi))
+        if turns != 0.0:
+            x[2] = x[2] - 2.0 * np.pi * turns
+        return x
+
+    def check_plan(
+        self,
+        X: np.ndarray,
+        U: np.ndarray,
+        plans: dict[str, AssumedPlan],
+        table: SlotTable,
+        *,
+        compat: bool = True,
+    ) -> PlanCheck:
+        """The plan ``(X, U)`` against the rows of this step's problem with slot table ``table``, in exact
+        geometry (:func:`drmpc.agents.check.check_plan`)."""
+        return check_plan(self, X, U, plans, table, compat=compat)
+
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
-        measured = np.asarray(measured, float)
+        measured = self.unwrap(measured)
         inp = self.build_inputs(measured, plans)
         Xc, Uc = inp["candidate"]
         prob, table = inp["problem"], inp["table"]
@@ -284,6 +379,7 @@ class Agent:
         else:
             res = inp["solver"].solve(**inp["args"])
             detail = "" if res.ok else res.status
+        extra: dict[str, Any] = {}
         if res is not None and res.ok:
             X, U = prob.unpack(res.w)
             self.remember(prob, table, res)
@@ -292,6 +388,12 @@ class Agent:
             X, U = Xc, Uc
             self.warm.forget()  # a failed solve's multipliers are no guide
             status = "fallback"
+            chk = self.check_plan(X, U, plans, table)
+            extra["fallback_check"] = chk.as_dict()
+            if not chk.ok:
+                # applied all the same (nothing better exists), but said
+                detail = f"{detail}; fallback_infeasible: {chk.describe()}"
+                extra["events"] = [{"kind": "fallback_infeasible", "detail": chk.describe()}]
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
@@ -308,12 +410,13 @@ class Agent:
             detail=detail,
             cost=res.cost if res is not None and res.ok else float("nan"),
             slots=len(table),
+            extra=extra,
         )
 
     def shift(self, X: np.ndarray, U: np.ndarray) -> None:
         """Assumed trajectory for t + 1 (docs/formulation.md §4): drop the first step, append kappa."""
         uN = self.kappa(X[-1])
-        self.Xhat = np.vstack([X[1:], euler_np(X[-1], uN, self.p.ell, self.scenario.dt)])
+        self.Xhat = np.vstack([X[1:], step_np(self.model, X[-1], uN, self.p.ell, self.scenario.dt)])
         self.Uhat = np.vstack([U[1:], uN])
         self._fresh = False
 

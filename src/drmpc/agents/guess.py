@@ -13,7 +13,7 @@ import heapq
 
 import numpy as np
 
-from ..core import Polytope, closest_points, euler_np, point_polygon_distance, sat_penetration
+from ..core import Polytope, closest_points, point_polygon_distance, sat_penetration, stagewise, step_np
 from ..design import AgentParams
 
 
@@ -99,7 +99,8 @@ def _resample(path: np.ndarray, n: int) -> np.ndarray:
 def track_path(
     p: AgentParams, path: np.ndarray, N: int, dt: float, delay: int = 0, arrive: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Roll out the model tracking ``path`` with saturated feedback linearisation of the head point.
+    """Roll out the agent's prediction model (``p.model``; Euler for params without one) tracking ``path``
+    with saturated feedback linearisation of the head point.
 
     The robot waits ``delay`` steps, then follows equally spaced targets to reach the path's end at step
     ``arrive`` (default N - 1). Returns states ``(N+1, 3)`` and inputs ``(N, 2)`` inside the input box.
@@ -110,6 +111,7 @@ def track_path(
     X = np.empty((N + 1, 3))
     U = np.empty((N, 2))
     X[0] = p.start
+    model = str(getattr(p, "model", "euler"))
     for k in range(N):
         j = min(max(k + 1 - delay, 0), moving)
         tgt = targets[j]
@@ -117,7 +119,7 @@ def track_path(
         e = (tgt - X[k, :2]) / dt
         u = np.array([c * e[0] + s * e[1], (-s * e[0] + c * e[1]) / p.ell])
         U[k] = np.clip(u, [-p.v_max, -p.omega_max], [p.v_max, p.omega_max])
-        X[k + 1] = euler_np(X[k], U[k], p.ell, dt)
+        X[k + 1] = step_np(model, X[k], U[k], p.ell, dt)
     return X, U
 
 
@@ -163,11 +165,12 @@ def ranked_guesses(
     d_min: float,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Candidates ranked: those whose bounding discs keep clear of ``others`` (params, planned states) and of
-    the obstacles, in order of preference, then the others by decreasing clearance."""
-    from ..design import grown_radii
+    the obstacles, in order of preference, then the others by decreasing clearance.
 
-    R_m = grown_radii(p.body, p.m)
-    other_R = [grown_radii(q.body, q.s) for q, _ in others]
+    Disc growth: agent i's body at stage k lies in the disc rho_i + m_i(k) about its head point, an announced
+    set of q in the disc rho_q + s_q(k)."""
+    R_m = p.body.radius() + stagewise(p.m, N)
+    other_R = [q.body.radius() + stagewise(q.s, N) for q, _ in others]
     clear_ones, rest = [], []
     for _, X, U in candidate_guesses(p, obstacles, N, dt, workspace):
         clear = np.inf
@@ -208,7 +211,8 @@ def _cone_coeffs(normals: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def dual_guess(body: Polytope, pose: np.ndarray, margin: float, other: Polytope, n_faces: int) -> np.ndarray:
-    """(lambda, mu) of the dual avoidance rows for a body at ``pose`` (grown by ``margin``) and ``other``.
+    """(lambda, mu) of the dual avoidance rows for a body at ``pose`` (grown by ``margin``; 0 under disc growth,
+    where the rows use the un-grown body) and ``other``.
 
     Built from the separating direction z between the closest points: A^T lambda = z (unit),
     G^T mu = -R^T z. This satisfies the equality and norm rows exactly and, for disjoint polygons, makes the

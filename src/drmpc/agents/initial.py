@@ -1,8 +1,9 @@
 """The initial plan (docs/formulation.md §9): a plan for every agent that is feasible *together*.
 
 ``joint`` (default): one centralised NLP over all agents' local problems, in which each agent's slots see
-the other agents' *planned* bodies grown by their announced margins s_j(k) (the same constraint the agents
-impose on themselves at t = 0), initialised by a priority-ordered sequential solve.
+the other agents' *planned* (un-grown) bodies with their announced disc margins s_j(k) on the rows' lower
+bounds (the same constraint the agents impose on themselves at t = 0), initialised by a priority-ordered
+sequential solve.
 ``sequential``: the priority-ordered solve alone (agent 1 plans first; each later agent avoids the earlier
 ones' plans), accepted only if the exact-geometry check of condition 6 passes.
 ``stationary``: every agent stays put (feasible only with a relaxed terminal constraint and a clear start).
@@ -22,11 +23,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..design import grown_radii
+from ..core import stagewise
 from ..errors import InitialPlanError
 from ..exchange import AssumedPlan
 from ..scenario import Scenario, SolverSpec
-from ..solve import CompiledSolver, LocalProblem
+from ..solve import CompiledSolver, LocalProblem, ScaledRows
 from .agent import Agent
 from .guess import ranked_guesses
 from .slots import Key
@@ -52,13 +53,19 @@ class InitialPlan:
     iterations: int = 0
 
 
+def _disc(ag: Agent, margins: np.ndarray) -> np.ndarray:
+    """Radii (N+1,) of the discs about the head point holding ``ag``'s body plus ``margins`` (disc growth)."""
+    return float(ag.p.body.radius()) + stagewise(margins, ag.N)
+
+
 def _static_table(keys: list[Key], N: int) -> list[list[Key | None]]:
     return [[key] * N for key in keys]
 
 
 class JointProblem:
     """All agents' local problems stacked; each agent's neighbour slots hold the other agents' bodies at
-    their *planned* poses, grown by ``margins[j]`` (s_j for the initial plan, m_j for a centralised MPC).
+    their *planned* poses, un-grown, with ``margins[j]`` (s_j for the initial plan, m_j for a centralised MPC)
+    added to the rows' lower bounds (disc growth).
 
     ``pairs[i]`` lists the agents coupled to agent i (default: all its neighbours). Parameters of the
     joint NLP are the agents' initial states ``(3 A,)``.
@@ -66,6 +73,7 @@ class JointProblem:
 
     def __init__(self, agents: list[Agent], margins: list[np.ndarray], pairs: list[list[int]] | None = None) -> None:
         self.agents = agents
+        self.margins = [np.asarray(m, float) for m in margins]
         A = len(agents)
         # keys and pairs use the agents' own (global) indices; pos maps them to their place in this problem
         pos = {a.index: n for n, a in enumerate(agents)}
@@ -103,9 +111,9 @@ class JointProblem:
                 weights=ag.weights,
                 G=ag.p.body.A,
                 g=ag.p.body.b,
-                m=ag.p.m,
                 slot_A=slot_A,
                 slot_b=slot_b,
+                **ag.radii(compat=False),
             )
             p_i = ca.MX(ca.DM(base))
             p_i[prob.params.slices["x0"][0]] = P[3 * i : 3 * i + 3]
@@ -122,9 +130,8 @@ class JointProblem:
                     c, sn = ca.cos(Xj[k, 2]), ca.sin(Xj[k, 2])
                     a0 = ca.vertcat(Gj[:, 0] * c - Gj[:, 1] * sn, ca.DM.zeros(F - nf))
                     a1 = ca.vertcat(Gj[:, 0] * sn + Gj[:, 1] * c, ca.DM.zeros(F - nf))
-                    bk = ca.vertcat(
-                        gj + margins[pos[j]][k + 1] + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf)
-                    )
+                    # un-grown body of j at its planned pose (its margin is on the row's lower bound)
+                    bk = ca.vertcat(gj + a0[:nf] * Xj[k, 0] + a1[:nf] * Xj[k, 1], ca.DM.ones(F - nf))
                     Arows.append(ca.reshape(ca.horzcat(a0, a1).T, 2 * F, 1))  # row-major (F, 2)
                     brows.append(bk)
                 p_i[a_sl.start + s * N * F * 2 : a_sl.start + (s + 1) * N * F * 2] = ca.vertcat(*Arows)
@@ -148,11 +155,21 @@ class JointProblem:
         return out
 
     def bounds(self, *, compat: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Stacked (lbx, ubx, lbg, ubg); compatibility off by default (no assumed trajectory)."""
+        """Stacked (lbx, ubx, lbg, ubg); compatibility off by default (no assumed trajectory). The distance
+        rows' lower bounds carry the disc margins: d_min + m_i(k), and + margins_j(k) for agent j."""
         parts = []
-        for ag, prob in zip(self.agents, self.problems, strict=True):
-            parts.append(ag.bounds(prob, np.ones((prob.shape.slots, ag.N), bool), compat=compat))
+        for i, (ag, prob) in enumerate(zip(self.agents, self.problems, strict=True)):
+            marg = ag.slot_margins(self.tables[i], lambda j: self.margins[self.pos[j]])
+            parts.append(ag.bounds(prob, np.ones((prob.shape.slots, ag.N), bool), compat=compat, margins=marg))
         return tuple(np.concatenate([b[i] for b in parts]) for i in range(4))  # type: ignore[return-value]
+
+    def scaled(self) -> ScaledRows:
+        """The stacked problems' scaled rows (terminal radii; compatibility is off), for the check in metres."""
+        parts, off = [], 0
+        for ag, prob in zip(self.agents, self.problems, strict=True):
+            parts.append(ag.scaled(prob, compat=False).offset(off))
+            off += prob.n_g
+        return ScaledRows.stack(parts)
 
     def warm_start(self, X: list[np.ndarray], U: list[np.ndarray]) -> np.ndarray:
         """Primal start: the given plans (one per agent of this problem) and exact duals at their poses."""
@@ -192,10 +209,10 @@ def _near_pairs(
     """For every agent, the candidates whose plans come within their bounding discs plus ``margin``."""
     out = []
     for i, ag in enumerate(agents):
-        Ri = grown_radii(ag.p.body, ag.p.m)[1:]
+        Ri = _disc(ag, ag.p.m)[1:]
         keep = []
         for j in candidates[i]:
-            Rj = grown_radii(agents[j].p.body, agents[j].p.s)[1:]
+            Rj = _disc(agents[j], agents[j].p.s)[1:]
             d = np.linalg.norm(X[i][1:, :2] - X[j][1:, :2], axis=1)
             if np.any(d < Ri + Rj + ag.scenario.controller.d_min + margin):
                 keep.append(j)
@@ -225,11 +242,11 @@ def _sequential(
         earlier = [] if alone else [j for j in ag.neighbours if j in placed]
         others = [(ag.all[j], placed[j]) for j in earlier]
         guesses = ranked_guesses(ag.p, others, obstacles, N, dt, scenario.workspace, d_min)
-        Ri = grown_radii(ag.p.body, ag.p.m)[1:]
+        Ri = _disc(ag, ag.p.m)[1:]
         for attempt, (X, U) in enumerate(guesses[:TRIES]):
             keep = []
             for j in earlier:
-                Rj = grown_radii(ag.all[j].body, ag.all[j].s)[1:]
+                Rj = ag.all[j].body.radius() + stagewise(ag.all[j].s, N)[1:]
                 d = np.linalg.norm(X[1:, :2] - placed[j][1:, :2], axis=1)
                 if np.any(d < Ri + Rj + d_min + 2 * PAIR_MARGIN):
                     keep.append(j)
@@ -302,7 +319,7 @@ def initial_plan(
                 lbx, ubx, lbg, ubg = jp.bounds()
                 p0 = np.concatenate([a.p.start for a in sub])
                 x0 = jp.warm_start([Xs[i] for i in group], [Us[i] for i in group])
-                res = solver.solve(x0=x0, p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                res = solver.solve(x0=x0, p=p0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, scaled=jp.scaled())
                 iters += res.iterations
                 if res.ok:
                     break
@@ -347,22 +364,25 @@ def initial_plan(
 def _violating_pairs(
     scenario: Scenario, agents: list[Agent], X: np.ndarray, tol: float = 1e-6
 ) -> list[tuple[int, int]]:
-    """(i, j) where agent i's grown body comes closer than d_min to j's announced set at some stage
-    (exact polygon distances, bounding discs first)."""
+    """(i, j) where agent i's body comes closer than d_min + m_i(k) + s_j(k) to j's announced body at some
+    stage (disc growth; exact polygon distances of the un-grown bodies, bounding discs first)."""
     from ..core import polygon_distance
 
     d_min = scenario.controller.d_min
     out = []
     for i, ag in enumerate(agents):
-        Ri = grown_radii(ag.p.body, ag.p.m)
+        mi = stagewise(ag.p.m, ag.N)
+        Ri = float(ag.p.body.radius())
         for j in ag.neighbours:
-            Rj = grown_radii(agents[j].p.body, agents[j].p.s)
+            sj = stagewise(agents[j].p.s, ag.N)
+            Rj = float(agents[j].p.body.radius())
             for k in range(1, ag.N + 1):
-                if np.linalg.norm(X[i, k, :2] - X[j, k, :2]) >= Ri[k] + Rj[k] + d_min:
+                need = d_min + mi[k] + sj[k]
+                if np.linalg.norm(X[i, k, :2] - X[j, k, :2]) >= Ri + Rj + need:
                     continue
-                Di = ag.p.body.grow(float(ag.p.m[k])).transform(X[i, k, :2], X[i, k, 2])
-                Qj = agents[j].p.body.grow(float(agents[j].p.s[k])).transform(X[j, k, :2], X[j, k, 2])
-                if polygon_distance(Di, Qj) < d_min - tol:
+                Di = ag.p.body.transform(X[i, k, :2], X[i, k, 2])
+                Qj = agents[j].p.body.transform(X[j, k, :2], X[j, k, 2])
+                if polygon_distance(Di, Qj) < need - tol:
                     out.append((i, j))
                     break
     return out

@@ -1,12 +1,15 @@
 """Slot planning: which obstacles and neighbours enter an agent's problem, at which stage and in which slot.
 
-The choice is exact, not a heuristic. The compatibility constraint keeps the new plan within eps_p of the
-agent's own assumed trajectory, so its grown body at stage k lies in the disc of radius R_i(m_i(k)) + eps_p
-around p_hat_i(k) (the *reach* of that stage). An obstacle or announced set that keeps d_min from that disc
-cannot constrain any feasible plan and is left out (:func:`relevance`). The rest is packed into the smallest
-prebuilt slot count that fits (:data:`SLOT_SIZES`, :func:`slot_count`), so the problem grows with the agents
-that matter, not with the team, and a key keeps its slot from one step to the next where it can
-(:func:`assign`), so its warm start shifts with it.
+The choice is exact, not a heuristic. The compatibility constraint keeps the new plan within eps_p(k) of the
+agent's own assumed trajectory at stage k, so its (un-grown) body lies in the disc of radius rho_i + eps_p(k)
+around p_hat_i(k) (the *reach* of that stage; rho_i = the largest distance of a body vertex from the head
+point). Under disc growth the row of stage k asks for a distance d_min + m_i(k) to an obstacle and
+d_min + m_i(k) + s_j(k) to a neighbour's un-grown announced body, which lies in the disc of radius rho_j about
+p_hat_j(k). An obstacle or neighbour whose disc keeps that distance from the reach (i.e. the disc of radius
+rho_j + s_j(k) keeps d_min + m_i(k)) cannot constrain any feasible plan and is left out (:func:`relevance`).
+The rest is packed into the smallest prebuilt slot count that fits (:data:`SLOT_SIZES`, :func:`slot_count`),
+so the problem grows with the agents that matter, not with the team, and a key keeps its slot from one step
+to the next where it can (:func:`assign`), so its warm start shifts with it.
 
 Everything here is plain numpy on plans and polygons: no solver is needed to plan or to test the slots.
 """
@@ -18,8 +21,8 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from ..core import Polytope
-from ..design import grown_radii
 from ..exchange import AssumedPlan
+from ..solve import SCALED_TOL
 
 #: slot counts for which a solver is built (lazily, once per process): the smallest that fits is used
 SLOT_SIZES: tuple[int, ...] = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
@@ -30,7 +33,8 @@ Key = tuple[str, int]
 #: ``table[s][k-1]``: the key slot s holds at stage k (``None``: the slot is idle there)
 SlotTable = list[list[Key | None]]
 
-_CULL_TOL = 1e-6
+#: what an accepted plan may exceed its compatibility radius by (the acceptance check of drmpc.solve)
+_CULL_TOL = SCALED_TOL
 
 
 def slot_sizes(max_slots: int) -> list[int]:
@@ -104,9 +108,10 @@ def slot_geometry(
 class SlotPlanner:
     """The slot planning of one agent: its obstacles, its neighbours' bodies and the reach of its stages.
 
-    ``own_radii (N+1,)`` is the culling radius of the agent's own grown body about its head point plus eps_p
-    (infinite when there is no compatibility bound: then nothing can be culled). ``table`` is the table of
-    the last step, the one the next :meth:`assign` keeps keys in.
+    ``own_radii (N+1,)`` is the culling radius of the agent's own UN-GROWN body about its head point plus
+    eps_p(k): rho_i + eps_p(k) (infinite where there is no compatibility bound: then nothing can be culled);
+    ``own_margins (N+1,)`` its disc margins m_i(k), which the rows add to d_min (default 0). ``table`` is the
+    table of the last step, the one the next :meth:`assign` keeps keys in.
     """
 
     def __init__(
@@ -116,37 +121,34 @@ class SlotPlanner:
         bodies: Mapping[int, Polytope],
         own_radii: np.ndarray,
         d_min: float,
+        own_margins: np.ndarray | None = None,
     ) -> None:
         self.N = N
         self.obstacles = list(obstacles)
         self.bodies = dict(bodies)  # neighbour index -> its robot-frame body, in the neighbours' order
-        self.own_radii = own_radii
+        self.own_radii = np.asarray(own_radii, float)
+        self.own_margins = np.zeros(N + 1) if own_margins is None else np.asarray(own_margins, float)
         self.d_min = d_min
         self.max_slots = len(self.obstacles) + len(self.bodies)
         self.sizes = slot_sizes(self.max_slots)
         self.table: SlotTable = []
-        self._radii: dict[tuple[int, bytes], np.ndarray] = {}
+        self._rho = {j: float(b.radius()) for j, b in self.bodies.items()}
 
     def neighbour_radii(self, j: int, margins: np.ndarray) -> np.ndarray:
-        """Bounding radii ``(N+1,)`` of neighbour j's body grown by its announced margins (cached)."""
-        key = (j, np.asarray(margins, float).tobytes())
-        r = self._radii.get(key)
-        if r is None:
-            if len(self._radii) > 64:
-                self._radii.clear()
-            r = grown_radii(self.bodies[j], margins)
-            self._radii[key] = r
-        return r
+        """Radii ``(N+1,)`` of the discs about p_hat_j(k) that hold neighbour j's announced set: rho_j + s_j(k)."""
+        return self._rho[j] + np.asarray(margins, float)
 
     def relevance(self, Xhat: np.ndarray, plans: Mapping[int, AssumedPlan], exact: bool) -> dict[Key, np.ndarray]:
         """For every obstacle and every neighbour with a plan in ``plans`` (keyed by agent index): the stages
         k = 1..N (bool mask) where it can matter to a plan near the assumed trajectory ``Xhat (N+1, 3)``.
 
+        A (key, stage) is dropped iff the reach disc keeps ``d_min + m_i(k)`` from the obstacle (a lower bound
+        of the point-polygon distance) or ``d_min + m_i(k) + s_j(k)`` from the neighbour's body disc.
         ``exact = False`` keeps everything everywhere (no culling)."""
         N = self.N
         rel: dict[Key, np.ndarray] = {}
         P = Xhat[1:, :2]
-        reach = self.own_radii[1:] + self.d_min + _CULL_TOL
+        reach = self.own_radii[1:] + self.d_min + self.own_margins[1:] + _CULL_TOL
         for o, O in enumerate(self.obstacles):
             if exact:
                 lb = np.max(P @ O.A.T - O.b[None, :], axis=1)  # lower bound of the point-polygon distance

@@ -1,8 +1,10 @@
 """AssumedPlan: the message agents exchange every step (docs/formulation.md §4).
 
 A plan is plain data: the sender's id, the step it is for, its assumed states xi_hat(k|t) for k = 0..N, the
-announced margins s(k) and its body polygon (robot frame). The receiver builds the announced sets
-Q_j(k|t) = {y : G R(theta_hat)^T (y - p_hat) <= g + s(k)} from it.
+announced margins s(k) and its body polygon (robot frame). Disc growth (THEORY10 §3-§4): the announced set of
+stage k is the UN-GROWN body at the announced pose plus a disc, Q_j(k|t) = E_j(xi_hat(k|t)) + B(s(k)); the
+receiver keeps the body polygon {y : G R(theta_hat)^T (y - p_hat) <= g} (:meth:`AssumedPlan.halfspaces`)
+and puts s(k) on the right-hand side of its distance rows.
 """
 
 from __future__ import annotations
@@ -28,24 +30,26 @@ class AssumedPlan:
         return int(self.states.shape[0]) - 1
 
     def halfspaces(self, n_faces: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Announced sets for k = 1..N: ``A (N, F, 2)``, ``b (N, F)``."""
-        return neighbour_halfspaces(self.body.A, self.body.b, self.states[1:], self.margins[1:], n_faces)
+        """The UN-GROWN body at the announced poses for k = 1..N: ``A (N, F, 2)``, ``b (N, F)`` (the margins
+        s(k) are not in b: they belong on the right-hand side of the distance rows)."""
+        return neighbour_halfspaces(self.body.A, self.body.b, self.states[1:], np.zeros(self.N), n_faces)
 
-    def shifted(self, steps: int, e: float, reach: float = 0.0) -> AssumedPlan:
+    def shifted(self, steps: int, e: object = None, reach: float = 0.0) -> AssumedPlan:
         """The announced sets the receiver must assume ``steps`` = n steps later when no newer plan arrived.
 
-        docs/formulation.md §4: every step the sender's new plan is compatible with its assumed one (a body within e of
-        it), and its next assumed trajectory is that plan shifted one step. So its assumed trajectory at t+n is
-        within n e of the one announced at t, shifted by n, and the set it would announce at t+n for stage k,
-        Q_j(k|t+n) = E(xi_hat_j(k|t+n)) + s_j(k), lies inside E(xi_hat_j(k+n|t)) + (s_j(k) + n e): the states
-        shift by n, the margin of stage k stays s_j(k) and grows by n e. Past the announced horizon (k + n > N)
-        the state is the last one, xi_hat_j(N|t), and the margin grows by ``reach`` for every step beyond it:
-        the sender's terminal controller moves on from there, and ``reach`` (see :func:`reach_per_step`)
-        bounds how far any point of its body moves in one nominal step.
+        THEORY10 §4: every step the sender's new plan is compatible with its assumed one stage-wise (its body at
+        stage k within e(k) of it), its next assumed trajectory is that plan shifted one step, and the announced
+        margins satisfy s(k + 1) = s(k) + e(k + 1). So the set it would announce at t+n for stage k,
+        Q_j(k|t+n) = E(xi_hat_j(k|t+n)) + B(s_j(k)), lies inside E(xi_hat_j(k+n|t)) + B(s_j(k+n)): the states and
+        the margins both shift by n. Past the announced horizon (k + n > N) the state is the last one,
+        xi_hat_j(N|t), and the margin grows by ``reach + s(N) - s(N-1)`` for every step beyond it: the sender's
+        terminal controller moves on from there, ``reach`` (see :func:`reach_per_step`) bounds how far any point
+        of its body moves in one nominal step, and s(N) - s(N-1) = e(N) its deviation from the announced one.
 
         These sets nest from one step to the next (the set for t+n+1, stage k lies inside the set for t+n,
-        stage k+1) because the announced margins satisfy s(k) + e <= s(k+1); and the sender's true set is
-        inside them whether its next plan arrives or not. ``steps <= 0`` returns the plan itself.
+        stage k+1), and the sender's true set is inside them whether its next plan arrives or not.
+        ``steps <= 0`` returns the plan itself. ``e`` is not used any more (the margins carry it); it stays in
+        the signature for the call sites that still pass it.
         """
         n = int(steps)
         if n <= 0:
@@ -54,7 +58,9 @@ class AssumedPlan:
         k = np.arange(N + 1)
         idx = np.minimum(k + n, N)
         beyond = np.maximum(k + n - N, 0).astype(float)
-        margins = np.asarray(self.margins, float) + n * float(e) + beyond * float(reach)
+        s = np.asarray(self.margins, float)
+        grow = float(reach) + (float(s[N] - s[N - 1]) if N >= 1 else 0.0)
+        margins = s[idx] + beyond * grow
         return AssumedPlan(self.agent_id, self.step + n, self.states[idx].copy(), margins, self.body)
 
     def reachable(self, step: int, reach: float, m1: float, stop_steps: int | None = None) -> AssumedPlan:
@@ -62,7 +68,8 @@ class AssumedPlan:
 
         Its true pose at this plan's step is within m1 (one step's disturbance on the body, m(1)) of the
         announced xi_hat(0); from there every step moves any point of its body by at most ``reach + m1``. At
-        time ``step + k`` it is therefore inside the body at xi_hat(0) grown by m1 + n (reach + m1), n = step + k
+        time ``step + k`` it is therefore inside the body at xi_hat(0) plus the disc of radius
+        m1 + n (reach + m1) (disc growth: the margins are disc radii, the body is not grown), n = step + k
         - this plan's step, with n capped at ``stop_steps`` when the robot is known to stop by then (its base's
         command timeout); ``None``: never capped.
         """
@@ -77,9 +84,10 @@ class AssumedPlan:
 
 
 def reach_per_step(dt: float, s_bar: float, rho: float, omega_max: float) -> float:
-    """How far any point of a body moves in one nominal (Euler) step under an input in U: dt (s_bar + rho w_max).
+    """How far any point of a body moves in one step under an input in U: dt (s_bar + rho w_max).
 
-    The head point moves by dt |B(theta) u| <= dt s_bar; a body point at distance <= rho from it turns about it
+    The head point moves by at most dt s_bar (Euler: dt |B(theta) u|; exact: the arc length of a path whose speed
+    is |(v, ell omega)| <= s_bar); a body point at distance <= rho from it turns about it
     by dt |omega| <= dt w_max, moving at most rho dt w_max more. (The forward speed bound v_max alone is not
     enough: the head point also moves sideways by l omega, and the body's far corners by rho omega.)
     """

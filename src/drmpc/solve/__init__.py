@@ -2,8 +2,18 @@
 
 from __future__ import annotations
 
-from .problem import BASE_ROWS, INF, ROWS_PER_SLOT, Layout, LocalProblem, ProblemShape, dual_avoidance
-from .solver import CASADI_OPTIONS, SUCCESS_STATUSES, CompiledSolver, SolveResult, solver_options
+from .problem import (
+    BASE_ROWS,
+    INF,
+    ROWS_PER_SLOT,
+    SCALED_GUARD,
+    Layout,
+    LocalProblem,
+    ProblemShape,
+    ScaledRows,
+    dual_avoidance,
+)
+from .solver import CASADI_OPTIONS, SCALED_TOL, SUCCESS_STATUSES, CompiledSolver, SolveResult, solver_options
 
 __all__ = [
     "BASE_ROWS",
@@ -14,7 +24,10 @@ __all__ = [
     "LocalProblem",
     "ProblemShape",
     "ROWS_PER_SLOT",
+    "SCALED_GUARD",
+    "SCALED_TOL",
     "SUCCESS_STATUSES",
+    "ScaledRows",
     "SolveResult",
     "dual_avoidance",
     "solver_options",

@@ -14,13 +14,29 @@ Constraints, stage-wise::
 
     g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal ]
 
-with ``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
+with ``dyn_k`` the prediction model of the shape (``exact`` ZOH or ``euler``, :func:`drmpc.core.model_step`),
+``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
+
+Disc growth (THEORY10 §3): bodies and polytopes are never grown. The distance row is the dual distance
+between the UN-GROWN own body and the slot's UN-GROWN polytope, and every margin sits on its lower bound:
+``d_min + m_i(k)`` for an obstacle, ``d_min + m_i(k) + s_j(k)`` for a neighbour's announced set (the exact
+distance of the disc-grown sets), given per slot and stage through :meth:`LocalProblem.bounds`.
+
+The compatibility and terminal rows are SCALED, so IPOPT's relative bound relaxation and its constraint
+tolerance act relative to the radius, not in absolute units::
+
+    ||p_k - p_hat_k||^2 / eps_p(k)^2 <= 1,   (theta_k - theta_hat_k) / eps_theta(k) in [-1, 1],
+    ||p_N - p_r||^2 / beta^2 <= 1
+
+(the inverse radii are parameters; 0 with an infinite bound switches a row off). :meth:`LocalProblem.scaled`
+says which rows these are and their radii, so the acceptance check can measure them in metres.
 
 Everything that changes between steps or agents is a *parameter* (measured state, goal, assumed trajectory,
-margins, the slots' polytopes for every k, weights, body, offset, dt) or a *bound* (input box, tightened
-workspace, compatibility and terminal radii, d_min and the slot activity mask, which switches a slot's
-distance row off with ``lbg = -inf``). The symbolic problem therefore depends only on its
-:class:`ProblemShape`, and one compiled solver serves every step and every agent of that shape.
+inverse compatibility and terminal radii, the slots' polytopes for every k, weights, body, offset, dt) or a
+*bound* (input box, tightened workspace, the distance rows' lower bounds d_min + margins, and the slot
+activity mask, which switches a slot's distance row off with ``lbg = -inf``). The symbolic problem therefore
+depends only on its :class:`ProblemShape`, and one compiled solver serves every step and every agent of that
+shape.
 """
 
 from __future__ import annotations
@@ -33,9 +49,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..core import euler_step
+from ..core import model_step, stagewise
 
 INF = np.inf
+#: the scaled rows' bound is 1 - SCALED_GUARD, not 1: IPOPT relaxes bounds by bound_relax_factor (1e-8) and
+#: accepts constraint violations up to acceptable_constr_viol_tol (1e-6), both in the row's (scaled) units; the
+#: guard keeps what it returns inside the radius itself (at a cost of SCALED_GUARD / 2 of the radius)
+SCALED_GUARD = 2e-6
 #: constraint rows per slot and stage: distance, two dual equalities, dual norm
 ROWS_PER_SLOT = 4
 #: constraint rows per stage before the slots: dynamics (3), compatibility position and heading (2)
@@ -62,12 +82,14 @@ def dual_avoidance(p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """Everything the symbolic structure depends on: horizon, body faces, slot count, faces per slot."""
+    """Everything the symbolic structure depends on: horizon, body faces, slot count, faces per slot and the
+    prediction model (``exact`` | ``euler``, see :data:`drmpc.core.STEPS`)."""
 
     N: int
     body_faces: int
     slots: int
     faces: int
+    model: str = "exact"
 
     @property
     def slot_vars(self) -> int:
@@ -80,8 +102,43 @@ class ProblemShape:
         return self.slots * self.slot_vars
 
     def fingerprint(self, extra: dict[str, Any] | None = None) -> str:
-        doc = {"shape": asdict(self), "extra": extra or {}, "v": 2}
+        doc = {"shape": asdict(self), "extra": extra or {}, "v": 3}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _inverse(radius: np.ndarray) -> np.ndarray:
+    """1 / radius where it is a positive finite number, else 0 (the row is off, or infeasible by its bound)."""
+    r = np.asarray(radius, float)
+    ok = np.isfinite(r) & (r > 0)
+    return np.where(ok, 1.0 / np.where(ok, r, 1.0), 0.0)
+
+
+@dataclass(frozen=True)
+class ScaledRows:
+    """Rows of g that are scaled by a radius: ``row / radius^2 <= 1`` (quadratic) or ``row / radius`` in
+    [-1, 1] (linear). ``rows`` are indices into g, ``radius`` the radii (metres or radians)."""
+
+    rows: np.ndarray
+    radius: np.ndarray
+    quadratic: np.ndarray
+
+    def offset(self, by: int) -> ScaledRows:
+        """The same rows in a problem stacked ``by`` rows further down."""
+        return ScaledRows(self.rows + int(by), self.radius, self.quadratic)
+
+    @staticmethod
+    def stack(parts: list[ScaledRows]) -> ScaledRows:
+        if not parts:
+            return ScaledRows(np.zeros(0, int), np.zeros(0), np.zeros(0, bool))
+        return ScaledRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("rows", "radius", "quadratic")))
+
+    def excess(self, g: np.ndarray) -> np.ndarray:
+        """How far each row's point lies beyond the RADIUS (not the guarded bound), in the radius' units
+        (metres / radians): sqrt(row) radius - radius (quadratic), |row| radius - radius (linear)."""
+        v = np.asarray(g, float)[self.rows]
+        quad = (np.sqrt(np.maximum(v, 0.0)) - 1.0) * self.radius
+        lin = (np.abs(v) - 1.0) * self.radius
+        return np.where(self.quadratic, quad, lin)
 
 
 class Layout:
@@ -120,7 +177,9 @@ class LocalProblem:
         P.add("weights", (4,))  # q, r_v, r_w, p_f
         P.add("G", (nG, 2))
         P.add("g", (nG,))
-        P.add("m", (N + 1,))
+        P.add("inv_eps_p", (N + 1,))  # 1 / eps_p(k) (0: row off), index 0 unused
+        P.add("inv_eps_theta", (N + 1,))
+        P.add("inv_beta", ())
         P.add("slotA", (S, N, F, 2))
         P.add("slotb", (S, N, F))
         self.params = P
@@ -134,7 +193,9 @@ class LocalProblem:
         wts = P.get(p, "weights")
         G = ca.reshape(P.get(p, "G"), 2, nG).T
         gvec = P.get(p, "g")
-        mvec = P.get(p, "m")
+        inv_ep = P.get(p, "inv_eps_p")
+        inv_et = P.get(p, "inv_eps_theta")
+        inv_beta = P.get(p, "inv_beta")
         slotA = P.get(p, "slotA")
         slotb = P.get(p, "slotb")
 
@@ -166,18 +227,17 @@ class LocalProblem:
         labels: list[str] = ["init.x", "init.y", "init.theta"]
         for k in range(1, N + 1):
             xk, xprev, uprev = Xs[k], Xs[k - 1], Us[k - 1]
-            g_parts.append(xk - euler_step(ca, xprev, uprev, ell, dt))
+            g_parts.append(xk - model_step(ca, sh.model, xprev, uprev, ell, dt))
             labels += [f"dynamics[k={k}].x", f"dynamics[k={k}].y", f"dynamics[k={k}].theta"]
-            g_parts.append(ca.sumsqr(xk[:2] - xhat[:2, k]))
-            g_parts.append(xk[2] - xhat[2, k])
+            g_parts.append(ca.sumsqr(xk[:2] - xhat[:2, k]) * inv_ep[k] ** 2)
+            g_parts.append((xk[2] - xhat[2, k]) * inv_et[k])
             labels += [f"compatibility[k={k}].position", f"compatibility[k={k}].heading"]
-            gt = gvec + mvec[k]
             for s in range(S):
                 off = s * sh.slot_vars
                 lam = Ds[k - 1][off : off + F]
                 mu = Ds[k - 1][off + F : off + F + nG]
                 A, b = poly(s, k)
-                dist, eq, nrm = dual_avoidance(xk[:2], xk[2], G, gt, A, b, lam, mu)
+                dist, eq, nrm = dual_avoidance(xk[:2], xk[2], G, gvec, A, b, lam, mu)
                 g_parts += [dist, eq, nrm]
                 labels += [
                     f"slot[{s}][k={k}].distance",
@@ -185,7 +245,7 @@ class LocalProblem:
                     f"slot[{s}][k={k}].dual_eq_y",
                     f"slot[{s}][k={k}].dual_norm",
                 ]
-        g_parts.append(ca.sumsqr(Xs[N][:2] - goal))
+        g_parts.append(ca.sumsqr(Xs[N][:2] - goal) * inv_beta**2)
         labels.append("terminal")
         self.g = ca.vertcat(*g_parts)
         self.g_labels = labels
@@ -259,15 +319,20 @@ class LocalProblem:
         omega_max: float,
         workspace: tuple[float, float, float, float],
         r_p: np.ndarray,
-        eps_p: float,
-        eps_theta: float,
+        eps_p: Any,
+        eps_theta: Any,
         beta: float | None,
         d_min: float,
         active: np.ndarray,
+        margins: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
 
-        ``eps_p = inf`` disables the compatibility constraint, ``beta = None`` the terminal constraint.
+        The distance row of (slot s, stage k) has the lower bound ``d_min + margins[s, k-1]`` (disc growth:
+        m_i(k) for an obstacle, m_i(k) + s_j(k) for a neighbour; default 0). ``eps_p``, ``eps_theta``: a number or
+        one per stage k = 0..N (index 0 unused); ``inf`` switches that stage's compatibility row off, and
+        ``beta = None`` the terminal row. The scaled rows' radii themselves are parameters
+        (:meth:`param_vector`), so these bounds are 1 - :data:`SCALED_GUARD` (or off).
         """
         sh = self.shape
         N, S = sh.N, sh.slots
@@ -286,21 +351,37 @@ class LocalProblem:
         ubg = np.zeros(self.n_g)
         lo = lbg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
         hi = ubg[3 : 3 + N * self.stage_g].reshape(N, self.stage_g)
+        ep = stagewise(eps_p, N)[1:]
+        et = stagewise(eps_theta, N)[1:]
+        one = 1.0 - SCALED_GUARD
         lo[:, 3] = -INF
-        hi[:, 3] = eps_p**2 if np.isfinite(eps_p) else INF
-        lo[:, 4] = -eps_theta if np.isfinite(eps_theta) else -INF
-        hi[:, 4] = eps_theta if np.isfinite(eps_theta) else INF
+        hi[:, 3] = np.where(np.isfinite(ep), one, INF)
+        lo[:, 4] = np.where(np.isfinite(et), -one, -INF)
+        hi[:, 4] = np.where(np.isfinite(et), one, INF)
         slo = lo[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
         shi = hi[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT)
         act = np.asarray(active, bool).T  # (N, S)
-        slo[:, :, 0] = np.where(act, d_min, -INF)
+        marg = np.zeros((N, S)) if margins is None else np.asarray(margins, float).reshape(S, N).T
+        slo[:, :, 0] = np.where(act, d_min + marg, -INF)
         shi[:, :, 0] = INF
         slo[:, :, 3] = -INF
         shi[:, :, 3] = 1.0
         lbg[-1] = -INF
         # beta <= 0 (no room for the tightened terminal set) makes the terminal row infeasible, not vacuous
-        ubg[-1] = (beta**2 if beta > 0 else -1.0) if beta is not None else INF
+        ubg[-1] = (one if beta > 0 else -1.0) if beta is not None else INF
         return lbx, ubx, lbg, ubg
+
+    def scaled(self, eps_p: Any, eps_theta: Any, beta: float | None, *, compat: bool = True) -> ScaledRows:
+        """The scaled rows (compatibility per stage, terminal) and their radii, for the check in metres."""
+        N = self.shape.N
+        ep = stagewise(eps_p, N)[1:] if compat else np.full(N, INF)
+        et = stagewise(eps_theta, N)[1:] if compat else np.full(N, INF)
+        stage0 = 3 + np.arange(N) * self.stage_g
+        rows = np.concatenate([stage0 + 3, stage0 + 4, [self.n_g - 1]])
+        radius = np.concatenate([ep, et, [beta if beta is not None and beta > 0 else INF]])
+        quadratic = np.concatenate([np.ones(N, bool), np.zeros(N, bool), [True]])
+        keep = np.isfinite(radius)
+        return ScaledRows(rows[keep].astype(int), radius[keep], quadratic[keep])
 
     # ------------------------------------------------------------------------------------- parameters
     def param_vector(
@@ -314,13 +395,18 @@ class LocalProblem:
         weights: tuple[float, float, float, float],
         G: np.ndarray,
         g: np.ndarray,
-        m: np.ndarray,
         slot_A: np.ndarray,
         slot_b: np.ndarray,
+        eps_p: Any = INF,
+        eps_theta: Any = INF,
+        beta: float | None = None,
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
-        polytopes for k = 1..N (inactive pairs: any finite values)."""
+        UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
+        ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
+        (``inf`` / ``None``: off, with the matching :meth:`bounds`)."""
         P = self.params
+        N = self.shape.N
         v = np.zeros(P.size)
         P.put(v, "x0", x0)
         P.put(v, "goal", goal)
@@ -330,7 +416,9 @@ class LocalProblem:
         P.put(v, "weights", weights)
         P.put(v, "G", G)
         P.put(v, "g", g)
-        P.put(v, "m", m)
+        P.put(v, "inv_eps_p", _inverse(stagewise(eps_p, N)))
+        P.put(v, "inv_eps_theta", _inverse(stagewise(eps_theta, N)))
+        P.put(v, "inv_beta", _inverse(np.array([beta if beta is not None else INF]))[0])
         P.put(v, "slotA", slot_A)
         P.put(v, "slotb", slot_b)
         return v

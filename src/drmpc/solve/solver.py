@@ -2,8 +2,11 @@
 
 A failed solve is a status, not an exception (docs/architecture.md, convention 3): :class:`SolveResult` says whether
 the returned point is usable (``ok``), why not, and how long it took. A point is only ``ok`` when the solver
-reports success *and* an independent evaluation of the constraints at the returned point is within
-``feas_tol`` of the bounds.
+reports success (:data:`SUCCESS_STATUSES`; ``Search_Direction_Becomes_Too_Small`` is not one) *and* an
+independent evaluation of the constraints at the returned point is within ``feas_tol`` of the bounds, and the
+scaled rows (compatibility, terminal; :class:`~drmpc.solve.problem.ScaledRows`) are within
+:data:`SCALED_TOL` of their radii in METRES (or radians): IPOPT's tolerances act on the scaled row, the
+guarantees on the radius.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ..scenario import SolverSpec
+from .problem import ScaledRows
 
 #: nlpsol options that belong to CasADi itself (anything else in ``solver.options`` is an IPOPT option)
 CASADI_OPTIONS = {
@@ -41,7 +45,13 @@ CASADI_OPTIONS = {
     "iteration_callback",
 }
 
-SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small"}
+#: IPOPT return statuses that count as a solution (a search direction that became too small is not one: IPOPT
+#: gave up, whatever the point's violation)
+SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+#: how far a returned point may exceed a scaled row's radius, in metres (radians for headings); the slot
+#: culling (drmpc.agents.slots) adds this to the compatibility radius
+SCALED_TOL = 1e-9
 
 
 @dataclass
@@ -129,7 +139,10 @@ class CompiledSolver:
         ubg: np.ndarray,
         lam_g0: np.ndarray | None = None,
         lam_x0: np.ndarray | None = None,
+        scaled: ScaledRows | None = None,
     ) -> SolveResult:
+        """Solve from ``x0``; ``scaled`` rows are checked in metres (:data:`SCALED_TOL`), the rest against
+        ``feas_tol`` in their own units."""
         args: dict[str, Any] = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if self.warm and lam_g0 is not None:
             args["lam_g0"] = lam_g0
@@ -161,18 +174,31 @@ class CompiledSolver:
         w = np.asarray(sol["x"], float).ravel()
         gval = np.asarray(self.g_fun(w, p), float).ravel()
         viol_g = np.maximum(lbg - gval, gval - ubg)
+        # the scaled rows in metres (radians): their excess against SCALED_TOL, the other rows against feas_tol
+        tol_g = np.full(viol_g.shape, self.feas_tol)
+        if scaled is not None and scaled.rows.size:
+            viol_g[scaled.rows] = scaled.excess(gval)
+            tol_g[scaled.rows] = SCALED_TOL
         viol_x = np.maximum(lbx - w, w - ubx)
-        vg = float(np.max(viol_g)) if viol_g.size else 0.0
         vx = float(np.max(viol_x)) if viol_x.size else 0.0
+        rel = viol_g / tol_g
         worst = ""
         if viol_g.size and self.labels:
-            worst = self.labels[int(np.argmax(viol_g))]
-        maxv = max(vg, vx, 0.0)
+            worst = self.labels[int(np.argmax(rel))]
+        maxv = max(float(np.max(viol_g)) if viol_g.size else 0.0, vx, 0.0)
+        within = (not viol_g.size or float(np.max(rel)) <= 1.0) and vx <= self.feas_tol
         finite = bool(np.all(np.isfinite(w)))
-        success = bool(stats.get("success", False)) or status in SUCCESS_STATUSES
-        ok = success and finite and maxv <= self.feas_tol
+        success = status in SUCCESS_STATUSES if self.spec.name == "ipopt" else bool(stats.get("success", False))
+        ok = success and finite and within
         if success and not ok:
-            status = f"{status} (rejected: max violation {maxv:.2e} at {worst or 'bounds'})"
+            if viol_g.size and float(np.max(rel)) * self.feas_tol >= vx:
+                r = int(np.argmax(rel))
+                what = f"max violation {viol_g[r]:.2e} at {worst or 'bounds'}"
+                if tol_g[r] == SCALED_TOL:
+                    what += f" (beyond its radius; at most {SCALED_TOL:g} m accepted)"
+            else:
+                what = f"max violation {vx:.2e} at bounds"
+            status = f"{status} (rejected: {what})"
         return SolveResult(
             ok=ok,
             status=status,

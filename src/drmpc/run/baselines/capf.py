@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from ...agents import AgentStep
-from ...core import Polytope, closest_points, euler_np, head_velocity_to_input
+from ...core import Polytope, closest_points, head_velocity_to_input, step_np
 from ...design import AgentParams, Report, derive_params
 from ...scenario import CapfSpec, Scenario, neighbour_graph
 
@@ -80,6 +80,8 @@ class CapfTeam:
         self.bodies: list[Polytope] = [a.body for a in scenario.agents]
         self.obstacles: list[Polytope] = [o.polytope for o in scenario.obstacles]
         self.ells = [a.robot.offset for a in scenario.agents]
+        #: the one-step prediction recorded as X[1] uses each agent's prediction model
+        self.models = [str(getattr(p, "model", "euler")) for p in self.params]
         self.build_s = 0.0
 
     def start(self) -> None:
@@ -137,7 +139,7 @@ class CapfTeam:
             ms = (time.perf_counter() - t0) * 1e3
             X = np.full((N + 1, 3), np.nan)  # CAPF has no plan: the one-step prediction only
             X[0] = states[i]
-            X[1] = euler_np(states[i], u, self.ells[i], self.scenario.dt)
+            X[1] = step_np(self.models[i], states[i], u, self.ells[i], self.scenario.dt)
             U = np.full((N, 2), np.nan)
             U[0] = u
             out.append(

@@ -3,9 +3,9 @@
 Every step one NLP is solved over all agents' plans at once: the same costs, dynamics, input bounds, tightened
 workspace, obstacle avoidance and terminal constraints as the distributed robust controller (docs/formulation.md §6),
 and, instead of assumed trajectories, compatibility constraints and announced sets, the pairwise dual
-avoidance (§5) between the agents' *own* planned bodies, each grown by its tube margin: agent i's body by
-m_i(k) (its own problem's g + m_i(k)) against agent j's planned body grown by m_j(k). The true bodies lie
-inside these sets (§3), so keeping them d_min apart keeps the robots d_min apart.
+avoidance (§5) between the agents' *own* planned bodies with their tube margins as discs (disc growth,
+THEORY10 §3): agent i's un-grown body against agent j's un-grown planned body, kept d_min + m_i(k) + m_j(k)
+apart. The true bodies lie inside the bodies plus these discs (§3), so this keeps the robots d_min apart.
 
 The joint problem is :class:`drmpc.agents.initial.JointProblem` with ``margins = [m_j]``, built and compiled **once**;
 each step passes the measured states as its parameters and warm-starts from the shifted previous solution
@@ -63,6 +63,7 @@ class CentralizedTeam:
             self.joint.nlp, _joint_spec(scenario.controller.solver), labels=self.joint.labels, name="centralized"
         )
         self.lbx, self.ubx, self.lbg, self.ubg = self.joint.bounds(compat=False)
+        self.scaled = self.joint.scaled()
         self.build_s = time.perf_counter() - t0
         self.init: InitialPlan | None = None
         self.lam_g: np.ndarray | None = None
@@ -113,6 +114,7 @@ class CentralizedTeam:
                 ubg=self.ubg,
                 lam_g0=self.lam_g,
                 lam_x0=self.lam_x,
+                scaled=self.scaled,
             )
             detail = "" if res.ok else res.status
         ok = res is not None and res.ok
