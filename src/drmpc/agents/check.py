@@ -17,32 +17,43 @@ import numpy as np
 
 from ..core import polygon_distance, stagewise, step_np
 from ..exchange import AssumedPlan
+from ..solve import SCALED_TOL
 from .slots import SlotTable
 
 if TYPE_CHECKING:  # pragma: no cover
     from .agent import Agent
 
-#: a row counts as broken when it is violated by more than this (metres, radians or input units)
-CHECK_TOL = 1e-9
+#: a row counts as broken when it is violated by more than what an accepted solution may violate it by: the
+#: solver's feasibility tolerance (metres, radians or input units), SCALED_TOL for the scaled rows
+#: (compatibility, terminal), which the acceptance check measures in metres
+CHECK_TOL = 1e-6
 
 
 @dataclass(frozen=True)
 class PlanCheck:
-    """Outcome of :func:`check_plan`: the worst row, its violation (> 0: broken) and the rows checked."""
+    """Outcome of :func:`check_plan`: the worst row (largest violation relative to its tolerance), its
+    violation (> tolerance: broken), its tolerance and the number of rows checked."""
 
     worst: str
     violation: float
     rows: int
+    tol: float = CHECK_TOL
 
     @property
     def ok(self) -> bool:
-        return self.violation <= CHECK_TOL
+        return self.violation <= self.tol
 
     def describe(self) -> str:
         return f"worst row {self.worst} violated by {self.violation:.3g}"
 
     def as_dict(self) -> dict[str, Any]:
-        return {"ok": self.ok, "worst": self.worst, "violation": float(self.violation), "rows": int(self.rows)}
+        return {
+            "ok": self.ok,
+            "worst": self.worst,
+            "violation": float(self.violation),
+            "tol": float(self.tol),
+            "rows": int(self.rows),
+        }
 
 
 def check_plan(
@@ -62,6 +73,7 @@ def check_plan(
     X = np.asarray(X, float)
     U = np.asarray(U, float)
     rows: list[tuple[str, float]] = []
+    scaled: set[str] = set()  # rows measured against SCALED_TOL
     for k in range(N):
         nxt = step_np(agent.model, X[k], U[k], p.ell, sc.dt)
         rows.append((f"dynamics[k={k + 1}]", float(np.max(np.abs(X[k + 1] - nxt)))))
@@ -77,12 +89,15 @@ def check_plan(
             if np.isfinite(agent.eps_p[k]):
                 dp = float(np.linalg.norm(X[k, :2] - agent.Xhat[k, :2]))
                 rows.append((f"compatibility[k={k}].position", dp - float(agent.eps_p[k])))
+                scaled.add(rows[-1][0])
             if np.isfinite(agent.eps_theta[k]):
                 dth = abs(float(X[k, 2] - agent.Xhat[k, 2]))
                 rows.append((f"compatibility[k={k}].heading", dth - float(agent.eps_theta[k])))
+                scaled.add(rows[-1][0])
     if p.strict:
         beta = float(p.beta)
         rows.append(("terminal", float(np.linalg.norm(X[N, :2] - p.goal)) - beta))
+        scaled.add("terminal")
     margins: dict[int, np.ndarray] = {}
     for row in table:
         for k0, key in enumerate(row):
@@ -104,5 +119,6 @@ def check_plan(
                 d = polygon_distance(own, plan.body.transform(xs[:2], xs[2]))
                 name = f"avoid agent {agent.all[idx].id}[k={k}].distance"
             rows.append((name, need - d))
-    worst, viol = max(rows, key=lambda r: r[1])
-    return PlanCheck(worst, float(viol), len(rows))
+    tol = {name: (SCALED_TOL if name in scaled else CHECK_TOL) for name, _ in rows}
+    worst, viol = max(rows, key=lambda r: r[1] / tol[r[0]])
+    return PlanCheck(worst, float(viol), len(rows), tol[worst])

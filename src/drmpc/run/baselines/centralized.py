@@ -51,8 +51,9 @@ class CentralizedTeam:
         self.scenario = scenario
         self.params, self.report = params or derive_params(scenario, "robust")
         self.report.notes.append(
-            "centralized: one joint MPC per step with pairwise avoidance between the agents' own bodies grown by "
-            "m_i(k) and m_j(k); no assumed trajectories, so the compatibility bound (condition 1) is not used"
+            "centralized: one joint MPC per step with pairwise avoidance between the agents' own bodies, kept "
+            "d_min + m_i(k) + m_j(k) apart (disc growth); no assumed trajectories, so the compatibility bound "
+            "(condition 1) is not used"
         )
         t0 = time.perf_counter()
         self.pool = SolverPool(scenario.controller.solver)
