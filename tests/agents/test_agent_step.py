@@ -9,7 +9,7 @@ import pytest
 
 from builders import make_scenario
 from drmpc.agents import Agent, SolverPool
-from drmpc.core import euler_np, step_np
+from drmpc.core import step_np
 from drmpc.design import AgentParams, derive_params
 from drmpc.run import DistributedTeam
 
@@ -21,7 +21,7 @@ def _team_after_step0():
     team.start()
     states = np.array([a.start_array for a in sc.agents])
     r0 = team.step(0, states)
-    nxt = np.array([euler_np(states[i], r0[i].u, team.params[i].ell, sc.dt) for i in range(4)])
+    nxt = np.array([step_np(ag.model, states[i], r0[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
     return sc, team, r0, nxt
 
 

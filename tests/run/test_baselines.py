@@ -8,14 +8,24 @@ import numpy as np
 import pytest
 
 from drmpc.agents import Agent, SolverPool
-from drmpc.core import euler_np, head_velocity_to_input
+from drmpc.core import head_velocity_to_input, stagewise
 from drmpc.design import derive_params, plan_cost
+from drmpc.plant import Plant
 from drmpc.report import metrics
 from drmpc.run import CapfTeam, CentralizedTeam, DistributedTeam, prepare, repulsion_speed, run
 from drmpc.scenario import CapfSpec, load_scenario
 
-# fields of AgentParams that the robustness margins may change; everything else must be identical
-MARGIN_FIELDS = {"tube", "m", "s", "alpha", "beta"}
+# fields of AgentParams that the robustness margins may change; everything else must be identical. The
+# compatibility radii of the last stage depend on beta (THEORY10 §4: kappa's omega difference), the inter-sample
+# margin on the disturbance (its spread over the step), and the terminal weight P (condition 4) on the exact
+# model's contraction factor rho_kappa(beta + d)
+MARGIN_FIELDS = {"tube", "m", "s", "alpha", "beta", "sigma", "eps_p", "eps_theta", "e", "p_f"}
+
+
+def _announced(p, N: int) -> np.ndarray:
+    """CONTRACT10: s(0) = m(0), s(k) = m(1) + e(1) + ... + e(k)."""
+    e = stagewise(p.e, N)
+    return np.concatenate([[p.m[0]], p.m[1] + np.cumsum(e[1:])])
 
 
 @pytest.fixture(scope="module")
@@ -41,10 +51,17 @@ def test_nominal_differs_from_robust_only_in_the_margins(paper):
                 np.testing.assert_array_equal(a.b, b.b)
             else:
                 assert a == b, f.name
-        assert np.all(pn.m == 0) and np.all(pn.tube.r_p == 0) and np.all(pn.tube.r_theta == 0)
-        assert np.all(pr.m[1:] > 0)
-        # announced margins: the same compatibility part k e, plus the own tube for robust only
-        np.testing.assert_allclose(pr.s - pn.s, pr.m, rtol=0, atol=1e-15)
+        N = pr.N
+        for f in ("eps_p", "eps_theta", "e"):  # the same compatibility radii before the last stage
+            np.testing.assert_array_equal(stagewise(getattr(pr, f), N)[:N], stagewise(getattr(pn, f), N)[:N], f)
+        sigma = getattr(pn, "sigma", 0.0)  # the inter-sample margin alone: no tube
+        assert np.all(pn.m == sigma) and np.all(pn.tube.r_p == 0) and np.all(pn.tube.r_theta == 0)
+        assert np.all(pr.m[1:] > pn.m[1:])
+        if hasattr(pr, "sigma"):  # announced disc margins (CONTRACT10)
+            np.testing.assert_allclose(pr.s, _announced(pr, N), rtol=0, atol=1e-15)
+            np.testing.assert_allclose(pn.s, _announced(pn, N), rtol=0, atol=1e-15)
+        else:  # the previous design: s(k) = m(k) + k e, the same compatibility part k e for both
+            np.testing.assert_allclose(pr.s - pn.s, pr.m, rtol=0, atol=1e-15)
         assert pn.alpha == pn.beta and pr.alpha == pytest.approx(pr.beta + pr.tube.r_p[-1])
 
 
@@ -62,10 +79,13 @@ def test_nominal_builds_the_same_problem_with_other_numbers(paper):
         assert br["problem"] is bn["problem"] and br["solver"] is bn["solver"]  # one compiled structure serves both
         prob = br["problem"]
         ir, inn = br["args"], bn["args"]
-        # parameters: only the terminal radius may differ (beta vs alpha - r_p(N), a parameter of the scaled row)
+        # parameters: only the numbers that depend on beta: the terminal radius (beta vs alpha - r_p(N)), the
+        # last stage's compatibility radii and the terminal weight P (the last of the weights q, r_v, r_w, P)
         diff = np.flatnonzero(ir["p"] != inn["p"])
-        beta_slice = prob.params.slices["inv_beta"][0]
-        assert set(diff) <= set(range(beta_slice.start, beta_slice.stop))
+        sl = prob.params.slices
+        allowed = {sl["inv_beta"][0].start, sl["inv_eps_p"][0].stop - 1, sl["inv_eps_theta"][0].stop - 1}
+        allowed.add(sl["weights"][0].stop - 1)
+        assert set(diff) <= allowed
         # variable bounds: only the tightened workspace rows of the positions
         pos = {prob.x_slice(k).start + c for k in range(1, paper.horizon + 1) for c in (0, 1)}
         for key in ("lbx", "ubx"):
@@ -78,8 +98,10 @@ def test_nominal_builds_the_same_problem_with_other_numbers(paper):
         for r, (_, k) in rows.items():
             assert ir["lbg"][r] - inn["lbg"][r] == pytest.approx(rob[i].m[k] - nom[i].m[k], abs=1e-15)
         np.testing.assert_array_equal(ir["ubg"], inn["ubg"])
-        # and the neighbours see the announced margins s, which differ by m
-        np.testing.assert_allclose(ar.assumed_plan(0).margins - an.assumed_plan(0).margins, rob[i].m, atol=1e-15)
+        # and the neighbours see each method's announced margins s
+        np.testing.assert_array_equal(ar.assumed_plan(0).margins, rob[i].s)
+        np.testing.assert_array_equal(an.assumed_plan(0).margins, nom[i].s)
+        assert np.all(rob[i].s >= nom[i].s) and np.all(rob[i].s[1:] > nom[i].s[1:])
 
 
 def test_prepare_knows_every_method(paper):
@@ -97,13 +119,14 @@ def test_capf_inputs_are_unsaturated_and_flagged(paper):
     log = run(replace(sc, controller=replace(sc.controller, method="capf")))
     assert log.method == "capf"
     team = CapfTeam(sc)
+    plant = Plant(sc)
     for t in range(log.n_steps):
         for i, a in enumerate(sc.agents):
             pdot, _ = team.head_velocity(i, log.states[:, t])
             u = head_velocity_to_input(log.states[i, t, 2], pdot, a.robot.offset)
             np.testing.assert_allclose(log.inputs[i, t], u, rtol=0, atol=1e-12)  # exactly B^-1 pdot, no clipping
             # the plant integrated that very input
-            nxt = euler_np(log.states[i, t], log.inputs[i, t], a.robot.offset, sc.dt) + log.disturbance[i, t]
+            nxt = plant.nominal(i, log.states[i, t], log.inputs[i, t]) + log.disturbance[i, t]
             np.testing.assert_allclose(log.states[i, t + 1], nxt, rtol=0, atol=1e-12)
     iv = metrics.input_violation(log)
     U = log.inputs

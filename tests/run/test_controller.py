@@ -171,9 +171,13 @@ def test_failed_conditions_refuse_to_run_unless_forced():
 def test_nominal_method_has_zero_margins():
     sc = make_scenario(steps=2)
     team = DistributedTeam(replace(sc), "nominal")
+    N = sc.horizon
     for p in team.params:
-        assert np.all(p.m == 0) and np.all(p.tube.r_p == 0)
-        np.testing.assert_allclose(p.s, np.arange(sc.horizon + 1) * p.e)
+        # no tube: the disc margins are the inter-sample margin alone (0 without one)
+        assert np.all(p.m == getattr(p, "sigma", 0.0)) and np.all(p.tube.r_p == 0)
+        # announced margins (CONTRACT10): s(0) = m(0), s(k) = m(1) + e(1) + ... + e(k)
+        e = stagewise(p.e, N)
+        np.testing.assert_allclose(p.s, np.concatenate([[p.m[0]], p.m[1] + np.cumsum(e[1:])]))
 
 
 def test_fallback_applies_the_assumed_input_from_the_measured_state():
@@ -184,7 +188,7 @@ def test_fallback_applies_the_assumed_input_from_the_measured_state():
     states = np.array([a.start_array for a in sc.agents])
     r0 = team.step(0, states)
     team.agents[0].force_failure({1})
-    nxt = np.array([euler_np(states[i], r0[i].u, team.params[i].ell, sc.dt) for i in range(4)])
+    nxt = np.array([step_np(ag.model, states[i], r0[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
     r1 = team.step(1, nxt)
     assert r1[0].status == "fallback" and r1[0].detail == "injected failure"
     np.testing.assert_array_equal(r1[0].u, r0[0].U[1])
@@ -219,13 +223,16 @@ def test_culled_constraints_hold_anyway_over_several_steps():
                     xj = plan.states[k]
                     need = d_min + p.m[k] + plan.margins[k]
                     assert geo.polygon_distance(Di, pj.body.transform(xj[:2], xj[2])) >= need - 1e-6
-        states = np.array([euler_np(states[i], res[i].u, team.params[i].ell, sc.dt) for i in range(4)])
+        states = np.array([step_np(ag.model, states[i], res[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
     # culling really removed work: fewer slots than the 2 obstacles + 3 neighbours on average
     assert np.mean(slots_used) < 5
 
 
 def test_culling_does_not_change_the_closed_loop():
-    sc = make_scenario(steps=10)
+    # solved tightly, so what differs is the problem, not IPOPT's stopping point (with the default tol = 1e-6
+    # the two loops drift apart by up to 2.5e-4 after 10 steps on the exact model, culled or not; 1e-6 here)
+    base = make_scenario(steps=10)
+    sc = replace(base, controller=replace(base.controller, solver=replace(base.controller.solver, tol=1e-8)))
     a = run(sc)
     team = DistributedTeam(sc)
     for ag in team.agents:
