@@ -93,11 +93,15 @@ def cmd_check(args: argparse.Namespace) -> int:
             return 1
     print(format_report(ctrl.report))
     for p in ctrl.params:
+        if p.terminal_empty:  # a negative "radius" is never a result (conditions 2-5 say why)
+            print(f"  {p.id}: terminal set empty (see the FAIL lines above); no ISS region")
+            continue
         print(
-            f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps = ({p.eps_p:.4g} m, "
-            f"{p.eps_theta:.4g} rad), m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
+            f"  {p.id}: alpha = {p.alpha:.4g} m, k_f = {p.k_f:.4g}, P = {p.p_f:.4g}, eps(1) = ({p.eps_p[1]:.4g} m, "
+            f"{p.eps_theta[1]:.4g} rad), eps(N) = ({p.eps_p[-1]:.4g} m, {p.eps_theta[-1]:.4g} rad), "
+            f"sigma = {p.sigma:.4g} m, m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
         )
-    for reg in iss_regions(sc, list(ctrl.params)):
+    for reg in iss_regions(sc, [p for p in ctrl.params if not p.terminal_empty]):
         print(
             f"  {reg.agent}: ISS region Upsilon = {reg.upsilon:.4g} m (b = {reg.b:.3g}, lambda = {reg.lam:.4g}, "
             f"V_inf = {reg.V_inf:.4g}; docs/theory.md)"

@@ -63,22 +63,26 @@ class AssumedPlan:
         margins = s[idx] + beyond * grow
         return AssumedPlan(self.agent_id, self.step + n, self.states[idx].copy(), margins, self.body)
 
-    def reachable(self, step: int, reach: float, m1: float, stop_steps: int | None = None) -> AssumedPlan:
+    def reachable(
+        self, step: int, reach: float, m1: float, stop_steps: int | None = None, w: float | None = None
+    ) -> AssumedPlan:
         """The sender as an obstacle at ``step`` when it is lost (its process gone) since this plan.
 
-        Its true pose at this plan's step is within m1 (one step's disturbance on the body, m(1)) of the
-        announced xi_hat(0); from there every step moves any point of its body by at most ``reach + m1``. At
-        time ``step + k`` it is therefore inside the body at xi_hat(0) plus the disc of radius
-        m1 + n (reach + m1) (disc growth: the margins are disc radii, the body is not grown), n = step + k
-        - this plan's step, with n capped at ``stop_steps`` when the robot is known to stop by then (its base's
-        command timeout); ``None``: never capped.
+        Its true pose at this plan's step is within ``m1`` (its margin m(1): one step's disturbance on the
+        body plus its inter-sample margin) of the announced xi_hat(0); from there every step moves any point
+        of its body by at most ``reach`` (its own motion under an input in U) plus ``w`` (the disturbance on
+        the body, gamma_p + rho gamma_theta; default ``m1``). At time ``step + k``, n = step + k - this plan's
+        step steps later, it is therefore inside the body at xi_hat(0) plus the disc of radius
+        m1 + min(n, stop_steps) reach + n w (disc growth: the margins are disc radii, the body is not grown).
+        The motion term stops growing at ``stop_steps`` when the robot is known to stop by then (its base's
+        command timeout; ``None``: never); the disturbance keeps acting on a stopped robot, so its term does not.
         """
         N = self.N
         n = (int(step) - int(self.step)) + np.arange(N + 1, dtype=float)
         n = np.maximum(n, 0.0)
-        if stop_steps is not None:
-            n = np.minimum(n, float(stop_steps))
-        margins = float(m1) + n * (float(reach) + float(m1))
+        moving = n if stop_steps is None else np.minimum(n, float(stop_steps))
+        w = float(m1) if w is None else float(w)
+        margins = float(m1) + moving * float(reach) + n * w
         states = np.repeat(self.states[:1], N + 1, axis=0)
         return AssumedPlan(self.agent_id, int(step), states, margins, self.body)
 

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core import euler_np, head_velocity_to_input, plain
+from ..core import inputs_from_states, plain, step_np
 from ..design import AgentParams, ISSRegion, iss_regions, kappa_np, plan_cost
 from .safety import SAFETY, FirstBreaks, check_safety, earliest_break
 
@@ -58,10 +58,9 @@ BREAK_ORDER = OUTCOMES + THEORY
 # costs along a run
 
 
-def recover_inputs(X: np.ndarray, ell: float, dt: float) -> np.ndarray:
-    """Inputs ``(N, 2)`` of an Euler plan ``X (N+1, 3)`` (the head-point step is invertible: det B = ell)."""
-    X = np.asarray(X, float)
-    return np.array([head_velocity_to_input(X[k, 2], (X[k + 1, :2] - X[k, :2]) / dt, ell) for k in range(len(X) - 1)])
+def recover_inputs(X: np.ndarray, ell: float, dt: float, model: str = "euler") -> np.ndarray:
+    """Inputs ``(N, 2)`` of a plan ``X (N+1, 3)`` of the named model (both steps are invertible)."""
+    return inputs_from_states(model, np.asarray(X, float), ell, dt)
 
 
 def _candidate(x: np.ndarray, U: np.ndarray, p: AgentParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +71,7 @@ def _candidate(x: np.ndarray, U: np.ndarray, p: AgentParams, dt: float) -> tuple
     Xc[0] = x
     for k in range(N):
         Uc[k] = U[k + 1] if k < N - 1 else kappa_np(Xc[k], p.goal, p.k_f, p.ell)
-        Xc[k + 1] = euler_np(Xc[k], Uc[k], p.ell, dt)
+        Xc[k + 1] = step_np(p.model, Xc[k], Uc[k], p.ell, dt)
     return Xc, Uc
 
 
@@ -93,7 +92,7 @@ def cost_series(log: RunLog, params: list[AgentParams], plan_inputs: np.ndarray 
         Us = []
         for t in range(T):
             X = np.asarray(log.plans[i, t], float)
-            U = plan_inputs[i, t] if plan_inputs is not None else recover_inputs(X, p.ell, dt)
+            U = plan_inputs[i, t] if plan_inputs is not None else recover_inputs(X, p.ell, dt, p.model)
             Us.append(U)
             J[i, t] = plan_cost(p, X, U)
             e0 = X[0, :2] - p.goal

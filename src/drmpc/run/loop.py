@@ -90,6 +90,8 @@ def run(
                 u[i] = r.u
                 if r.status != "ok":
                     events.append({"step": t, "agent": r.agent_id, "kind": r.status, "detail": r.detail})
+                for ev in (r.extra or {}).get("events", ()):  # e.g. fallback_infeasible
+                    events.append({"step": t, "agent": r.agent_id, **ev})
             x_next, w = plant.step_all(x, u)
             for i, r in enumerate(res):
                 records[i][t] = {

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..agents import Agent
-from ..core import euler_step, stats_of
+from ..core import model_step, stats_of
 from ..design import require_guarantees
 from ..exchange import AssumedPlan
 from ..plant import Plant
@@ -74,7 +74,7 @@ def naive_solve(agent: Agent, measured: np.ndarray, plans: dict[str, AssumedPlan
     G, g = ca.DM(p.body.A), ca.DM(p.body.b)
     polys = [(ca.DM(O.A), ca.DM(O.b), None) for O in agent.obstacles]
     for k in range(N):
-        opti.subject_to(X[:, k + 1] == euler_step(ca, X[:, k], U[:, k], p.ell, dt))
+        opti.subject_to(X[:, k + 1] == model_step(ca, p.model, X[:, k], U[:, k], p.ell, dt))
         opti.subject_to(opti.bounded(-p.v_max, U[0, k], p.v_max))
         opti.subject_to(opti.bounded(-p.omega_max, U[1, k], p.omega_max))
         J += p.q * ca.sumsqr(X[:2, k] - p.goal) + p.r_v * U[0, k] ** 2 + p.r_w * U[1, k] ** 2
@@ -84,21 +84,21 @@ def naive_solve(agent: Agent, measured: np.ndarray, plans: dict[str, AssumedPlan
         r = p.tube.r_p[k]
         opti.subject_to(opti.bounded(x0 + r, X[0, k], x1 - r))
         opti.subject_to(opti.bounded(y0 + r, X[1, k], y1 - r))
-        opti.subject_to(ca.sumsqr(X[:2, k] - agent.Xhat[k, :2]) <= p.eps_p**2)
-        opti.subject_to(opti.bounded(-p.eps_theta, X[2, k] - agent.Xhat[k, 2], p.eps_theta))
-        others = list(polys)
+        opti.subject_to(ca.sumsqr(X[:2, k] - agent.Xhat[k, :2]) <= p.eps_p[k] ** 2)
+        opti.subject_to(opti.bounded(-p.eps_theta[k], X[2, k] - agent.Xhat[k, 2], p.eps_theta[k]))
+        others = [(A, b, None, p.m[k]) for A, b, _ in polys]
         for j in agent.neighbours:
             plan = plans.get(agent.all[j].id)
             if plan is not None:
                 A, b = plan.halfspaces()
-                others.append((ca.DM(A[k - 1]), ca.DM(b[k - 1]), j))
-        for A, b, _ in others:
+                others.append((ca.DM(A[k - 1]), ca.DM(b[k - 1]), j, p.m[k] + plan.margins[k]))
+        for A, b, _, margin in others:
             lam = opti.variable(A.shape[0])
             mu = opti.variable(G.shape[0])
             opti.subject_to(lam >= 0)
             opti.subject_to(mu >= 0)
-            dist, eq, nrm = dual_avoidance(X[:2, k], X[2, k], G, g + p.m[k], A, b, lam, mu)
-            opti.subject_to(dist >= d_min)
+            dist, eq, nrm = dual_avoidance(X[:2, k], X[2, k], G, g, A, b, lam, mu)  # disc growth: margins on the bound
+            opti.subject_to(dist >= d_min + margin)
             opti.subject_to(eq == 0)
             opti.subject_to(nrm <= 1)
     if p.strict:

@@ -5,7 +5,7 @@ message (:meth:`Inbox.on_plan` / :meth:`Inbox.on_alive` queue them from the bus'
 handles them) and asks it, every step t, for the sets to avoid (:meth:`Inbox.assumed`):
 
 * the neighbour's plan of step t when it came in time (fresh);
-* otherwise its newest plan, shifted by the n steps it missed and grown by n e
+* otherwise its newest plan, shifted by the n steps it missed (stage k takes the margin s(k + n))
   (:meth:`AssumedPlan.shifted`, docs/formulation.md §4) - at step 0 its part of the initial plan, known to all;
 * once it is lost (its liveliness token went, or it never came), the set it can reach from its last known plan
   (:meth:`AssumedPlan.reachable`).
@@ -161,13 +161,14 @@ class PlanLimits:
 
 @dataclass
 class Neighbour:
-    """What an agent knows of one neighbour: its bounds (e, reach per step, m1) and the plans it received."""
+    """What an agent knows of one neighbour: its bounds (reach per step, m1 = its margin m(1), w = the
+    disturbance on its body per step) and the plans it received."""
 
     id: str
     index: int
-    e: float
     reach: float
     m1: float
+    w: float
     plans: dict[int, AssumedPlan] = field(default_factory=dict)  # received, by step
     seed: AssumedPlan | None = None  # its part of the initial plan: what it announces at step 0
     alive: bool | None = None
@@ -248,8 +249,8 @@ class Inbox:
                 Neighbour(
                     p.id,
                     j,
-                    float(p.e),
                     reach_per_step(scenario.dt, p.s_bar, p.rho, p.omega_max),
+                    float(p.m[1]),
                     float(dist.position + p.rho * dist.heading),
                     limits=PlanLimits.of(scenario, p, check.steps),
                 )
@@ -423,7 +424,7 @@ class Inbox:
             if nb.lost_at is not None:
                 base = nb.last or nb.newest(t)
                 if base is not None:
-                    out[nb.id] = base.reachable(t, nb.reach, nb.m1, self.stop_steps if nb.capped else None)
+                    out[nb.id] = base.reachable(t, nb.reach, nb.m1, self.stop_steps if nb.capped else None, nb.w)
                 continue
             if t in nb.plans:
                 self.counters["plans_on_time"] += 1
@@ -439,12 +440,12 @@ class Inbox:
                 continue
             n = t - old.step
             self.counters["late_plans"] += 1
-            out[nb.id] = old.shifted(n, nb.e, nb.reach)
+            out[nb.id] = old.shifted(n, reach=nb.reach)
             self.event(
                 t,
                 "late_plan",
                 f"no plan of {nb.id} for step {t} by the deadline: using its plan of step {old.step} shifted by "
-                f"{n} and grown by {n} e = {n * nb.e:.4g} m",
+                f"{n} (stage k takes the margin s(k + {n}) of that plan)",
                 neighbour=nb.id,
                 missed=n,
             )

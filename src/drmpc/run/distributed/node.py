@@ -256,6 +256,8 @@ class AgentNode:
             x_next, w = self.plant.step(self.index, x, res.u)
             if res.status != "ok":
                 self.event(t, res.status, res.detail)
+            for ev in (res.extra or {}).get("events", ()):  # e.g. fallback_infeasible
+                self.event(t, ev["kind"], ev.get("detail", ""))
             step_ms = (time.time() - t_begin) * 1e3
             self.step_ms.append(step_ms)
             self.wait_ms.append(wait_ms)

@@ -2,7 +2,8 @@ name: paper
 description: >-
   Four robots whose routes cross, two rectangular obstacles between them (our reconstruction of the set-up
   of Dai et al. 2022, dt = 0.6 s, N = 12; the paper's positions, sizes and bounds were lost in extraction,
-  so these numbers are ours).
+  so these numbers are ours). Predicted with the exact unicycle and kept d_min apart between samples too;
+  paper-euler is the paper-faithful variant (Euler model, sampled instants only).
 dt: 0.6
 horizon: 12
 steps: 40
