@@ -85,6 +85,22 @@ def axle_to_head(c: np.ndarray, ell: float) -> np.ndarray:
     return np.array([c[0] + ell * math.cos(c[2]), c[1] + ell * math.sin(c[2]), c[2]])
 
 
+#: ir-sim's Euler integration may add at most this fraction of gamma_p per step (``substeps=None``)
+SUBSTEP_SHARE = 0.5
+MAX_SUBSTEPS = 200
+
+
+def auto_substeps(scenario: Scenario) -> int:
+    """The fewest substeps (10 .. MAX_SUBSTEPS) that keep ir-sim's integration error within SUBSTEP_SHARE of
+    gamma_p for every robot (:func:`euler_axle_error_bound`), so the plant stays inside W as the guarantees
+    assume; with gamma_p = 0 the largest count."""
+    gp = float(scenario.disturbance.position) * SUBSTEP_SHARE
+    worst = max(euler_axle_error_bound(a.robot.v_max, a.robot.omega_max, scenario.dt, 1) for a in scenario.agents)
+    if gp <= 0:
+        return MAX_SUBSTEPS
+    return int(min(MAX_SUBSTEPS, max(10, np.ceil(worst / gp))))
+
+
 def euler_axle_error_bound(v: float, omega: float, dt: float, substeps: int) -> float:
     """Bound on ``|p_irsim - p_exact|`` after one sampling step from the same state, no disturbance, with
     ``|u| <= (v, omega)``: ``v omega dt^2 / (2 substeps)``.
@@ -150,7 +166,9 @@ class IrsimPlant:
     streams are :class:`Plant`'s (:attr:`rngs`), so both plants draw the same w for the same scenario.
     """
 
-    def __init__(self, scenario: Scenario, substeps: int = 10) -> None:
+    def __init__(self, scenario: Scenario, substeps: int | None = None) -> None:
+        if substeps is None:
+            substeps = auto_substeps(scenario)
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         irsim = import_irsim()
