@@ -42,8 +42,12 @@ METRICS: dict[str, tuple[str, str]] = {
     "total_cost": ("total cost", "mean"),
     "min_agent_distance": ("min agent–agent [m]", "mean"),
     "min_obstacle_distance": ("min agent–obstacle [m]", "mean"),
+    "min_agent_distance_continuous": ("min agent–agent, continuous [m]", "mean"),
+    "min_obstacle_distance_continuous": ("min agent–obstacle, continuous [m]", "mean"),
     "collision_instants": ("collision instants", "count"),
     "safe_distance_instants": ("d_min-violation instants", "count"),
+    "collisions_continuous": ("collisions between samples", "count"),
+    "safe_distance_continuous": ("d_min violations between samples", "count"),
     "max_state_violation": ("max workspace violation [m]", "mean"),
     "max_input_violation": ("max input-bound violation", "mean"),
     "steps_to_goal": ("steps to goal", "mean"),
@@ -51,6 +55,14 @@ METRICS: dict[str, tuple[str, str]] = {
     "solve_ms_p95": ("solve ms/agent-step p95", "mean"),
     "fallbacks": ("fallbacks", "count"),
 }
+
+#: minimum distances whose worst run the table reports too
+_WORST = (
+    "min_agent_distance",
+    "min_obstacle_distance",
+    "min_agent_distance_continuous",
+    "min_obstacle_distance_continuous",
+)
 
 #: columns of ``runs.csv``
 RUN_COLUMNS: tuple[str, ...] = (
@@ -72,7 +84,7 @@ def _table_columns() -> tuple[str, ...]:
             cols.append(f"{key}_total")
         else:
             cols += [f"{key}_mean", f"{key}_std"]
-        if key in ("min_agent_distance", "min_obstacle_distance"):
+        if key in _WORST:
             cols.append(f"{key}_worst")
         if key == "steps_to_goal":
             cols.append("goal_reached_runs")
@@ -197,8 +209,12 @@ def run_case(
         total_cost=m["total_cost"],
         min_agent_distance=(m["min_agent_distance"] or {}).get("value"),
         min_obstacle_distance=(m["min_obstacle_distance"] or {}).get("value"),
+        min_agent_distance_continuous=(m.get("min_agent_distance_continuous") or {}).get("value"),
+        min_obstacle_distance_continuous=(m.get("min_obstacle_distance_continuous") or {}).get("value"),
         collision_instants=m["collisions"],
         safe_distance_instants=m["safe_distance_violations"],
+        collisions_continuous=m["safety_events"]["continuous"]["collisions"],
+        safe_distance_continuous=m["safety_events"]["continuous"]["d_min_violations"],
         max_state_violation=m["max_state_violation"],
         max_input_violation=m["max_input_violation"],
         steps_to_goal=steps_within(log.states, goals, [p.alpha for p in robust_params]),
@@ -313,7 +329,7 @@ def aggregate(rows: list[dict[str, Any]], methods: Sequence[str]) -> list[dict[s
             else:
                 t[f"{key}_mean"] = float(v.mean()) if v.size else None
                 t[f"{key}_std"] = float(v.std()) if v.size else None
-            if key in ("min_agent_distance", "min_obstacle_distance"):
+            if key in _WORST:
                 t[f"{key}_worst"] = float(v.min()) if v.size else None
             if key == "steps_to_goal":
                 t["goal_reached_runs"] = int(v.size)
@@ -341,7 +357,7 @@ def _cell(t: dict[str, Any], key: str, kind: str, k: int) -> str:
         return str(t[f"{key}_total"]) if t[f"{key}_total"] is not None else "n/a"
     mean, std = t[f"{key}_mean"], t[f"{key}_std"]
     text = _num(mean) if k == 1 or mean is None else f"{_num(mean)} ± {_num(std, 2)}"
-    if key in ("min_agent_distance", "min_obstacle_distance") and k > 1 and t[f"{key}_worst"] is not None:
+    if key in _WORST and k > 1 and t[f"{key}_worst"] is not None:
         text += f" (min {_num(t[f'{key}_worst'])})"
     if key == "steps_to_goal" and t["goal_reached_runs"] < t["runs_ok"]:
         text += f" ({t['runs_ok'] - t['goal_reached_runs']} of {t['runs_ok']} not reached)"
