@@ -13,18 +13,30 @@ def test_distance_breaks_name_the_first_step_and_the_pair():
     X[1, 2:, 0] = [1.03, 1.03, 0.9, 0.9, 0.9]  # 0.03 m apart from step 2, overlapping by 0.1 m from step 4
     chk = check_safety(make_log(X, d_min=0.05))
     assert list(chk["first_break"]) == ["collision", "d_min"]
-    assert chk["first_break"]["d_min"]["step"] == 2
-    assert chk["first_break"]["d_min"]["detail"] == "r1-r2 distance 0.03 m < d_min 0.05"
-    assert chk["first_break"]["collision"] == {"step": 4, "detail": "r1 and r2 overlap by 0.1 m"}
-    assert chk["first"] == {"metric": "d_min", "step": 2, "detail": "r1-r2 distance 0.03 m < d_min 0.05"}
+    # the continuous motion (steps 1 -> 2 and 3 -> 4) breaks before the sampled instants 2 and 4 show it
+    assert chk["first_break"]["d_min"]["step"] == 1
+    assert chk["first_break"]["d_min"]["detail"].startswith("r1-r2 distance ")
+    assert chk["first_break"]["d_min"]["detail"].endswith(" < d_min 0.05 between steps 1 and 2")
+    assert chk["first_break"]["collision"]["step"] == 3
+    assert chk["first_break"]["collision"]["detail"].endswith("between steps 3 and 4")
+    assert chk["first"]["metric"] == "d_min" and chk["first"]["step"] == 1
     assert chk["counts"] == {"injected": 0, "infeasible": 0}
+
+
+def test_sampled_breaks_are_named_when_the_motion_between_samples_is_clear():
+    """A pair that is too close at one instant only, with no motion into it (both robots stand still the
+    whole run): the sampled check finds it at that instant; the continuous check finds the same distance."""
+    X = stationary([(0.0, 0.0, 0.0), (1.03, 0.0, 0.0)], 3)  # 0.03 m apart throughout
+    chk = check_safety(make_log(X, d_min=0.05))
+    assert chk["first_break"]["d_min"] == {"step": 0, "detail": "r1-r2 distance 0.03 m < d_min 0.05"}
+    assert "collision" not in chk["first_break"]
 
 
 def test_an_obstacle_touched_is_a_collision_and_a_d_min_break_at_the_same_step():
     X = stationary([(0.0, 0.0, 0.0)], 3)
     X[0, 3, 0] = 0.5  # the body's right face reaches x = 1.0, the obstacle's left face
     chk = check_safety(make_log(X, obstacles=[square(1.5, 0.0)], goals=[(0.0, 0.0)]))
-    assert chk["first_break"]["collision"]["step"] == 3
+    assert chk["first_break"]["collision"]["step"] == 2  # during the motion 2 -> 3, touching at its end
     assert "touches obstacle o1" in chk["first_break"]["collision"]["detail"]
     # a tie at one step goes to the metric listed first in SAFETY
     assert chk["first"]["metric"] == "collision" and SAFETY.index("collision") < SAFETY.index("d_min")

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import metrics
+from .intersample import continuous_distances
 
 if TYPE_CHECKING:
     from ..log import RunLog
@@ -57,7 +58,8 @@ def earliest_break(breaks: dict[str, dict[str, Any]], group: tuple[str, ...]) ->
 
 
 def _distance_breaks(log: RunLog, breaks: FirstBreaks, distance_tol: float) -> None:
-    """Collisions (distance <= 0) and d_min violations, body-body and body-obstacle."""
+    """Collisions (distance <= 0) and d_min violations, body-body and body-obstacle, at the sampling instants
+    and over the continuous motion between them."""
     ids = list(log.scenario.agent_ids)
     dmin = metrics.d_min(log)
     D = metrics.pairwise_distances(log)
@@ -79,6 +81,26 @@ def _distance_breaks(log: RunLog, breaks: FirstBreaks, distance_tol: float) -> N
                     breaks.hit("d_min", t, f"{ids[i]}-{obs_ids[m]} distance {d:.4g} m < d_min {dmin:g}")
         if "d_min" in breaks and "collision" in breaks:
             break
+    # the continuous motion between samples (drmpc.report.intersample): a sub-sampled point of the motion
+    # closer than d_min is a real violation, found at step t (the motion t -> t+1)
+    cont = continuous_distances(log, D, O, d_min=dmin)
+    for t in range(cont.pairs.shape[0]):
+        between = f"between steps {t} and {t + 1}"
+        if "d_min" in breaks and "collision" in breaks and max(b["step"] for b in breaks.breaks.values()) <= t:
+            break
+        for i in range(len(ids)):
+            for j in range(i + 1, len(ids)):
+                d = float(cont.pairs[t, i, j])
+                if d <= 0.0:
+                    breaks.hit("collision", t, f"{ids[i]} and {ids[j]} overlap by {-d:.3g} m {between}")
+                if d < dmin - distance_tol:
+                    breaks.hit("d_min", t, f"{ids[i]}-{ids[j]} distance {d:.4g} m < d_min {dmin:g} {between}")
+            for m in range(cont.obstacles.shape[2]):
+                d = float(cont.obstacles[t, i, m])
+                if d <= 0.0:
+                    breaks.hit("collision", t, f"{ids[i]} touches obstacle {obs_ids[m]} ({d:.3g} m) {between}")
+                if d < dmin - distance_tol:
+                    breaks.hit("d_min", t, f"{ids[i]}-{obs_ids[m]} distance {d:.4g} m < d_min {dmin:g} {between}")
 
 
 def _bound_breaks(log: RunLog, breaks: FirstBreaks, input_tol: float, state_tol: float) -> None:
