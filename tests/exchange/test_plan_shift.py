@@ -69,9 +69,14 @@ def test_shift_indexes_states_and_margins_as_formulated():
     # the old e argument is accepted and ignored (the margins carry the compatibility part)
     np.testing.assert_array_equal(p.shifted(2, 0.05, 1.0).margins, q.margins)
     assert p.shifted(0, 0.05) is p
-    r = p.reachable(7, reach=1.0, m1=0.01, stop_steps=4)
-    n = np.minimum(np.arange(N + 1) + 3, 4)
-    assert np.allclose(r.margins, 0.01 + n * 1.01) and np.all(r.states == X[0])
+    # lost since step 4: at step 7 + k it is n = 3 + k steps on; its motion stops at stop_steps, the disturbance
+    # w on its body keeps acting (default w = m1)
+    n = np.arange(N + 1) + 3.0
+    r = p.reachable(7, reach=1.0, m1=0.01, stop_steps=4, w=0.002)
+    assert np.allclose(r.margins, 0.01 + np.minimum(n, 4) * 1.0 + n * 0.002) and np.all(r.states == X[0])
+    assert r.step == 7
+    assert np.allclose(p.reachable(7, reach=1.0, m1=0.01, stop_steps=4).margins, 0.01 + np.minimum(n, 4) + n * 0.01)
+    assert np.allclose(p.reachable(7, reach=1.0, m1=0.01, w=0.002).margins, 0.01 + n * 1.002)
     assert reach_per_step(0.6, 1.044, 0.38, 1.5) == pytest.approx(0.6 * (1.044 + 0.38 * 1.5))
 
 

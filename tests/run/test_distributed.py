@@ -157,10 +157,11 @@ def test_late_plans_use_grown_sets_and_the_team_resynchronises(spawn, tmp_path):
     assert code == 0, summary["_out"]
     ev = summary["events"]
     late = [e for e in ev if e["kind"] == "late_plan" and e.get("neighbour") == "a2"]
-    # at step 3 a2's plan comes a whole deadline late: its neighbours use its step-2 plan shifted and grown
+    # at step 3 a2's plan comes a whole deadline late: its neighbours use its step-2 plan shifted by the steps
+    # missed, stage k taking the (larger) margin s(k + n) of that plan
     at3 = {e["agent"] for e in late if e["step"] == 3}
     assert len(at3) >= 2, late
-    assert all(e["missed"] >= 1 and "grown" in e["detail"] for e in late)
+    assert all(e["missed"] >= 1 and f"margin s(k + {e['missed']})" in e["detail"] for e in late)
     assert {e["step"] for e in late} <= {3, 4, 5, 6, 7}
     # resynchronised: nobody misses anybody's plan in the last steps
     assert not [e for e in ev if e["kind"] == "late_plan" and e["step"] >= 9]

@@ -1,6 +1,7 @@
-"""An agent's inbox driven directly, without processes or a bus: fresh plans, late ones shifted and grown by n e,
-lost neighbours replaced by the set they can reach, stale and malformed plans dropped and counted, the newest
-plan of a step kept. (The receiver's plausibility checks: tests/run/test_receiver_checks.py.)
+"""An agent's inbox driven directly, without processes or a bus: fresh plans, late ones shifted by the n steps
+they missed (states and margins), lost neighbours replaced by the set they can reach, stale and malformed plans
+dropped and counted, the newest plan of a step kept. (The receiver's plausibility checks:
+tests/run/test_receiver_checks.py.)
 
 The plans here are plausible ones: each neighbour drives straight at a constant slow speed from its start, so
 its plan of step t is its plan of step t-1 shifted by one stage, with the scenario's margins."""
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 from drmpc.design import derive_params
-from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan
+from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan, reach_per_step
 from drmpc.run import Inbox, bad_messages
 from drmpc.scenario import load_scenario
 
@@ -72,23 +73,27 @@ def test_a_fresh_plan_is_used_as_it_came(setup):
     assert {e["neighbour"] for e in events if e["kind"] == "late_plan"} == {"a3", "a4"}
 
 
-def test_missing_steps_shift_the_newest_plan_and_grow_its_margins_by_n_e(setup):
+def test_missing_steps_shift_the_newest_plan_and_its_margins_by_n(setup):
     sc, params = setup
     inbox, events, _ = make(setup)
     p = plan_of(setup, 1, 2)
     send(inbox, setup, p, 2)
     n, N = 3, sc.horizon
     out = inbox.assumed(2 + n, own(setup, 2 + n))["a2"]
-    e = float(params[1].e)
+    q = params[1]
     assert out.step == 2 + n
     k = np.arange(N + 1)
-    assert np.array_equal(out.states, p.states[np.minimum(k + n, N)])
-    inside = k + n <= N
-    assert np.allclose(out.margins[inside], params[1].s[inside] + n * e, rtol=0, atol=1e-12)
-    assert np.all(out.margins[~inside] > params[1].s[~inside] + n * e)  # past the horizon: grown by reach too
+    idx = np.minimum(k + n, N)
+    assert np.array_equal(out.states, p.states[idx])
+    # stage k takes the margin s(k + n) of that plan; past the horizon it grows by reach + s(N) - s(N-1) per step
+    reach = reach_per_step(sc.dt, q.s_bar, q.rho, q.omega_max)
+    beyond = np.maximum(k + n - N, 0)
+    expected = q.s[idx] + beyond * (reach + q.s[N] - q.s[N - 1])
+    assert np.allclose(out.margins, expected, rtol=0, atol=1e-12)
+    assert np.all(out.margins[k + n > N] > q.s[N])  # past the horizon: grown beyond the last announced margin
     late = [ev for ev in events if ev["kind"] == "late_plan" and ev["neighbour"] == "a2"]
     assert [(ev["step"], ev["missed"]) for ev in late] == [(2 + n, n)]
-    assert f"grown by {n} e" in late[0]["detail"]
+    assert f"shifted by {n} (stage k takes the margin s(k + {n})" in late[0]["detail"]
     assert inbox.counters["late_plans"] == 3  # a2 late by 3, a3 and a4 late since their initial plans
 
 
@@ -115,7 +120,14 @@ def test_a_lost_neighbour_becomes_the_set_it_can_reach(setup):
     # held at its last announced pose, margins growing with the steps since that plan (capped at stop_steps)
     assert np.array_equal(out.states, np.repeat(p.states[:1], sc.horizon + 1, axis=0))
     assert out.step == 7 and np.all(np.diff(out.margins) >= 0) and out.margins[0] > 0
-    assert np.array_equal(out.margins, p.reachable(7, inbox.nb["a2"].reach, inbox.nb["a2"].m1, 1).margins)
+    # m(1) + min(n, stop_steps) reach + n w, n = 3 + k steps since its plan of step 4: its motion stops after
+    # stop_steps, the disturbance w = gamma_p + rho gamma_theta on its body does not
+    q, dist = params[1], sc.disturbance
+    reach = reach_per_step(sc.dt, q.s_bar, q.rho, q.omega_max)
+    nk = 3.0 + np.arange(sc.horizon + 1)
+    w = dist.position + q.rho * dist.heading
+    expected = q.m[1] + np.minimum(nk, sc.network.stop_steps) * reach + nk * w
+    assert np.allclose(out.margins, expected, rtol=0, atol=1e-12)
     # its later plans are ignored, and no late-plan event is raised for it
     send(inbox, setup, plan_of(setup, 1, 7), 7)
     assert inbox.counters["ignored_from_lost"] == 1

@@ -35,6 +35,12 @@ def plan_of(setup, j: int, step: int, turn: float = 0.0) -> AssumedPlan:
     return AssumedPlan(params[j].id, step, X, params[j].s.copy(), params[j].body)
 
 
+def small_turn(setup) -> float:
+    """The smallest heading bound of a2's compatibility rows: a plan turned by less is compatible with one
+    step before (and the position rows, far looser for these slow plans, hold too)."""
+    return float(np.min(setup[1][1].eps_theta[1:]))
+
+
 def make(setup, **kw):
     sc, params = setup
     check = PlanCheck(sc.fingerprint(), sc.horizon, {p.id: p.body for p in params}, sc.steps)
@@ -119,7 +125,9 @@ def test_the_first_plan_is_checked_against_the_initial_plan(setup):
 def test_a_forgery_before_the_real_plan_does_not_replace_it_and_the_newest_valid_plan_wins(setup):
     inbox, _ = make(setup)
     send(inbox, setup, plan_of(setup, 1, 2), 2)
-    real, other = plan_of(setup, 1, 3), plan_of(setup, 1, 3, turn=0.02)  # both pass every check
+    turn = 0.5 * small_turn(setup)
+    real, other = plan_of(setup, 1, 3), plan_of(setup, 1, 3, turn=turn)  # both pass every check
+    assert inbox.check_plan(inbox.nb["a2"], other) is None
     # published early, for the next step (the old receivers kept the first plan they saw, ahead or not)
     send(inbox, setup, other, 2)
     send(inbox, setup, forgeries(setup, 3)["a position 50 m away"][1], 2)
@@ -137,11 +145,13 @@ def test_a_forgery_before_the_real_plan_does_not_replace_it_and_the_newest_valid
 
 def test_only_a_few_early_plans_are_held(setup):
     inbox, _ = make(setup)
-    for turn in np.linspace(0.0, 0.01, 10):
+    turns = np.linspace(0.0, 0.5 * small_turn(setup), 10)  # all compatible with a2's initial plan
+    for turn in turns:
         send(inbox, setup, plan_of(setup, 1, 1, turn=float(turn)), 0)
     assert len(inbox.nb["a2"].held) == 4 and inbox.counters["bad_by_reason"] == {"held_overflow": 6}
     inbox.drain(1, time.time())
-    assert np.array_equal(used(inbox, setup, 1).states, plan_of(setup, 1, 1, turn=0.01).states)  # the newest
+    assert inbox.counters["bad_by_reason"] == {"held_overflow": 6} and inbox.counters["replaced_plans"] == 3
+    assert np.array_equal(used(inbox, setup, 1).states, plan_of(setup, 1, 1, turn=float(turns[-1])).states)  # newest
 
 
 @pytest.mark.parametrize("k", [MAX_BAD_PLANS, 1, 5])
@@ -167,8 +177,9 @@ def test_k_bad_plans_in_a_row_and_the_sender_is_lost_without_the_stop_cap(setup,
     # robot may still be moving); its later plans, good or bad, are ignored
     out = used(inbox, setup, 9)
     nb = inbox.nb["a2"]
-    assert np.array_equal(out.margins, plan_of(setup, 1, 3).reachable(9, nb.reach, nb.m1, None).margins)
-    assert out.margins[0] > plan_of(setup, 1, 3).reachable(9, nb.reach, nb.m1, sc.network.stop_steps).margins[0]
+    assert np.array_equal(out.margins, plan_of(setup, 1, 3).reachable(9, nb.reach, nb.m1, None, nb.w).margins)
+    capped = plan_of(setup, 1, 3).reachable(9, nb.reach, nb.m1, sc.network.stop_steps, nb.w)
+    assert out.margins[0] > capped.margins[0]
     send(inbox, setup, plan_of(setup, 1, 9), 9)
     assert inbox.counters["ignored_from_lost"] == 1
 
