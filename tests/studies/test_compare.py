@@ -13,19 +13,21 @@ from drmpc.errors import ScenarioError
 from drmpc.scenario import METHODS, load_scenario
 from drmpc.studies import METRICS, RUN_COLUMNS, TABLE_COLUMNS, parse_methods, scaled_scenario, steps_within
 
-# two robots on parallel lanes past one obstacle: every method reaches its goal within a few steps
+# two robots on parallel lanes past one obstacle: every method reaches its goal within a few steps. The lanes
+# are 3 m apart (obstacle between them, workspace 0.5 m wider): at dt = 0.6 s the inter-sample margin
+# sigma = 0.49 m per body puts m(N) + s(N) = 1.22 m between the goals' terminal discs, which 2 m did not fit
 SMALL = {
     "name": "small",
     "dt": 0.6,
     "horizon": 8,
     "steps": 6,
-    "workspace": [-1.0, 4.0, -1.0, 3.0],
+    "workspace": [-1.5, 4.0, -1.5, 4.5],
     "disturbance": {"position": 0.005, "heading": 0.002},
     "agents": [
         {"id": "a1", "start": [0.0, 0.0, 0.0], "goal": [2.5, 0.0]},
-        {"id": "a2", "start": [0.0, 2.0, 0.0], "goal": [2.5, 2.0]},
+        {"id": "a2", "start": [0.0, 3.0, 0.0], "goal": [2.5, 3.0]},
     ],
-    "obstacles": [{"id": "O1", "vertices": [[1.0, 0.8], [1.6, 0.8], [1.6, 1.2], [1.0, 1.2]]}],
+    "obstacles": [{"id": "O1", "vertices": [[1.0, 1.3], [1.6, 1.3], [1.6, 1.7], [1.0, 1.7]]}],
     "controller": {"capf": {"k_a": 1.0, "influence": 0.5}},
 }
 

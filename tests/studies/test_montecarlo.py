@@ -92,10 +92,17 @@ def test_beyond_w_is_refused_unless_forced_and_then_reports_what_breaks_first(tm
     assert "FAIL (the guarantees are not expected to hold)" in text and "guarantee check: FAIL" in text
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     first = summary["first"]
-    assert first["metric"] == "d_min" and first["first_seed"] == 0 and first["step"] > 0
+    # beyond W the first promise to go is recursive feasibility: the measured state leaves the compatibility
+    # bound around the announced plan, the solve is infeasible and the fallback applies; the disc margins (the
+    # inter-sample margin sigma included) still keep every body d_min apart at 3 x W
+    assert first["metric"] == "infeasible" and first["first_seed"] == 0 and first["step"] > 0
+    assert "worst row compatibility[" in first["detail"] and "fallback applied" in first["detail"]
     assert "--disturbance-scale 3.0 --force" in first["reproduce"]
-    # the theory notices before the robots do: the candidate-cost bound fails at an earlier step
-    assert summary["first_theory"]["metric"] == "candidate_bound"
+    counts = summary["counts"]
+    assert counts["infeasible_steps"] > 0 and counts["injected_failures"] == 0
+    assert counts["collisions"] == 0 and counts["d_min_violations"] == 0 and "d_min" not in summary["first_break"]
+    # the ISS argument shows a gap no later: A2 (J <= p_f ||e||^2) inside the level set that the fallback runs widen
+    assert summary["first_theory"]["metric"] == "upper_bound"
     assert summary["first_theory"]["step"] <= first["step"]
 
 
