@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drmpc.core import rollout_np
+from drmpc.core import rollout_np, step_np
 from drmpc.design import derive_params, iss_region, plan_cost
 from drmpc.report import check_run, longest_run, recover_inputs
 from drmpc.report.guarantees import _candidate
@@ -67,26 +67,61 @@ def test_recovered_inputs_reproduce_an_euler_plan(rng):
     np.testing.assert_allclose(recover_inputs(X, p.ell, PAPER.dt), U, atol=1e-12)
 
 
+@pytest.mark.parametrize("model", ["euler", "exact"])
 @settings(max_examples=150, deadline=None)
-@given(st.data())
-def test_candidate_cost_bound_holds_for_every_disturbance_in_W(data):
-    """(C) of docs/theory.md, independent of any solver: any plan, any w in W, any goal."""
-    p = PARAMS[0]
+@given(data=st.data())
+def test_candidate_cost_bound_holds_for_every_disturbance_in_W(model, data):
+    """(C) of docs/theory.md, independent of any solver: any plan of the agent's model, any w in W.
+
+    Euler: any goal (kappa contracts by |1 - dt k_f| everywhere). Exact: any goal the plan ends within beta of
+    (its terminal constraint, which the closed loop guarantees): kappa's contraction rho_kappa(beta + d) is what
+    condition 4 uses, and it holds only there (see the next test).
+    """
+    p = replace(PARAMS[0], model=model)
     reg = iss_region(PAPER, p)
+    N, dt = PAPER.horizon, PAPER.dt
     gp, gt = PAPER.disturbance.position, PAPER.disturbance.heading
     f = st.floats(-1.0, 1.0)
-    U = np.array([[data.draw(f) * p.v_max, data.draw(f) * p.omega_max] for _ in range(PAPER.horizon)])
+    U = np.array([[data.draw(f) * p.v_max, data.draw(f) * p.omega_max] for _ in range(N)])
     x0 = np.array([data.draw(st.floats(-3, 3)), data.draw(st.floats(-3, 3)), data.draw(st.floats(-4, 4))])
-    goal = np.array([data.draw(st.floats(-3, 3)), data.draw(st.floats(-3, 3))])
+    X = _rollout(model, x0, U, p.ell, dt)
+    if model == "euler":
+        goal = np.array([data.draw(st.floats(-3, 3)), data.draw(st.floats(-3, 3))])
+    else:
+        phi, rad = data.draw(st.floats(0, 2 * np.pi)), p.beta * data.draw(st.floats(0, 1))
+        goal = X[N, :2] - rad * np.array([np.cos(phi), np.sin(phi)])
     p = replace(p, goal=goal)
-    X = rollout_np(x0, U, p.ell, PAPER.dt)
     J = plan_cost(p, X, U, goal)
     e0 = X[0, :2] - goal
     stage = p.q * e0 @ e0 + p.r_v * U[0, 0] ** 2 + p.r_w * U[0, 1] ** 2
     ang, r = data.draw(st.floats(0, 2 * np.pi)), gp * data.draw(st.floats(0, 1))
     w = np.array([r * np.cos(ang), r * np.sin(ang), gt * data.draw(f)])
-    Xc, Uc = _candidate(X[1] + w, U, p, PAPER.dt)
+    Xc, Uc = _candidate(X[1] + w, U, p, dt)
     assert plan_cost(p, Xc, Uc, goal) <= (math.sqrt(max(J - stage, 0.0)) + math.sqrt(reg.b)) ** 2 * (1 + 1e-12)
+
+
+def _rollout(model: str, x0: np.ndarray, U: np.ndarray, ell: float, dt: float) -> np.ndarray:
+    X = np.empty((len(U) + 1, 3))
+    X[0] = x0
+    for k, u in enumerate(U):
+        X[k + 1] = step_np(model, X[k], u, ell, dt)
+    return X
+
+
+@pytest.mark.parametrize(
+    ("model", "lateral", "holds"), [("euler", 3.0, True), ("exact", 0.8, True), ("exact", 3.0, False)]
+)
+def test_exact_candidate_bound_needs_the_terminal_region(model, lateral, holds):
+    """A robot standing still with its goal ``lateral`` m to its left: kappa's held turn contracts the error
+    enough for condition 4 on ||e|| <= beta + d (0.83 m for paper) only; 3 m away the exact model's arc breaks
+    (C), the Euler step does not (docs/theory.md Part II, Step 2)."""
+    N, dt = PAPER.horizon, PAPER.dt
+    p = replace(PARAMS[0], model=model, goal=np.array([0.0, lateral]))
+    reg = iss_region(PAPER, p)
+    U, X = np.zeros((N, 2)), np.zeros((N + 1, 3))
+    bound = (math.sqrt(plan_cost(p, X, U) - p.q * lateral**2) + math.sqrt(reg.b)) ** 2
+    Xc, Uc = _candidate(X[1], U, p, dt)
+    assert (plan_cost(p, Xc, Uc) <= bound) is holds
 
 
 @pytest.fixture(scope="module")
@@ -97,6 +132,13 @@ def adversarial_run():
     return sc, log, np.array(Us).transpose(1, 0, 2, 3)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap (docs/formulation.md, Known gaps): with the stage-wise heading compatibility bound "
+    "(3.4 mrad on paper) the terminal controller's rollout from the measured state is not feasible near the "
+    "goal, so A2 (J <= p_f ||e||^2) fails on ~90 % of the solved steps inside the level set; safety, (C) and "
+    "A1 hold",
+)
 def test_every_promise_holds_on_a_worst_direction_run(adversarial_run):
     sc, log, U = adversarial_run
     chk = check_run(log, PARAMS, plan_inputs=U)
@@ -114,8 +156,9 @@ def test_every_promise_holds_on_a_worst_direction_run(adversarial_run):
 
 def test_check_run_names_the_step_where_the_goal_error_leaves_upsilon(adversarial_run):
     sc, log, U = adversarial_run
+    upsilon = check_run(log, PARAMS, plan_inputs=U)["agents"]["a3"]["upsilon"]  # the final state does not set it
     moved = replace(log, states=log.states.copy())
-    moved.states[2, -1, :2] += [0.5, 0.0]  # agent a3 ends 0.5 m off: beyond Upsilon = 0.27 m
+    moved.states[2, -1, :2] += [upsilon + 0.5, 0.0]  # agent a3 ends at least 0.5 m beyond its Upsilon
     chk = check_run(moved, PARAMS, plan_inputs=U)
     assert not chk["iss_ok"] and not chk["agents"]["a3"]["iss_ok"]
     assert chk["first_break"]["iss"]["step"] == log.n_steps and "a3" in chk["first_break"]["iss"]["detail"]

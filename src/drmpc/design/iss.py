@@ -69,6 +69,9 @@ def iss_region(scenario: Scenario, p: AgentParams) -> ISSRegion:
     # the candidate's deviation is a property of the dynamics: the componentwise bound is always valid
     d_p = tube_radii(N, gp, gt, dt, p.s_bar, "componentwise").d_p
     q, pf = float(p.q), float(p.p_f)
+    # the candidate's last step (kappa held over dt) needs no term of its own, for either model: condition 4,
+    # p_f (1 - rho_kappa^2) >= q + k_f^2 max(r_v, r_w / ell^2), covers it on ||e|| <= beta + d (exact model:
+    # rho_kappa(beta + d) of design.terminal_contraction), where the terminal constraint puts it
     b = q * float(np.sum(d_p[: N - 1] ** 2)) + pf * float(d_p[N - 1] ** 2)
     lam = math.sqrt(max(0.0, 1.0 - q / pf)) if pf > q else 0.0
     V_inf = math.sqrt(b) / (1.0 - lam)

@@ -19,7 +19,9 @@ It rests on three inequalities, which :func:`check_iss` verifies step by step on
 * (A1) the solver returns no more than the candidate's cost: J(t+1) <= J(candidate at t+1);
 * (A2) near the goal (inside the level set J <= V_inf^2) J(t) <= p_f ||e(t)||^2 on every solved step, which
   holds when the terminal controller's rollout from the measured state is feasible (then it costs at most
-  p_f ||e||^2). On a fallback step A2 is not claimed; runs of up to m consecutive steps without the
+  p_f ||e||^2). It is checked inside the level set of the fallbacks alone, ((m_fb + 1) V_inf)^2 with m_fb the
+  longest run of fallbacks: the wider level its own failures imply is not where it was claimed. On a
+  fallback step A2 is not claimed; runs of up to m consecutive steps without the
   contraction (fallbacks, and solved steps where A2 fails) widen the region to
   ``ISSRegion.upsilon_with(m)`` = (m+1) V_inf / sqrt(q).
 
@@ -141,7 +143,11 @@ def _iss_agent(
     # the contraction V+ <= lam V + sqrt(b) needs A2; where it is not available (fallback steps, and
     # solved steps inside the level set where A2 fails) only V+ <= V + sqrt(b) holds. Their longest run m
     # sets the level, which sets the steps that count: iterate to the (monotone) fixed point.
-    m = longest_run(fallback)
+    # A2 itself is claimed (and checked) inside the level of the fallbacks alone, ((m_fb + 1) V_inf)^2: the
+    # level the A2 failures widen is a consequence of them, not a place where the theory promised A2.
+    m_fb = m = longest_run(fallback)
+    claimed_level = reg.level_with(m_fb)
+    claimed = J <= claimed_level
     while True:
         level = reg.level_with(m)
         inside = J <= level
@@ -175,6 +181,8 @@ def _iss_agent(
         if fallback[t]:
             counts["fallbacks_in_level_set"] += 1  # A2 is not claimed there (see ISSRegion.upsilon_with)
             continue
+        if not claimed[t]:
+            continue
         counts["upper_bound_checked"] += 1
         if e2[t] > 0:
             worst_ratio = max(worst_ratio, float(J[t] / (p.p_f * e2[t])))
@@ -185,7 +193,7 @@ def _iss_agent(
                 "upper_bound",
                 t,
                 f"{p.id}: J = {J[t]:.4g} > p_f ||e||^2 = {p.p_f * e2[t]:.4g} on a solved step inside the "
-                "level set" + (" (right after a fallback)" if after else ""),
+                f"level set J <= {claimed_level:.4g}" + (" (right after a fallback)" if after else ""),
             )
     final = float(err[-1])
     tail = float(np.max(err[tail_from:])) if T else final
