@@ -239,3 +239,31 @@ def test_culling_does_not_change_the_closed_loop():
         ag.cull = False
     b = run(sc, controller=team)
     np.testing.assert_allclose(a.states, b.states, atol=1e-5)
+
+
+def _bound_to_bound_jumps(log) -> list[int]:
+    """Per agent: steps where omega jumps from near one bound to near the other (|delta omega| > 0.9 * 2 w_max)."""
+    out = []
+    for i, a in enumerate(log.scenario.agents):
+        w = log.inputs[i, :, 1]
+        out.append(int(np.sum(np.abs(np.diff(w)) > 0.9 * 2 * a.robot.omega_max)))
+    return out
+
+
+@pytest.mark.slow
+def test_inputs_a_drive_can_follow_on_paper():
+    """With the exact model the optimiser cannot exploit the Euler step (issue #10: omega flipped between
+    +-1.5 rad/s every step whenever v saturated, 5-6 times per agent on paper): at most two bound-to-bound jumps
+    per agent (measured: 0; the Euler set-up paper-euler: 1 per agent)."""
+    from types import SimpleNamespace
+
+    from drmpc.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    jumps = _bound_to_bound_jumps(run(sc))
+    assert max(jumps) <= 2, jumps
+    # the counter sees a zig-zag: +-w_max alternating over 6 steps is 5 jumps
+    zigzag = np.zeros((1, 6, 2))
+    zigzag[0, :, 1] = [1.5, -1.5, 1.5, -1.5, 1.5, -1.5]
+    fake = SimpleNamespace(scenario=SimpleNamespace(agents=sc.agents[:1]), inputs=zigzag)
+    assert _bound_to_bound_jumps(fake) == [5]
