@@ -134,7 +134,7 @@ def test_zero_disturbance_step_is_irsims_euler_axle_and_within_the_bound_of_the_
 def test_disturbance_is_plants_w_with_the_same_seed(rng, draw):
     sc = make_scenario(seed=7, disturbance=DisturbanceSpec(position=0.02, heading=0.01), plant=PlantSpec(draw=draw))
     ref, plant = Plant(sc), IrsimPlant(sc)
-    quiet = IrsimPlant(replace(sc, disturbance=QUIET))
+    quiet = IrsimPlant(replace(sc, disturbance=QUIET), substeps=plant.substeps)
     states, inputs = _random_case(rng, sc, 5)
     for xs, us in zip(states, inputs, strict=True):
         _, w_ref = ref.step_all(xs, us)
@@ -154,7 +154,7 @@ def test_disturbance_is_plants_w_with_the_same_seed(rng, draw):
 def test_adversarial_draw_is_taken_at_irsims_nominal_poses():
     sc = make_scenario(plant=PlantSpec(draw="adversarial", jitter=0.0))
     plant = IrsimPlant(sc)
-    quiet = IrsimPlant(replace(sc, disturbance=QUIET))
+    quiet = IrsimPlant(replace(sc, disturbance=QUIET), substeps=plant.substeps)
     states = np.array([a.start_array for a in sc.agents])
     inputs = np.array([[0.8, 0.4]] * sc.n_agents)
     nxt, w = plant.step_all(states, inputs)

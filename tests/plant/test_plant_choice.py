@@ -12,6 +12,7 @@ import pytest
 
 from drmpc.cli import main
 from drmpc.plant import IrsimPlant, Plant
+from drmpc.plant.irsim import auto_substeps
 from drmpc.report import metrics
 from drmpc.run import run
 from drmpc.scenario import load_scenario
@@ -112,7 +113,7 @@ def test_a_plants_own_flags_go_into_meta_summary_and_the_printed_verdict(scenari
 def test_irsim_plant_by_name_records_its_flags(scenario):
     log = run(scenario, method="capf", steps=3, plant="irsim")
     p = log.meta["plant"]
-    assert p["name"] == "irsim" and p["substeps"] == 10
+    assert p["name"] == "irsim" and p["substeps"] == auto_substeps(scenario) >= 10
     assert np.asarray(p["collisions"]).shape == (3, 4)
     # CAPF exceeds the input bounds by design: ir-sim clips those inputs, and each is recorded
     over = metrics.input_violation(log) > 0.0
