@@ -92,7 +92,7 @@ BAD_FLAGS = [
 @pytest.mark.parametrize("argv, says", BAD_FLAGS, ids=[" ".join(a[:1] + a[2:]) for a, _ in BAD_FLAGS])
 def test_a_bad_flag_is_a_usage_error(tmp_path, capsys, argv, says):
     if argv[0] in ("agent", "record"):
-        pytest.importorskip("zenoh")
+        pytest.importorskip("zenoh", reason='needs the zenoh extra: pip install "drmpc[zenoh]"')
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     says = says.replace("{tmp}", str(tmp_path))
     args = build_parser().parse_args(argv)

@@ -14,7 +14,7 @@ from drmpc.report import save_run
 from drmpc.run import run
 from drmpc.scenario import load_scenario
 
-pytest.importorskip("mcap_ros2")
+pytest.importorskip("mcap_ros2", reason='the MCAP export needs the mcap extra: pip install "drmpc[mcap]"')
 
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402

@@ -23,7 +23,7 @@ from drmpc.log import read_trajectory_csv
 from drmpc.run import run
 from drmpc.scenario import load_scenario
 
-zenoh = pytest.importorskip("zenoh")
+zenoh = pytest.importorskip("zenoh", reason='the distributed runtime needs the zenoh extra: pip install "drmpc[zenoh]"')
 
 from drmpc.exchange import ZenohBus, make_pki, write_configs  # noqa: E402
 from drmpc.run import free_ports  # noqa: E402

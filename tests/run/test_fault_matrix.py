@@ -29,7 +29,7 @@ from drmpc.log import read_trajectory_csv
 from drmpc.run import run
 from drmpc.scenario import load_scenario
 
-zenoh = pytest.importorskip("zenoh")
+zenoh = pytest.importorskip("zenoh", reason='the distributed runtime needs the zenoh extra: pip install "drmpc[zenoh]"')
 
 pytestmark = pytest.mark.slow
 

@@ -13,7 +13,7 @@ from drmpc.exchange import write_configs
 from drmpc.report import summarize
 from drmpc.scenario import load_scenario
 
-zenoh = pytest.importorskip("zenoh")
+zenoh = pytest.importorskip("zenoh", reason='the distributed runtime needs the zenoh extra: pip install "drmpc[zenoh]"')
 
 from drmpc.run import launch  # noqa: E402
 
