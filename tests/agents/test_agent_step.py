@@ -10,7 +10,7 @@ import pytest
 from builders import make_scenario
 from drmpc.agents import Agent, SolverPool
 from drmpc.core import step_np
-from drmpc.design import AgentParams, derive_params
+from drmpc.design import derive_params
 from drmpc.run import DistributedTeam
 
 
@@ -70,14 +70,8 @@ def test_fallback_is_checked_in_exact_geometry():
     assert all(r.status == "ok" and "fallback_check" not in r.extra for r in r1[2:])
 
 
-def _has_model_field() -> bool:
-    return "model" in {f.name for f in dataclasses.fields(AgentParams)}
-
-
 @pytest.mark.parametrize("model", ["exact", "euler"])
 def test_the_agent_predicts_with_its_model(model):
-    if not _has_model_field():
-        pytest.skip("AgentParams has no 'model' field yet (DESIGN adds it, CONTRACT10); agents use Euler until then")
     sc = make_scenario()
     params, _ = derive_params(sc, "robust")
     params = [dataclasses.replace(p, model=model) for p in params]
@@ -101,10 +95,3 @@ def _rollout(model: str, x0: np.ndarray, U: np.ndarray, ell: float, dt: float) -
     return x
 
 
-def test_params_without_a_model_keep_the_papers_euler_model():
-    sc = make_scenario()
-    params, _ = derive_params(sc, "robust")
-    if _has_model_field():
-        pytest.skip("AgentParams has a 'model' field: the default is DESIGN's (controller.model)")
-    ag = Agent(sc, params, 0, SolverPool(sc.controller.solver))
-    assert ag.model == "euler" and ag.full_shape.model == "euler"

@@ -109,7 +109,7 @@ class Agent:
         self.F = max([O.n_faces for O in self.obstacles] + [params[j].body.n_faces for j in self.neighbours] + [3])
         self.nG = p.body.n_faces
         #: the prediction model (DESIGN's AgentParams.model; the paper's Euler model for params without one)
-        self.model = str(getattr(p, "model", "euler"))
+        self.model = p.model
         #: stage-wise compatibility radii and disc margins, k = 0..N (index 0 of eps unused)
         self.eps_p = stagewise(p.eps_p, N)
         self.eps_theta = stagewise(p.eps_theta, N)

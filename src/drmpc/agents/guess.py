@@ -111,7 +111,7 @@ def track_path(
     X = np.empty((N + 1, 3))
     U = np.empty((N, 2))
     X[0] = p.start
-    model = str(getattr(p, "model", "euler"))
+    model = p.model
     for k in range(N):
         j = min(max(k + 1 - delay, 0), moving)
         tgt = targets[j]

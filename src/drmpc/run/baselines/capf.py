@@ -81,7 +81,7 @@ class CapfTeam:
         self.obstacles: list[Polytope] = [o.polytope for o in scenario.obstacles]
         self.ells = [a.robot.offset for a in scenario.agents]
         #: the one-step prediction recorded as X[1] uses each agent's prediction model
-        self.models = [str(getattr(p, "model", "euler")) for p in self.params]
+        self.models = [p.model for p in self.params]
         self.build_s = 0.0
 
     def start(self) -> None:
