@@ -159,3 +159,26 @@ def test_interrupted_run_writes_what_was_computed(tmp_path, sig):
     assert 0 < steps < 20000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_the_initial_plan_stops_at_the_next_solve(tmp_path):
+    """A SIGINT while grid32's initial plan is being solved (many solves, each of which used to swallow the
+    KeyboardInterrupt, so the run went on and exited 0) stops the run at the next solve with exit 130."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "drmpc.cli", "run", "grid32", "--out", str(tmp_path / "g"), "--no-figures"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    first = proc.stdout.readline()
+    assert first.startswith("drmpc run:"), first
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.perf_counter()
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert time.perf_counter() - t0 < 10.0
+    assert "interrupted" in stdout + stderr and "Traceback" not in stderr

@@ -17,6 +17,7 @@ from .geometry import (
     segment_distance,
     signed_distance,
 )
+from .interrupt import check_stop, clear_stop, request_stop, stop_requested
 from .io import atomic_path, plain, write_text_atomic, write_with
 from .model import (
     STEPS,
@@ -54,6 +55,8 @@ __all__ = [
     "body_point_speed",
     "box",
     "casadi_step",
+    "check_stop",
+    "clear_stop",
     "closest_points",
     "convex_hull",
     "describe",
@@ -71,6 +74,7 @@ __all__ = [
     "point_polygon_distance",
     "polygon_distance",
     "polygons_intersect",
+    "request_stop",
     "rhs",
     "rhs_np",
     "rk4_np",
@@ -83,6 +87,7 @@ __all__ = [
     "speed_bound",
     "stagewise",
     "stats_of",
+    "stop_requested",
     "step_np",
     "write_text_atomic",
     "write_with",

@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..agents import AgentStep
+from ..core import clear_stop, request_stop
 from ..design import require_guarantees
 from ..log import RunLog
 from ..plant import IrsimPlant, Plant
@@ -60,26 +61,35 @@ def run(
     """
     t_start = time.perf_counter()
     plant = _make_plant(plant, scenario)  # first: a missing extra fails before anything is compiled
-    ctrl = controller or prepare(scenario, method, workers=workers)
-    method = ctrl.method
     A = scenario.n_agents
     T = int(steps if steps is not None else scenario.steps)
-    require_guarantees(scenario, method, ctrl.report, force=force)
-    failures = failure_steps(scenario, T, failures)
-    if isinstance(ctrl, DistributedTeam):
-        ctrl.plan_initial()
-        if failures:
-            ctrl.inject_failures(failures)
-        require_guarantees(scenario, method, ctrl.report, force=force, field="controller.initial_plan")
     records: list[dict[int, dict[str, Any]]] = [{} for _ in range(A)]
     events: list[dict[str, Any]] = []
     x = np.array([a.start_array for a in scenario.agents], dtype=float).reshape(A, 3)
     done = 0
     interrupted = False
-    t_loop = time.perf_counter()
     stop = _StopFlag()
+    stop.install()  # from here on a Ctrl-C stops the next solve, the initial plan's too
+    ctrl = None
     try:
-        stop.install()
+        ctrl = controller or prepare(scenario, method, workers=workers)
+        method = ctrl.method
+        require_guarantees(scenario, method, ctrl.report, force=force)
+        failures = failure_steps(scenario, T, failures)
+        if isinstance(ctrl, DistributedTeam):
+            ctrl.plan_initial()
+            if stop.raised:
+                raise KeyboardInterrupt
+            if failures:
+                ctrl.inject_failures(failures)
+            require_guarantees(scenario, method, ctrl.report, force=force, field="controller.initial_plan")
+    except BaseException:
+        stop.restore()
+        if ctrl is not None:
+            ctrl.close()
+        raise
+    t_loop = time.perf_counter()
+    try:
         ctrl.start()
         for t in range(T):
             res = ctrl.step(t, x)
@@ -209,9 +219,11 @@ class _StopFlag:
 
     def _handler(self, signum: int, frame: object) -> None:
         self.raised = True
+        request_stop()
         raise KeyboardInterrupt(f"signal {signum}")
 
     def install(self) -> None:
+        clear_stop()
         if threading.current_thread() is not threading.main_thread():
             return
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -222,6 +234,7 @@ class _StopFlag:
             signal.signal(sig, self._handler)
 
     def restore(self) -> None:
+        clear_stop()
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old.clear()

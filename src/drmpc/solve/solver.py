@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..core import check_stop
 from ..scenario import SolverSpec
 from .problem import ScaledRows
 
@@ -143,6 +144,7 @@ class CompiledSolver:
     ) -> SolveResult:
         """Solve from ``x0``; ``scaled`` rows are checked in metres (:data:`SCALED_TOL`), the rest against
         ``feas_tol`` in their own units."""
+        check_stop()  # an interrupt requested while earlier solves ran stops here, not inside IPOPT
         args: dict[str, Any] = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if self.warm and lam_g0 is not None:
             args["lam_g0"] = lam_g0
