@@ -182,3 +182,18 @@ def test_ctrl_c_during_the_initial_plan_stops_at_the_next_solve(tmp_path):
     assert proc.returncode == 130, stderr
     assert time.perf_counter() - t0 < 10.0
     assert "interrupted" in stdout + stderr and "Traceback" not in stderr
+
+
+def test_check_stops_at_a_necessary_condition_instead_of_searching(tmp_path, capsys):
+    """Goals out of one horizon's reach (N = 6 on paper): no initial plan can exist, so check says so at once,
+    naming condition 6a once, instead of searching for a plan and then blaming reach and obstacles."""
+    doc = load_scenario("paper").to_dict()
+    doc["horizon"] = 6
+    f = tmp_path / "short.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    t0 = time.perf_counter()
+    assert main(["check", str(f)]) == 1
+    out = capsys.readouterr().out
+    assert time.perf_counter() - t0 < 5.0
+    assert "initial plan not searched: condition 6a fails for a1, a2, a3, a4" in out
+    assert out.count("initial plan not searched") == 1 and "initial plan:" not in out

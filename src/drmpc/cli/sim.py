@@ -72,6 +72,19 @@ def _print_iss(sc: Scenario, summary: dict[str, Any]) -> None:
     print("  ISS region Upsilon (docs/theory.md): " + ", ".join(parts))
 
 
+def necessary_failures(ctrl: Any) -> str:
+    """What makes an initial plan impossible before any search: an empty terminal set, or condition 6a (a goal
+    out of one horizon's reach). ``""`` when nothing does."""
+    empty = [p.id for p in getattr(ctrl, "params", []) if p.terminal_empty]
+    far = [c.agent for c in ctrl.report.conditions if c.id == "6a" and not c.passed and c.agent not in empty]
+    why = []
+    if empty:
+        why.append(f"the terminal set of {', '.join(empty)} is empty")
+    if far:
+        why.append(f"condition 6a fails for {', '.join(far)} (the terminal set is out of one horizon's reach)")
+    return "; ".join(why)
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from ..design import format_report, iss_regions
     from ..run import prepare
@@ -82,6 +95,13 @@ def cmd_check(args: argparse.Namespace) -> int:
         f"drmpc check: scenario '{sc.name}' is valid ({plural(sc.n_agents, 'agent')}, "
         f"{plural(len(sc.obstacles), 'obstacle')})"
     )
+    blocking = necessary_failures(ctrl)
+    if blocking and not args.no_initial and hasattr(ctrl, "plan_initial"):
+        # no initial plan can satisfy the terminal constraint: searching for one would take long and end by
+        # blaming reach or obstacles; the report below names what blocks, once
+        print(format_report(ctrl.report))
+        print(f"initial plan not searched: {blocking}; fix that first (the FAIL lines above say by how much)")
+        return 1
     if not args.no_initial and hasattr(ctrl, "plan_initial"):
         try:
             init = ctrl.plan_initial()
