@@ -93,5 +93,3 @@ def _rollout(model: str, x0: np.ndarray, U: np.ndarray, ell: float, dt: float) -
     for u in U:
         x = step_np(model, x, u, ell, dt)
     return x
-
-
