@@ -95,11 +95,14 @@ def test_stagewise_eps_is_the_factor_times_the_candidate_deviation(name):
         p, N = x.params, sc.horizon
         tt = a.true_tube
         np.testing.assert_allclose(p.eps_p[1:N], c * tt.d_p[1:N], rtol=1e-15)
-        np.testing.assert_allclose(p.eps_theta[1:N], c * tt.d_theta[1:N], rtol=1e-15)
         need = terminal_stage_need(x.d, x.d_theta, p.k_f, p.beta, sc.dt, p.ell, p.model, p.omega_max)
         assert (p.eps_p[N], p.eps_theta[N]) == pytest.approx((c * need[0], c * need[1]), rel=1e-15)
-        # stage-wise is much tighter before the terminal stage: the heading at stage 1 is c gamma_theta
-        assert p.eps_theta[1] == pytest.approx(c * sc.disturbance.heading) and p.eps_theta[1] < p.eps_theta[N] / 3
+        # the heading bound is the kappa step's at every stage (assumption A2 needs the terminal controller's
+        # rollout admissible near the goal); it covers the candidate's heading deviation there too
+        np.testing.assert_allclose(p.eps_theta[1:N], p.eps_theta[N], rtol=1e-15)
+        assert np.all(p.eps_theta[1:N] >= c * tt.d_theta[1:N])
+        # the position bound stays stage-wise: much tighter before the terminal stage
+        assert p.eps_p[1] < p.eps_p[N]
 
 
 def test_terminal_stage_need_for_both_models():

@@ -132,13 +132,6 @@ def adversarial_run():
     return sc, log, np.array(Us).transpose(1, 0, 2, 3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap (docs/formulation.md, Known gaps): with the stage-wise heading compatibility bound "
-    "(3.4 mrad on paper) the terminal controller's rollout from the measured state is not feasible near the "
-    "goal, so A2 (J <= p_f ||e||^2) fails on ~90 % of the solved steps inside the level set; safety, (C) and "
-    "A1 hold",
-)
 def test_every_promise_holds_on_a_worst_direction_run(adversarial_run):
     sc, log, U = adversarial_run
     chk = check_run(log, PARAMS, plan_inputs=U)
