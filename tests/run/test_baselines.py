@@ -52,8 +52,11 @@ def test_nominal_differs_from_robust_only_in_the_margins(paper):
             else:
                 assert a == b, f.name
         N = pr.N
-        for f in ("eps_p", "eps_theta", "e"):  # the same compatibility radii before the last stage
-            np.testing.assert_array_equal(stagewise(getattr(pr, f), N)[:N], stagewise(getattr(pn, f), N)[:N], f)
+        # the same position radii before the last stage; the heading radius is the kappa step's at every stage
+        # (it depends on beta, which differs), the same at every stage of each
+        np.testing.assert_array_equal(stagewise(pr.eps_p, N)[:N], stagewise(pn.eps_p, N)[:N], "eps_p")
+        for q in (pr, pn):
+            np.testing.assert_array_equal(q.eps_theta[1:], np.full(N, q.eps_theta[N]))
         sigma = getattr(pn, "sigma", 0.0)  # the inter-sample margin alone: no tube
         assert np.all(pn.m == sigma) and np.all(pn.tube.r_p == 0) and np.all(pn.tube.r_theta == 0)
         assert np.all(pr.m[1:] > pn.m[1:])
@@ -80,10 +83,12 @@ def test_nominal_builds_the_same_problem_with_other_numbers(paper):
         prob = br["problem"]
         ir, inn = br["args"], bn["args"]
         # parameters: only the numbers that depend on beta: the terminal radius (beta vs alpha - r_p(N)), the
-        # last stage's compatibility radii and the terminal weight P (the last of the weights q, r_v, r_w, P)
+        # last stage's position radius, the heading radius (the kappa step's, at every stage) and the terminal
+        # weight P (the last of the weights q, r_v, r_w, P)
         diff = np.flatnonzero(ir["p"] != inn["p"])
         sl = prob.params.slices
-        allowed = {sl["inv_beta"][0].start, sl["inv_eps_p"][0].stop - 1, sl["inv_eps_theta"][0].stop - 1}
+        heading = set(range(sl["inv_eps_theta"][0].start, sl["inv_eps_theta"][0].stop))
+        allowed = {sl["inv_beta"][0].start, sl["inv_eps_p"][0].stop - 1} | heading
         allowed.add(sl["weights"][0].stop - 1)
         assert set(diff) <= allowed
         # variable bounds: only the tightened workspace rows of the positions
