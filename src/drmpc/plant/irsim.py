@@ -41,7 +41,6 @@ import yaml
 
 from ..errors import MissingExtra
 from ..scenario import Scenario
-from .disturbance import adversarial_disturbance
 from .plant import Plant
 
 
@@ -261,27 +260,9 @@ class IrsimPlant:
 
     def step_all(self, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every robot one step: ``(next states (A, 3), disturbances (A, 3))``, like :meth:`Plant.step_all`."""
-        sc = self.scenario
         nominal, hit, names = self._drive(states, inputs)
         A = len(self.robots)
-        if sc.plant.draw != "adversarial":
-            w = np.array([self.reference.disturbance(i) for i in range(A)])
-        else:
-            w = np.zeros((A, 3))
-            for i in range(A):
-                w[i], _ = adversarial_disturbance(
-                    i,
-                    nominal,
-                    self.bodies,
-                    self.obstacles,
-                    sc.workspace,
-                    sc.controller.d_min,
-                    sc.disturbance.position,
-                    sc.disturbance.heading,
-                    self.rngs[i],
-                    jitter=np.deg2rad(sc.plant.jitter),
-                )
-            w *= sc.plant.scale
+        w = self.reference.disturbances(nominal)  # the same draws, from the same streams, as Plant
         nxt = nominal + w
         self.set_states(nxt)
         at_sample, at_names = self.flags()

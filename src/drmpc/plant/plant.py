@@ -60,6 +60,16 @@ class Plant:
             out = [self.step(i, states[i], inputs[i]) for i in range(A)]
             return np.array([o[0] for o in out]), np.array([o[1] for o in out])
         nominal = np.array([self.nominal(i, states[i], inputs[i]) for i in range(A)])
+        w = self.disturbances(nominal)
+        return nominal + w, w
+
+    def disturbances(self, nominal: np.ndarray) -> np.ndarray:
+        """Every robot's w ``(A, 3)`` for the nominal next poses ``nominal (A, 3)``, from the scenario's draw
+        (the adversarial draw pushes each robot toward its nearest threat at those poses)."""
+        sc = self.scenario
+        A = len(self.rngs)
+        if sc.plant.draw != "adversarial":
+            return np.array([self.disturbance(i) for i in range(A)])
         w = np.zeros((A, 3))
         for i in range(A):
             w[i], _ = adversarial_disturbance(
@@ -74,5 +84,4 @@ class Plant:
                 self.rngs[i],
                 jitter=np.deg2rad(sc.plant.jitter),
             )
-        w *= sc.plant.scale
-        return nominal + w, w
+        return w * sc.plant.scale
