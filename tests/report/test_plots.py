@@ -115,3 +115,17 @@ def test_animation_thins_frames(log, tmp_path):
     path = plots.animate(log, tmp_path / "run.gif", every=3, max_frames=3, dpi=40, trail=2)
     with Image.open(path) as im:
         assert 1 < im.n_frames <= 3
+
+
+def test_announced_sets_are_drawn_disc_grown():
+    """The animation draws an announced set as the body + B(s(k)) (disc growth, formulation §4.3): every point
+    of the outline lies at distance s from the body (exact geometry), and the outline's extent matches."""
+    from drmpc.core import box, disc_grown_outline, point_polygon_distance
+
+    body = box(0.4, 0.3, (-0.15, 0.0))
+    for r in (0.05, 0.3, 0.78):
+        out = disc_grown_outline(body.vertices, r, arc_points=9)
+        d = [point_polygon_distance(p, body) for p in out]
+        assert np.allclose(d, r, atol=1e-9)
+        # the face-wise grown box would reach r*sqrt(2) beyond a corner; the disc-grown set only r
+        assert np.max(np.linalg.norm(out - body.vertices.mean(axis=0), axis=1)) <= np.hypot(0.2, 0.15) + r + 1e-9

@@ -306,3 +306,23 @@ def closest_points(P: Polytope | np.ndarray, Q: Polytope | np.ndarray) -> tuple[
             a, b = X[n], proj[n, m]
             best = (float(dist[n, m]), b, a) if flip else (float(dist[n, m]), a, b)
     return best
+
+
+def disc_grown_outline(vertices: np.ndarray, r: float, arc_points: int = 6) -> np.ndarray:
+    """The outline of the convex polygon ``vertices`` (counter-clockwise) grown by the disc B(r): every edge
+    pushed out by r along its outward normal, joined by circular arcs of radius r about each vertex (the
+    Minkowski sum P + B(r), docs/formulation.md §2). ``arc_points`` points per corner arc."""
+    V = np.asarray(vertices, float)
+    if r <= 0:
+        return V.copy()
+    n = len(V)
+    out: list[np.ndarray] = []
+    for j in range(n):
+        prev_e = V[j] - V[j - 1]
+        next_e = V[(j + 1) % n] - V[j]
+        a0 = np.arctan2(-prev_e[0], prev_e[1])  # outward normal of the incoming edge (ccw polygon)
+        a1 = np.arctan2(-next_e[0], next_e[1])
+        a1 = a0 + (a1 - a0) % (2 * np.pi)
+        ang = np.linspace(a0, a1, max(int(arc_points), 2))
+        out.append(V[j] + r * np.column_stack([np.cos(ang), np.sin(ang)]))
+    return np.vstack(out)

@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
-from ..core import Polytope, write_with
+from ..core import Polytope, disc_grown_outline, write_with
 from . import metrics
 
 if TYPE_CHECKING:
@@ -443,12 +443,13 @@ def rest_instant(log: RunLog, tol: float = 0.02) -> int:
 
 
 def _announced_shapes(log: RunLog, i: int) -> list[np.ndarray] | None:
-    """Agent ``i``'s body grown face-wise by s(k), k = 1..N, in the head-point frame (None: s not reported)."""
+    """Agent ``i``'s announced sets in the head-point frame: its body grown by the disc B(s(k)), k = 1..N, the
+    sets its neighbours keep away from (docs/formulation.md §4.3; None: s not reported)."""
     s = _params_s(log, i)
     if s is None:
         return None
     body = log.scenario.agents[i].body
-    return [body.grow(float(m)).vertices for m in s[1:]]
+    return [disc_grown_outline(body.vertices, float(m)) for m in s[1:]]
 
 
 def _params_s(log: RunLog, i: int) -> list[float] | None:
