@@ -19,6 +19,7 @@ from matplotlib.patches import StepPatch  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from drmpc import load_scenario, run  # noqa: E402
+from drmpc.core import point_polygon_distance
 from drmpc.report import metrics, plots  # noqa: E402
 from synthetic_logs import box_robot, four_agent_log, make_log, square, stationary  # noqa: E402
 
@@ -330,8 +331,10 @@ def test_animation_frame_shows_ids_obstacles_plans_and_announced_sets():
         assert len(paths) == log.scenario.horizon  # stages 1..N
         body = log.scenario.agents[i].body
         for n, p in enumerate(paths, start=1):
-            want = body.grow(s[n]).transform(log.plans[i, k, n, :2], float(log.plans[i, k, n, 2])).vertices
-            assert np.allclose(p.vertices[: len(want)], want)
+            # the announced set is the body at the announced pose + the disc B(s(k)) (formulation §4.3)
+            placed = body.transform(log.plans[i, k, n, :2], float(log.plans[i, k, n, 2]))
+            d = [point_polygon_distance(v, placed) for v in p.vertices[:-1]]
+            assert np.allclose(d, s[n], atol=1e-9)
     fig.canvas.draw()
 
 

@@ -210,16 +210,16 @@ def test_numpy_values_in_a_dict_are_accepted_and_written_plain():
     assert load_scenario(s.to_dict()) == s
 
 
-def test_to_dict_writes_polygons_and_full_agent_robot_keys():
+def test_to_dict_writes_boxes_and_full_agent_robot_keys():
     d = load_scenario("paper").to_dict()
     assert d["controller"]["weights"]["P"] == "auto"
     assert d["controller"]["compatibility"] == "auto"
     assert d["controller"]["terminal"] == {"mode": "strict", "gain": "auto", "radius": "auto"}
     assert d["communication"] == "complete"
-    assert set(d["robot"]["footprint"]) == {"polygon"}
+    assert set(d["robot"]["footprint"]) == {"box"}  # paper's body is a box
     for a in d["agents"]:
         assert {"offset", "footprint", "v_max", "omega_max"} <= set(a)
-        assert set(a["footprint"]) == {"polygon"}
+        assert set(a["footprint"]) == {"box"}
 
 
 def test_per_agent_override_of_robot_keys():
@@ -865,3 +865,25 @@ def test_mangled_yaml_text_only_raises_scenario_error(data):
         p = Path(tmp) / "mangled.yaml"
         p.write_text(text, encoding="utf-8")
         _loads_or_scenario_error(p)
+
+
+def test_box_footprint_is_written_back_as_a_box_and_polygons_as_polygons():
+    """scenario.yaml "as run" keeps a `box:` a box with the numbers the user wrote (issue #13 item 7), and every
+    document still loads back to the same scenario."""
+    import yaml
+
+    base = load_scenario("paper").to_dict()
+    robot = base["agents"][0]
+    assert robot["footprint"] == {"box": {"length": 0.4, "width": 0.3, "center": [-0.15, 0.0]}}
+    assert "0.39999" not in yaml.safe_dump(base) and "0.0500000" not in yaml.safe_dump(base)
+    for fp in (
+        {"box": {"length": 0.7, "width": 0.45, "center": [-0.31, 0.02]}},
+        {"polygon": [[-0.3, -0.2], [0.1, -0.1], [0.1, 0.1], [-0.3, 0.2]]},  # four vertices, not a box
+        {"polygon": [[0.0, 0.0], [0.2, 0.1], [-0.1, 0.3]]},
+    ):
+        doc = load_scenario("paper").to_dict()
+        doc["agents"][0]["footprint"] = fp
+        sc = load_scenario(doc)
+        written = sc.to_dict()
+        assert next(iter(written["agents"][0]["footprint"])) == next(iter(fp))
+        assert load_scenario(written) == sc

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core import Polytope, from_vertices
+from ..core import Polytope, box, from_vertices
 
 #: controller methods a scenario may name (``controller.method``); the last two are the baselines of §10
 METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
@@ -269,8 +269,8 @@ class Scenario:
         """The scenario as a plain document with every default filled in (what ``scenario.yaml`` holds).
 
         Only Python ``str``, ``int``, ``float``, ``bool``, ``list`` and ``dict`` appear, in the scenario-file
-        schema, and ``load_scenario(s.to_dict()) == s``. Footprints are written as polygons and every agent
-        lists its full robot parameters.
+        schema, and ``load_scenario(s.to_dict()) == s``. A box footprint is written as its box (short numbers,
+        no float noise), any other as its polygon, and every agent lists its full robot parameters.
         """
         return _scenario_document(self)
 
@@ -307,10 +307,30 @@ def _auto_doc(value: float | None) -> float | str:
     return "auto" if value is None else float(value)
 
 
+def _short(x: float) -> float:
+    """``x`` with at most 12 significant digits (0.39999999999999997 -> 0.4)."""
+    return float(f"{float(x):.12g}")
+
+
+def _footprint_doc(vertices: tuple[tuple[float, float], ...]) -> dict[str, Any]:
+    """``{box: {length, width, center}}`` when the footprint is the axis-aligned box those short numbers give
+    back exactly (so a box written as a box stays one, without float noise), else ``{polygon: ...}``."""
+    V = np.asarray(vertices, float)
+    if len(V) == 4:
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        length, width = _short(hi[0] - lo[0]), _short(hi[1] - lo[1])
+        center = [_short((lo[0] + hi[0]) / 2.0), _short((lo[1] + hi[1]) / 2.0)]
+        if length > 0 and width > 0:
+            again = tuple((float(x), float(y)) for x, y in box(length, width, (center[0], center[1])).vertices)
+            if again == tuple(vertices):
+                return {"box": {"length": length, "width": width, "center": center}}
+    return {"polygon": _points_doc(vertices)}
+
+
 def _robot_doc(robot: RobotSpec) -> dict[str, Any]:
     return {
         "offset": float(robot.offset),
-        "footprint": {"polygon": _points_doc(robot.footprint)},
+        "footprint": _footprint_doc(robot.footprint),
         "v_max": float(robot.v_max),
         "omega_max": float(robot.omega_max),
     }
