@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import drmpc
@@ -72,3 +73,28 @@ def test_the_readme_example_runs_as_a_script(tmp_path):
         assert (tmp_path / path).is_file(), path
     assert "verdict: safe" in proc.stdout and "guarantee check: PASS" in proc.stdout, proc.stdout
     print(f"README example: {wall:.1f} s")
+
+
+def test_the_frames_example_is_right():
+    """README "Frames": the yaml block loads as a robot whose body centre is 0.2 m behind the head point, whose
+    axle is then ℓ behind it, and whose radius about the head point is the one the text states."""
+    import yaml
+
+    from drmpc.core import axle_midpoint
+    from drmpc.scenario import load_scenario
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("\n### Frames: everything is about the head point\n", 1)[1].split("\n## ", 1)[0]
+    robot = yaml.safe_load(re.search(r"```yaml\n(.*?)```", section, re.S).group(1))["robot"]
+    doc = load_scenario("paper").to_dict()
+    doc["robot"] = robot
+    for a in doc["agents"]:
+        for k in ("offset", "footprint"):
+            a[k] = robot[k]
+    sc = load_scenario(doc)
+    body = sc.agents[0].body
+    assert np.allclose(body.vertices.min(axis=0), [-0.5, -0.2]) and np.allclose(body.vertices.max(axis=0), [0.1, 0.2])
+    assert f"{sc.agents[0].robot.rho:.3f} m here" in section
+    # start: [1.2, 2.0, 0.0] puts the axle at (1, 2), which is the body's centre
+    c = axle_midpoint(np.array([1.2, 2.0, 0.0]), 0.2)
+    assert np.allclose(c, [1.0, 2.0]) and np.allclose(body.centroid + [1.2, 2.0], c)
