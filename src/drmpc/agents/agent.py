@@ -16,6 +16,11 @@ assumed one before use.
 Which obstacles and neighbours enter the problem at which stage, and in which slot, is decided every step,
 exactly, by the agent's :class:`~drmpc.agents.slots.SlotPlanner` (culling by the compatibility bound); what
 the previous solution leaves for the next solve is its :class:`~drmpc.agents.warm.WarmStart`.
+
+Every plan carries a hold point h (docs/formulation.md §6): the terminal row and kappa are centred on it. In
+the strict mode h is the goal; in the hold mode it is a decision variable, the candidate keeps the announced
+one (h_hat), and the hold rows (:mod:`drmpc.design.hold`) are built each step from the announced hold points of
+the agent and its neighbours. The costs track :meth:`Agent.reference` (the goal unless overridden).
 """
 
 from __future__ import annotations
@@ -26,7 +31,18 @@ from typing import Any
 import numpy as np
 
 from ..core import stagewise, step_np
-from ..design import AgentParams, kappa_np
+from ..design import (
+    AgentParams,
+    HoldRow,
+    hold_box,
+    hold_distance,
+    hold_rows,
+    hold_size,
+    hold_step,
+    kappa_np,
+    obstacle_clearance,
+    pack_rows,
+)
 from ..exchange import AssumedPlan
 from ..scenario import Scenario, SolverSpec, neighbour_graph
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
@@ -82,6 +98,7 @@ class AgentStep:
     cost: float = float("nan")
     slots: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    hold: np.ndarray | None = None  # the plan's hold point h (the goal in the strict mode)
 
 
 class Agent:
@@ -136,11 +153,18 @@ class Agent:
         self._fresh = False
         self.Xhat = np.zeros((N + 1, 3))
         self.Uhat = np.zeros((N, 2))
+        #: the announced hold point h_hat (the hold point of the applied plan; the goal in the strict mode)
+        self.h = np.array(p.goal, float)
+        self.hold_mode = p.mode == "hold"
+        #: Delta_i: how far the hold point can move in one step; R_obs_i: its clearance from obstacles
+        self.hold_step = hold_step(p)
+        self.R_obs = obstacle_clearance(p, scenario.controller.d_min)
+        self.D = {j: hold_distance(p, params[j], scenario.controller.d_min) for j in self.neighbours}
         self.warm = WarmStart()
 
     # ------------------------------------------------------------------------------------------ state
-    def shape(self, slots: int) -> ProblemShape:
-        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F, model=self.model)
+    def shape(self, slots: int, holds: int = 0) -> ProblemShape:
+        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F, model=self.model, holds=holds)
 
     @property
     def full_shape(self) -> ProblemShape:
@@ -153,28 +177,41 @@ class Agent:
         mem: dict[Key, SlotMemory] | None = None,
         base_lx: tuple[np.ndarray, np.ndarray] | None = None,
         base_lg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        h: np.ndarray | None = None,
     ) -> None:
-        """Set the t = 0 assumed trajectory to the initial plan (and warm-start data when known)."""
+        """Set the t = 0 assumed trajectory to the initial plan (and warm-start data when known). Its hold point
+        ``h`` defaults to the goal (strict mode) or the plan's last head point (hold mode: the stationary plan
+        holds where it starts)."""
         self.Xhat = np.array(X, float)
         self.Uhat = np.array(U, float)
+        if h is not None:
+            self.h = np.array(h, float).reshape(2)
+        else:
+            self.h = np.array(self.Xhat[-1, :2] if self.hold_mode else self.p.goal, float)
         self.warm = WarmStart(dict(mem or {}), base_lx, base_lg)
         self._fresh = True
 
     def assumed_plan(self, step: int) -> AssumedPlan:
-        return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
+        return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.h.copy())
 
-    def kappa(self, xi: np.ndarray) -> np.ndarray:
-        """Terminal controller, saturated to U. Inside the terminal set kappa is admissible (condition 3), so
-        the saturation only acts outside it: in the relaxed terminal mode, where far goals would otherwise
-        give the assumed trajectory a tail no input can follow."""
-        u = kappa_np(xi, self.p.goal, self.p.k_f, self.p.ell)
+    def reference(self) -> np.ndarray:
+        """The point the stage and terminal costs track (the ``ref`` parameter): the goal. The one hook a route
+        follower overrides (a carrot point along a route); the guarantees do not depend on it."""
+        return np.asarray(self.p.goal, float)
+
+    def kappa(self, xi: np.ndarray, centre: np.ndarray | None = None) -> np.ndarray:
+        """Terminal controller about ``centre`` (default the announced hold point h_hat; the goal in the strict
+        mode), saturated to U. Inside the terminal set kappa is admissible (condition 3), so the saturation never
+        acts on a plan that satisfies the terminal row; it is a guard for plans that do not."""
+        c = self.h if centre is None else centre
+        u = kappa_np(xi, c, self.p.k_f, self.p.ell)
         return np.clip(u, [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
 
     def candidate(self, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The shifted plan from the measured state: u_hat(0..N-2), then kappa (docs/formulation.md §8).
 
         Before the first step the assumed plan is the feasible t = 0 plan itself (not a shifted one), so the
-        candidate is that plan, its last input included.
+        candidate is that plan, its last input included. Its hold point is the announced one, :attr:`h`.
         """
         N = self.N
         X = np.empty((N + 1, 3))
@@ -228,15 +265,18 @@ class Agent:
         if table is None:
             table = self.assign(self.relevance(plans, compat))
         S = len(table)
-        prob, solver = self.pool.get(self.shape(S))
+        rows = self.hold_rows(plans) if self.hold_mode else []
+        H = hold_size(len(rows)) if self.hold_mode else 0
+        prob, solver = self.pool.get(self.shape(S, H))
         Xc, Uc = self.candidate(measured) if guess is None else guess
         slot_A, slot_b, active = slot_geometry(
             table, N, F, self.obs_A, self.obs_b, lambda j: plans[self.all[j].id].halfspaces(F)
         )
         D, LX, LG = self.warm.slot_starts(prob, table, lambda k0, key: self.dual_guess(Xc[k0 + 1], k0 + 1, key, plans))
+        hA, hc = pack_rows(rows, H)
         pv = prob.param_vector(
             x0=measured,
-            goal=p.goal,
+            ref=self.reference(),
             xhat=self.Xhat,
             ell=p.ell,
             dt=self.scenario.dt,
@@ -245,11 +285,14 @@ class Agent:
             g=p.body.b,
             slot_A=slot_A,
             slot_b=slot_b,
+            hold_A=hA,
+            hold_c=hc,
+            hold_weight=p.p_f if self.hold_mode else 0.0,
             **self.radii(compat),
         )
         margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)
         lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat, margins=margins)
-        w0 = prob.join_w(Xc, Uc, D)
+        w0 = prob.join_w(Xc, Uc, D, self.h)
         lam_x0, lam_g0 = self.warm.multipliers(prob, LX, LG)
         return dict(
             problem=prob,
@@ -257,6 +300,7 @@ class Agent:
             table=table,
             candidate=(Xc, Uc),
             margins=margins,
+            hold_rows=rows,
             args=dict(
                 x0=w0,
                 p=pv,
@@ -276,8 +320,32 @@ class Agent:
         return dict(
             eps_p=self.eps_p if compat else np.inf,
             eps_theta=self.eps_theta if compat else np.inf,
-            beta=p.beta if p.strict else None,
+            beta=p.beta,
         )
+
+    def hold_box(self) -> tuple[float, float, float, float]:
+        """The bounds of the hold point h: the goal twice (strict: h fixed) or the walls' box (hold mode)."""
+        if not self.hold_mode:
+            gx, gy = (float(v) for v in self.p.goal)
+            return (gx, gx, gy, gy)
+        return hold_box(self.p, self.scenario.workspace)
+
+    def hold_rows(self, plans: dict[str, AssumedPlan]) -> list[HoldRow]:
+        """This step's hold rows (docs/formulation.md §6), culled, at the announced hold point :attr:`h`: the
+        half-gap row against every neighbour with a fresh plan, the spread row against one whose hold point is
+        only known within a disc (late: its plan shifted; lost: its reachable set), and the supporting
+        half-plane of every obstacle near enough to bind."""
+        pairs = []
+        for j in self.neighbours:
+            plan = plans.get(self.all[j].id)
+            if plan is None:
+                continue
+            spread = float(plan.hold_spread)
+            if spread > 0:
+                spread += hold_step(self.all[j])
+            pairs.append((plan.hold_point, self.D[j], spread, f"agent {self.all[j].id}"))
+        obstacles = [(O, f"obstacle {o.id}") for O, o in zip(self.obstacles, self.scenario.obstacles, strict=True)]
+        return hold_rows(self.h, self.hold_step, pairs, obstacles, self.R_obs)
 
     def scaled(self, prob: LocalProblem, compat: bool = True) -> ScaledRows:
         """The scaled rows of this agent's problem ``prob`` with their radii (checked in metres)."""
@@ -320,10 +388,11 @@ class Agent:
             r_p=p.tube.r_p,
             eps_p=self.eps_p if compat else np.inf,
             eps_theta=self.eps_theta if compat else np.inf,
-            beta=p.beta if p.strict else None,
+            beta=p.beta,
             d_min=self.scenario.controller.d_min,
             active=active,
             margins=margins,
+            hold_box=self.hold_box(),
         )
 
     def dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:
@@ -362,10 +431,13 @@ class Agent:
         table: SlotTable,
         *,
         compat: bool = True,
+        h: np.ndarray | None = None,
+        rows: list[HoldRow] | None = None,
     ) -> PlanCheck:
-        """The plan ``(X, U)`` against the rows of this step's problem with slot table ``table``, in exact
-        geometry (:func:`drmpc.agents.check.check_plan`)."""
-        return check_plan(self, X, U, plans, table, compat=compat)
+        """The plan ``(X, U)`` with hold point ``h`` (default the announced one) against the rows of this step's
+        problem with slot table ``table`` and hold rows ``rows``, in exact geometry
+        (:func:`drmpc.agents.check.check_plan`)."""
+        return check_plan(self, X, U, plans, table, compat=compat, h=self.h if h is None else h, rows=rows)
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
@@ -382,13 +454,15 @@ class Agent:
         extra: dict[str, Any] = {}
         if res is not None and res.ok:
             X, U = prob.unpack(res.w)
+            h = prob.split_h(res.w) if self.hold_mode else self.h.copy()
             self.remember(prob, table, res)
             status = "ok"
         else:
             X, U = Xc, Uc
+            h = self.h.copy()  # the candidate keeps the announced hold point
             self.warm.forget()  # a failed solve's multipliers are no guide
             status = "fallback"
-            chk = self.check_plan(X, U, plans, table)
+            chk = self.check_plan(X, U, plans, table, h=h, rows=inp["hold_rows"])
             extra["fallback_check"] = chk.as_dict()
             if not chk.ok:
                 # applied all the same (nothing better exists), but said
@@ -397,7 +471,7 @@ class Agent:
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
-        self.shift(X, U)
+        self.shift(X, U, h)
         return AgentStep(
             agent_id=self.id,
             step=t,
@@ -411,10 +485,14 @@ class Agent:
             cost=res.cost if res is not None and res.ok else float("nan"),
             slots=len(table),
             extra=extra,
+            hold=h,
         )
 
-    def shift(self, X: np.ndarray, U: np.ndarray) -> None:
-        """Assumed trajectory for t + 1 (docs/formulation.md §4): drop the first step, append kappa."""
+    def shift(self, X: np.ndarray, U: np.ndarray, h: np.ndarray | None = None) -> None:
+        """Assumed trajectory for t + 1 (docs/formulation.md §4): drop the first step, append kappa about the
+        applied plan's hold point ``h``, which becomes the announced one (``None``: it stays)."""
+        if h is not None:
+            self.h = np.array(h, float).reshape(2)
         uN = self.kappa(X[-1])
         self.Xhat = np.vstack([X[1:], step_np(self.model, X[-1], uN, self.p.ell, self.scenario.dt)])
         self.Uhat = np.vstack([U[1:], uN])

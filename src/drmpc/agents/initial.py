@@ -6,7 +6,12 @@ bounds (the same constraint the agents impose on themselves at t = 0), initialis
 sequential solve.
 ``sequential``: the priority-ordered solve alone (agent 1 plans first; each later agent avoids the earlier
 ones' plans), accepted only if the exact-geometry check of condition 6 passes.
-``stationary``: every agent stays put (feasible only with a relaxed terminal constraint and a clear start).
+``stationary`` (default in the hold mode): every agent holds where it starts, X(k) = start, U = 0, h = its start
+head point. Feasible by construction when the starts' hold discs keep the hold rows' distances (pairs D_ij,
+obstacles R_obs_i, the walls' hold box), which is checked exactly before anything else and refused with the pair
+or obstacle and the numbers; it takes milliseconds (no NLP). In the strict mode it is feasible only for an
+agent that starts within beta of its goal (condition 6 says).
+``auto`` (the default): ``joint`` in the strict mode, ``stationary`` in the hold mode.
 
 The joint problem is built from the very same symbolic local problems as the agents' own, so its solution
 is, agent by agent, a feasible point of each agent's Problem 2 at t = 0 and a warm start for it. For large
@@ -51,6 +56,7 @@ class InitialPlan:
     status: str
     time_s: float
     iterations: int = 0
+    H: np.ndarray | None = None  # (A, 2) the plans' hold points (None: the goals, strict mode)
 
 
 def _disc(ag: Agent, margins: np.ndarray) -> np.ndarray:
@@ -180,7 +186,7 @@ class JointProblem:
             for s, key in enumerate(self.keys[i]):
                 for k in range(1, ag.N + 1):
                     D[k - 1, s] = ag.dual_guess(X[i][k], k, key, plans)
-            parts.append(prob.join_w(X[i], U[i], D))
+            parts.append(prob.join_w(X[i], U[i], D, ag.p.goal))
         return np.concatenate(parts)
 
 
@@ -275,12 +281,26 @@ def initial_plan(
 ) -> InitialPlan:
     """Compute the t = 0 plan of every agent (see the module docstring). Raises InitialPlanError."""
     method = method or scenario.controller.initial_plan
+    hold = bool(agents) and agents[0].hold_mode
+    if method == "auto":
+        method = "stationary" if hold else "joint"
     t0 = time.perf_counter()
     N = scenario.horizon
     A = len(agents)
+    if hold and method != "stationary":
+        raise InitialPlanError(
+            "controller.initial_plan",
+            f"initial_plan: {method} plans toward the goals, but the hold terminal mode starts every agent holding "
+            "where it starts: use initial_plan: stationary (or auto)",
+        )
     if method == "stationary":
         X = np.stack([np.repeat(a.p.start[None], N + 1, axis=0) for a in agents])
-        return InitialPlan(X, np.zeros((A, N, 2)), [{} for _ in agents], method, "stationary", time.perf_counter() - t0)
+        H = X[:, -1, :2].copy() if hold else np.stack([a.p.goal for a in agents])
+        if hold:
+            refuse_unclear_starts(agents, scenario, H)
+        return InitialPlan(
+            X, np.zeros((A, N, 2)), [{} for _ in agents], method, "stationary", time.perf_counter() - t0, H=H
+        )
     Xs, Us, seq_status, iters, seq_fails = _sequential(agents, scenario)
     if method == "sequential":
         if any(seq_fails):
@@ -361,6 +381,26 @@ def initial_plan(
     raise InitialPlanError("controller.initial_plan", _diagnose(agents, scenario, seq_fails, res, jp, solver, p0, lbg))
 
 
+def refuse_unclear_starts(agents: list[Agent], scenario: Scenario, H: np.ndarray) -> None:
+    """Raise InitialPlanError unless every agent's start hold disc keeps the hold rows' distances (the
+    stationary plan's feasibility, condition 5h), naming each agent that fails, what it fails against, the
+    distance now and the distance needed."""
+    from ..design import start_clearance
+
+    obstacles = [(o.polytope, o.id) for o in scenario.obstacles]
+    nb = [list(a.neighbours) for a in agents]
+    rows = start_clearance([a.p for a in agents], H, obstacles, scenario.workspace, nb, scenario.controller.d_min)
+    bad = [(aid, slack, what) for aid, slack, what in rows if slack < -1e-9]
+    if bad:
+        who = "; ".join(f"{aid}: {what} (short by {-slack:.4g} m)" for aid, slack, what in bad)
+        raise InitialPlanError(
+            "controller.initial_plan",
+            "the stationary initial plan (every agent holding where it starts) is not feasible, the starts are too "
+            f"close for the hold margins: {who}. Move these starts apart (or away from the obstacle / wall), or "
+            "lower the disturbance or compatibility bounds (smaller margins).",
+        )
+
+
 def _violating_pairs(
     scenario: Scenario, agents: list[Agent], X: np.ndarray, tol: float = 1e-6
 ) -> list[tuple[int, int]]:
@@ -430,7 +470,7 @@ def _diagnose(
         return (
             head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
             "within reach of the horizon (N dt v_max), move them away from obstacles, or use "
-            "terminal: {mode: relaxed}."
+            "terminal: {mode: hold}."
         )
     for i, why in enumerate(seq_fails):
         if why and i == 0:
@@ -471,5 +511,5 @@ def plan_and_report(agents: list[Agent], scenario: Scenario, report: Any) -> Ini
     except InitialPlanError as exc:
         report.add("6", "initial plan feasible for every agent", False, exc.message)
         raise
-    initial_feasibility(scenario, [a.p for a in agents], init.X, init.U, report)
+    initial_feasibility(scenario, [a.p for a in agents], init.X, init.U, report, holds=init.H)
     return init

@@ -80,7 +80,11 @@ class WarmStart:
             return None, None
         lam_x0 = prob.join_w(self.base_lx[0], self.base_lx[1], LX)
         l0, base, term = self.base_lg
-        return lam_x0, prob.join_lam_g(l0, base, LG, term)
+        # the terminal row's multiplier carries over; the hold rows are new every step (and their count may
+        # differ): they start at 0
+        rest = np.zeros(1 + prob.shape.holds)
+        rest[:1] = np.asarray(term, float)[:1]
+        return lam_x0, prob.join_lam_g(l0, base, LG, rest)
 
     def remember(
         self,

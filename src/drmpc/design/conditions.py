@@ -1,7 +1,10 @@
 """The sufficient conditions of docs/formulation.md §8 and the report that states them.
 
 :func:`derive_params` derives the numbers (:func:`~drmpc.design.params.derive_numbers`) and evaluates on them
-conditions 1–5 (one function per condition) plus the checks on the plant and the communication graph.
+conditions 1–5 (one function per condition) plus the checks on the plant and the communication graph. In the
+hold terminal mode condition 5 and 6a are replaced by condition 5h (the starts' hold discs keep the hold rows'
+distances, docs/theory.md "Hold sets"); ``terminal.mode: auto`` takes the strict mode when every strict
+condition passes, else the hold mode.
 Condition 6 (initial feasibility) needs the initial plan and is added by :func:`initial_feasibility`.
 A condition that concerns the terminal set fails when that set is empty (alpha <= 0 or beta <= 0) and says
 why; a slack within the check's tolerance is reported as such, never as a negative number on a PASS line.
@@ -17,11 +20,22 @@ import numpy as np
 from ..core import Polytope, polygon_distance
 from ..errors import GuaranteeError
 from ..scenario import AgentSpec, Scenario, neighbour_graph
+from .hold import start_clearance
 from .params import Derived, derive_numbers, model_mismatch
 from .terminal import AgentParams
 
 #: the order of the conditions in :func:`format_report`
-CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
+CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "5h", "6a", "6", "7")
+#: the conditions ``terminal.mode: auto`` asks to pass before it takes the strict mode
+STRICT_CONDITIONS = ("1", "2", "3", "4", "5", "6a")
+#: what each terminal mode promises when every condition passes (the report's last line)
+PROMISES = {
+    "strict": "Guarantees (recursive feasibility, constraint satisfaction at and between samples, ISS)",
+    "hold": (
+        "Guarantees of the hold mode (recursive feasibility, collision-free at and between samples; convergence "
+        "to the goal / ISS is NOT certified in the hold mode: progress is measured, not proven)"
+    ),
+}
 
 
 @dataclass
@@ -52,6 +66,7 @@ class Report:
 
     conditions: list[Condition] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    mode: str = "strict"  # the terminal mode the numbers are for
 
     @property
     def all_pass(self) -> bool:
@@ -67,6 +82,8 @@ class Report:
         return {
             "all_pass": self.all_pass,
             "guarantees": "hold" if self.all_pass else "do not hold",
+            "mode": self.mode,
+            "iss": bool(self.all_pass and self.mode == "strict"),
             "conditions": [c.as_dict() for c in self.conditions],
             "notes": list(self.notes),
         }
@@ -251,6 +268,33 @@ def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     )
 
 
+def hold_start_condition(scenario: Scenario, params: list[AgentParams]) -> list[Condition]:
+    """5h (hold mode): the starts' hold discs keep the hold rows' distances (pairs D_ij, obstacles R_obs_i, the
+    walls' hold box), so that every agent holding where it starts is a feasible t = 0 plan."""
+    heads = np.array([p.start[:2] for p in params])
+    obstacles = [(o.polytope, o.id) for o in scenario.obstacles]
+    rows = start_clearance(
+        params, heads, obstacles, scenario.workspace, neighbour_graph(scenario), scenario.controller.d_min
+    )
+    out = []
+    for (aid, slack, what), p in zip(rows, params, strict=True):
+        out.append(
+            Condition(
+                "5h",
+                "hold disc at the start clear of the other hold discs, obstacles and walls",
+                slack >= -1e-9 and not p.terminal_empty,
+                (
+                    f"slack {slack:.4g} m (tightest: {what})"
+                    if not p.terminal_empty
+                    else f"hold disc empty (beta = {p.beta:.4g} <= 0, see conditions 2-4)"
+                ),
+                aid,
+                {"slack": slack},
+            )
+        )
+    return out
+
+
 def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> list[Condition]:
     """7: every pair of agents is linked (nothing else keeps two agents apart)."""
     if scenario.communication.mode == "complete":
@@ -276,7 +320,9 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     report.conditions.extend(plant_condition(scenario, ag) for ag in scenario.agents)
     if method == "nominal":
         report.conditions.append(tube_condition(scenario))
-    strict = scenario.controller.terminal.mode == "strict"
+    mode = derived[0].params.mode if derived else "strict"
+    report.mode = mode
+    strict = mode == "strict"
     for x in derived:
         report.conditions.extend(
             [
@@ -284,17 +330,16 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
                 invariance_condition(x, dt),
                 admissibility_condition(x),
                 decrease_condition(x, dt),
-                clearance_condition(x),
             ]
         )
         if strict:
-            report.conditions.append(reach_condition(x, scenario))
-        else:
-            report.notes.append(
-                f"{x.params.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold"
-            )
+            report.conditions.extend([clearance_condition(x), reach_condition(x, scenario)])
     if not strict:
-        report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
+        report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
+        report.notes.append(
+            "hold terminal mode: every plan ends within beta of its own hold point; collision freedom and recursive "
+            "feasibility are certified, convergence to the goal is not (progress is measured)"
+        )
     report.conditions.extend(communication_conditions(scenario, [x.params for x in derived]))
     notes = {x.scan_note for x in derived if x.scan_note}
     report.notes.extend(sorted(notes))
@@ -317,8 +362,32 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
     ``method``: ``robust`` (tube and margins) or ``nominal`` (every margin zero, same controller otherwise).
     """
     method = method or scenario.controller.method
-    derived = derive_numbers(scenario, method)
-    return [x.params for x in derived], evaluate(scenario, method, derived)
+    derived, report = derive_resolved(scenario, method)
+    return [x.params for x in derived], report
+
+
+def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Report]:
+    """The derived numbers and report of the scenario's terminal mode; ``auto``: strict when every strict
+    condition (:data:`STRICT_CONDITIONS`) passes, else hold (a note says which and why)."""
+    mode = scenario.controller.terminal.mode
+    if mode != "auto":
+        derived = derive_numbers(scenario, method, mode)
+        return derived, evaluate(scenario, method, derived)
+    derived = derive_numbers(scenario, method, "strict")
+    report = evaluate(scenario, method, derived)
+    failed = [c for c in report.conditions if c.id in STRICT_CONDITIONS and not c.passed]
+    if not failed:
+        report.notes.append("terminal.mode = auto: every strict condition passes, so the strict mode (ISS too)")
+        return derived, report
+    derived = derive_numbers(scenario, method, "hold")
+    report = evaluate(scenario, method, derived)
+    first = failed[0]
+    report.notes.append(
+        f"terminal.mode = auto: the hold mode, since strict condition {first.id} fails"
+        + (f" for {first.agent}" if first.agent else "")
+        + f" ({len(failed)} strict condition line(s) fail)"
+    )
+    return derived, report
 
 
 # --- condition 6 ------------------------------------------------------------------------------------------
@@ -345,6 +414,7 @@ def initial_feasibility(
     inputs: np.ndarray,
     report: Report,
     tol: float = 1e-6,
+    holds: np.ndarray | None = None,
 ) -> None:
     """Condition 6, checked with exact polygon distances of the UN-GROWN bodies (independent of the optimiser).
 
@@ -352,7 +422,8 @@ def initial_feasibility(
     starts) every pair must be d_min + m_i(k) + s_j(k) apart and every body d_min + m_i(k) from the obstacles
     (disc growth: dist(E_i + B(m_i), E_j + B(s_j)) = dist(E_i, E_j) - m_i - s_j); at k = 0 the margins are the
     inter-sample ones, sigma_i + sigma_j and sigma_i. The head points must stay in the tightened workspace,
-    the inputs in U, the last state in the terminal set (which must not be empty). Each may miss by ``tol``.
+    the inputs in U, the last state in the terminal set (which must not be empty): within beta_i of the goal,
+    or of the hold point ``holds[i]`` in the hold mode. Each may miss by ``tol``.
     """
     N = scenario.horizon
     d_min = scenario.controller.d_min
@@ -402,15 +473,15 @@ def initial_feasibility(
             np.min((y1 - r) - states[i, :, 1]),
         )
         uv = max(np.max(np.abs(inputs[i, :, 0])) - p.v_max, np.max(np.abs(inputs[i, :, 1])) - p.omega_max)
-        term = float(np.linalg.norm(states[i, N, :2] - p.goal)) - p.beta if p.strict else -np.inf
-        empty = p.strict and p.terminal_empty
+        centre = p.goal if holds is None else np.asarray(holds[i], float)
+        term = float(np.linalg.norm(states[i, N, :2] - centre)) - p.beta
+        empty = p.terminal_empty
         ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and not empty
         detail = (
             f"{_at_least_zero('separation slack', worst, tol, '.4g', ' m')} (tightest: {where}); "
             f"{_at_least_zero('workspace slack', ws, tol, '.4g')}; {_at_most_zero('input excess', uv, tol, '.3g')}"
         )
-        if p.strict:
-            detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
+        detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
         if empty:
             detail = f"terminal set is empty (beta = {p.beta:.4g} <= 0, see conditions 2-5); " + detail
         report.add(
@@ -442,7 +513,8 @@ def format_report(report: dict[str, Any] | Report) -> str:
     for n in rep.get("notes", []):
         lines.append(f"  note: {n}")
     lines.append(
-        "Guarantees (recursive feasibility, constraint satisfaction, ISS) "
+        PROMISES.get(rep.get("mode", "strict"), PROMISES["strict"])
+        + " "
         + ("HOLD." if rep["all_pass"] else "DO NOT HOLD for this scenario.")
     )
     return "\n".join(lines)

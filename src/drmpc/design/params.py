@@ -4,7 +4,9 @@ Tube and disc margins (with the inter-sample margin sigma), the shifted candidat
 stage-wise compatibility radii eps(k), the room around each goal, and the ``auto`` terminal ingredients: a
 scan over the terminal gain k_f (a per-second floor, dt k_f <= 1) that, for each gain, finds the largest
 radius conditions 3 and 5 allow (a fixed point, since eps(N) depends on the radius) and keeps the passing
-choice with the smallest announced margin s(N). Every function here returns numbers;
+choice with the smallest announced margin s(N). In the hold mode there is no goal room to fit: :func:`hold_scan`
+picks, per gain, beta = HOLD_FACTOR times the smallest invariant radius (capped by condition 3) and keeps the
+passing gain with the smallest hold disc beta + s(N). Every function here returns numbers;
 :mod:`drmpc.design.conditions` judges them and writes the §8 report.
 """
 
@@ -31,6 +33,15 @@ ROOM_FRACTION = 0.95
 #: the radius fixed point stops after this many rounds or when no beta moves by more than FIXED_POINT_TOL
 FIXED_POINT_ROUNDS = 30
 FIXED_POINT_TOL = 1e-12
+#: hold mode: beta is at least HOLD_FACTOR x beta_min(k_f), beta_min the smallest radius condition 2 admits
+HOLD_FACTOR = 1.5
+#: hold mode: beta = HOLD_ADMISSIBLE x the largest radius condition 3 admits (c_adm / k_f - d), when that is
+#: above HOLD_FACTOR x beta_min. The tail of a hold-mode plan advances by at most eps_p(N) + dt k_f beta per step
+#: (the compatibility row about the candidate's kappa step towards h_hat), so beta near the admissibility limit
+#: moves it at about c_adm = min(v_max, ell omega_max); 1.5 beta_min alone crawled (0.06 m/s on a 0.3 m/s robot)
+HOLD_ADMISSIBLE = 0.95
+#: beta_min's fixed-point iteration stops after this many rounds (diverging: no invariant radius at that gain)
+BETA_MIN_ROUNDS = 500
 
 
 @dataclass(frozen=True)
@@ -418,16 +429,86 @@ def terminal_scan(
     return closest[2], note
 
 
-def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derived]:
-    """Every agent's :class:`AgentParams` with the numbers its §8 conditions are checked on."""
+def beta_min(a: AgentTube, k_f: float, dt: float) -> float:
+    """The smallest beta with rho_kappa(beta + d) (beta + d) <= beta (condition 2): the fixed point of
+    b <- rho_kappa(b + d) (b + d) from b = 0 (increasing; ``inf`` when it does not converge)."""
+    d = float(a.true_tube.d_p[-1])
+    b = 0.0
+    for _ in range(BETA_MIN_ROUNDS):
+        nb = contraction_at(a, k_f, b, dt) * (b + d)
+        if not np.isfinite(nb) or nb > 1e6:
+            return float("inf")
+        if abs(nb - b) <= 1e-12 * max(1.0, nb):
+            return float(nb)
+        b = nb
+    return float("inf")
+
+
+def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[TerminalChoice], str | None]:
+    """Hold-mode terminal ingredients: for each gain of :func:`gain_grid`, beta_i = HOLD_ADMISSIBLE times the
+    largest radius condition 3 admits (c_adm / k_f - d), or HOLD_FACTOR beta_min_i(k_f) when that is larger
+    (capped by condition 3) (``terminal.radius`` given: alpha - r_p(N)); keep the gain passing conditions 2-4 with
+    the smallest hold disc max_i (beta_i + s_i(N)). When none passes, the closest miss and a note."""
+    term, comp = scenario.controller.terminal, scenario.controller.compatibility
+    dt = float(scenario.dt)
+    grid = gain_grid(dt, term.gain)
+    best: tuple[float, list[TerminalChoice]] | None = None
+    closest: tuple[float, str, list[TerminalChoice]] | None = None
+    for k_f in grid:
+        choices = []
+        for a in agents:
+            d = float(a.true_tube.d_p[-1])
+            if term.radius is not None:
+                b, src = float(term.radius) - a.r_p_N, "terminal.radius"
+            else:
+                cap = a.c_adm / float(k_f) - d
+                b, src = HOLD_ADMISSIBLE * cap, "admissibility"
+                low = HOLD_FACTOR * beta_min(a, float(k_f), dt)
+                if not b >= low:
+                    b, src = (low, "hold") if low <= cap else (cap, "admissibility")
+            e = compatibility(comp, compatibility_min(a, float(k_f), b, dt))
+            choices.append(TerminalChoice(float(k_f), b, e[0], e[1], src, float(k_f)))
+        miss, what = choice_miss(scenario, agents, choices)
+        if miss <= 0:
+            size = max(
+                c.beta + float(announced_margins(a, (c.eps_p, c.eps_theta))[-1])
+                for a, c in zip(agents, choices, strict=True)
+            )
+            if best is None or size < best[0] - SCAN_TIE:
+                best = (size, choices)
+        elif closest is None or miss < closest[0]:
+            closest = (miss, what, choices)
+    if best is not None:
+        return best[1], None
+    assert closest is not None
+    if len(grid) == 1:
+        return closest[2], None
+    note = (
+        f"hold terminal gain: no passing parameters for any of {len(grid)} gains k_f in "
+        f"[{grid[0]:.4g}, {grid[-1]:.4g}] 1/s; the closest miss is k_f = {closest[2][0].k_f:.4g} 1/s "
+        f"({closest[1]} by {closest[0]:.3g})"
+    )
+    return closest[2], note
+
+
+def derive_numbers(scenario: Scenario, method: str | None = None, mode: str | None = None) -> list[Derived]:
+    """Every agent's :class:`AgentParams` with the numbers its §8 conditions are checked on, for the terminal
+    ``mode`` ``strict`` or ``hold`` (default: the scenario's; ``auto`` is resolved by
+    :func:`~drmpc.design.derive_params`, here it means strict)."""
     method = method or scenario.controller.method
     ctrl = scenario.controller
+    mode = mode or ctrl.terminal.mode
+    if mode not in ("strict", "hold"):
+        mode = "strict"
     dt = float(scenario.dt)
     wts = ctrl.weights
     q, r_v, r_w = float(wts.Q), float(wts.R[0]), float(wts.R[1])
     agents = agent_tubes(scenario, method)
     neighbours = neighbour_graph(scenario)
-    choices, note = terminal_scan(scenario, agents, neighbours)
+    if mode == "hold":
+        choices, note = hold_scan(scenario, agents)
+    else:
+        choices, note = terminal_scan(scenario, agents, neighbours)
     eps = [(c.eps_p, c.eps_theta) for c in choices]
     out = []
     for i, (a, c) in enumerate(zip(agents, choices, strict=True)):
@@ -454,7 +535,7 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
             k_f=c.k_f,
             alpha=c.beta + a.r_p_N,
             beta=c.beta,
-            strict=ctrl.terminal.mode == "strict",
+            strict=mode == "strict",
             q=q,
             r_v=r_v,
             r_w=r_w,
@@ -463,6 +544,7 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
             start=ag.start_array,
             sigma=a.sigma,
             model=a.model,
+            mode=mode,
         )
         d, dth = candidate_deviation(a)
         lp, lt = compatibility_min(a, c.k_f, c.beta, dt)

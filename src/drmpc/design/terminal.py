@@ -17,7 +17,8 @@ from .tube import Tube
 
 
 def kappa(lib: ModuleType, xi: Any, goal: Any, k_f: Any, ell: Any) -> Any:
-    """Terminal controller kappa(xi) = B(theta)^-1 (-k_f (p - p_r)) (feedback linearisation of the head point)."""
+    """Terminal controller kappa(xi) = B(theta)^-1 (-k_f (p - c)) (feedback linearisation of the head point)
+    about the centre ``goal`` = c: the goal p_r in the strict mode, the plan's hold point h in the hold mode."""
     c, s = lib.cos(xi[2]), lib.sin(xi[2])
     ex, ey = xi[0] - goal[0], xi[1] - goal[1]
     v = -k_f * (c * ex + s * ey)
@@ -85,7 +86,7 @@ class AgentParams:
     k_f: float
     alpha: float
     beta: float  # alpha - r_p(N): radius of the tightened terminal constraint
-    strict: bool  # terminal constraint imposed
+    strict: bool  # the terminal set is centred on the goal (strict mode); False: on the plan's hold point
     q: float
     r_v: float
     r_w: float
@@ -94,6 +95,7 @@ class AgentParams:
     start: np.ndarray
     sigma: float = 0.0  # the inter-sample margin (0 when controller.intersample is false)
     model: str = "exact"  # the prediction model, "exact" or "euler"
+    mode: str = "strict"  # the terminal mode: "strict" (h fixed to the goal) or "hold" (h a decision variable)
 
     @property
     def N(self) -> int:
@@ -117,7 +119,7 @@ class AgentParams:
             "rho": self.rho,
             "s_bar": self.s_bar,
             "P": self.p_f,
-            "terminal": "strict" if self.strict else "relaxed",
+            "terminal": self.mode,
             "r_p": [float(x) for x in self.tube.r_p],
             "r_theta": [float(x) for x in self.tube.r_theta],
             "m": [float(x) for x in self.m],

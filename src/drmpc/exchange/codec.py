@@ -9,8 +9,11 @@ Every message starts with the same little-endian header::
 closed-loop step the message is for, ``send time`` the sender's wall clock (seconds since the epoch).
 
 * ``PLAN`` (an :class:`~drmpc.exchange.plan.AssumedPlan`): ``N u16 | vertices u16`` then float64 arrays: assumed states
-  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame). 39 + id + 8 (4N + 4 + 2V)
-  bytes: 521 bytes for N = 12, a four-vertex body and a two-letter id.
+  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame), the hold point ``(2,)``.
+  39 + id + 8 (4N + 6 + 2V) bytes: 537 bytes for N = 12, a four-vertex body and a two-letter id.
+
+Version 2 added the hold point; a version-1 message (a drmpc build from before the hold mode) is refused with a
+``version`` error that says so.
 * ``RECORD`` and ``INITIAL`` (what an agent reports each step; the t = 0 plan served to the agents): a *tree*,
   ``meta length u32 | meta JSON | arrays``. The JSON holds plain values and ``{"$a": i}`` references to the
   arrays, whose dtypes (float64, int64, bool) and shapes it lists; the arrays follow as raw little-endian bytes.
@@ -35,7 +38,9 @@ from ..core import Polytope
 from .plan import AssumedPlan
 
 MAGIC = b"DRMP"
-VERSION = 1
+VERSION = 2
+#: what each older version lacks (the error a receiver gives for it)
+OLD_VERSIONS = {1: "version 1 plans carry no hold point (a drmpc build from before the hold terminal mode)"}
 PLAN, RECORD, INITIAL = 1, 2, 3
 KINDS = {PLAN: "plan", RECORD: "record", INITIAL: "initial"}
 MAX_ID = 64
@@ -95,7 +100,12 @@ def decode_header(data: bytes) -> Header:
     if magic != MAGIC:
         raise CodecError("magic", f"not a drmpc message (magic {magic!r})")
     if version != VERSION:
-        raise CodecError("version", f"schema version {version}, this build reads version {VERSION}")
+        why = f" ({OLD_VERSIONS[version]})" if version in OLD_VERSIONS else ""
+        raise CodecError(
+            "version",
+            f"schema version {version}{why}, this build reads version {VERSION}: run every process of a run with "
+            "the same drmpc",
+        )
     if kind not in KINDS:
         raise CodecError("kind", f"unknown message kind {kind}")
     if not 1 <= nid <= MAX_ID or len(data) < _HEAD.size + nid:
@@ -119,11 +129,12 @@ def encode_plan(plan: AssumedPlan, fingerprint: str, send_time: float | None = N
     X = np.ascontiguousarray(plan.states, dtype="<f8")
     s = np.ascontiguousarray(plan.margins, dtype="<f8")
     V = np.ascontiguousarray(plan.body.vertices, dtype="<f8")
+    hp = np.ascontiguousarray(plan.hold_point, dtype="<f8").reshape(2)
     N = X.shape[0] - 1
     if X.shape != (N + 1, 3) or s.shape != (N + 1,) or V.ndim != 2 or V.shape[1] != 2:
         raise ValueError(f"plan arrays have shapes {X.shape}, {s.shape}, {V.shape}")
     head = _header(PLAN, fingerprint, plan.agent_id, plan.step, send_time)
-    return head + _PLAN.pack(N, V.shape[0]) + X.tobytes() + s.tobytes() + V.tobytes()
+    return head + _PLAN.pack(N, V.shape[0]) + X.tobytes() + s.tobytes() + V.tobytes() + hp.tobytes()
 
 
 @dataclass(frozen=True)
@@ -166,7 +177,7 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
         raise CodecError("shape", f"horizon {N}, this run has N = {check.horizon}")
     if not 3 <= nv <= MAX_VERTICES:
         raise CodecError("shape", f"{nv} body vertices")
-    n_float = 3 * (N + 1) + (N + 1) + 2 * nv
+    n_float = 3 * (N + 1) + (N + 1) + 2 * nv + 2
     off = h.size + _PLAN.size
     if len(data) != off + 8 * n_float:
         raise CodecError("shape", f"{len(data)} bytes, a plan of N = {N} with {nv} vertices has {off + 8 * n_float}")
@@ -175,12 +186,13 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
         raise CodecError("nonfinite", "the plan holds NaN or infinite values")
     X = arr[: 3 * (N + 1)].reshape(N + 1, 3)
     s = arr[3 * (N + 1) : 4 * (N + 1)].copy()
-    V = arr[4 * (N + 1) :].reshape(nv, 2)
+    V = arr[4 * (N + 1) : 4 * (N + 1) + 2 * nv].reshape(nv, 2)
+    hp = arr[-2:].copy()
     if np.any(s < 0):
         raise CodecError("margins", "negative announced margins")
     if V.shape != body.vertices.shape or not np.array_equal(V, body.vertices):
         raise CodecError("body", f"the body of {h.sender!r} differs from the scenario's")
-    return AssumedPlan(h.sender, h.step, X.copy(), s, body), h
+    return AssumedPlan(h.sender, h.step, X.copy(), s, body, hp), h
 
 
 # ---------------------------------------------------------------------------------------------------------

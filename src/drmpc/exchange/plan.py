@@ -5,6 +5,12 @@ announced margins s(k) and its body polygon (robot frame). Disc growth (THEORY10
 stage k is the UN-GROWN body at the announced pose plus a disc, Q_j(k|t) = E_j(xi_hat(k|t)) + B(s(k)); the
 receiver keeps the body polygon {y : G R(theta_hat)^T (y - p_hat) <= g} (:meth:`AssumedPlan.halfspaces`)
 and puts s(k) on the right-hand side of its distance rows.
+
+The plan also carries the sender's HOLD POINT h_hat (the hold point of its applied plan: the centre of its
+terminal set; the goal in the strict mode), from which the receiver writes its hold rows (docs/formulation.md
+§6). ``hold_spread`` is the receiver's own knowledge, never sent: 0 when ``hold`` is the sender's announced hold
+point for this step, else the radius of the disc about ``hold`` that announced point is known to lie in (a
+late plan shifted by n steps: n Delta_j; a lost sender: its reachable disc).
 """
 
 from __future__ import annotations
@@ -24,17 +30,24 @@ class AssumedPlan:
     states: np.ndarray  # (N+1, 3) assumed states xi_hat(k|t), k = 0..N
     margins: np.ndarray  # (N+1,) announced margins s(k)
     body: Polytope  # robot-frame body (origin at the head point)
+    hold: np.ndarray | None = None  # (2,) the announced hold point h_hat (None: the last announced head point)
+    hold_spread: float = 0.0  # receiver side: how far the sender's announced hold point may be from ``hold``
 
     @property
     def N(self) -> int:
         return int(self.states.shape[0]) - 1
+
+    @property
+    def hold_point(self) -> np.ndarray:
+        """The announced hold point (a plan built without one holds at its last announced head point)."""
+        return np.asarray(self.states[-1, :2] if self.hold is None else self.hold, float)
 
     def halfspaces(self, n_faces: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The UN-GROWN body at the announced poses for k = 1..N: ``A (N, F, 2)``, ``b (N, F)`` (the margins
         s(k) are not in b: they belong on the right-hand side of the distance rows)."""
         return neighbour_halfspaces(self.body.A, self.body.b, self.states[1:], np.zeros(self.N), n_faces)
 
-    def shifted(self, steps: int, e: object = None, reach: float = 0.0) -> AssumedPlan:
+    def shifted(self, steps: int, e: object = None, reach: float = 0.0, hold_step: float = 0.0) -> AssumedPlan:
         """The announced sets the receiver must assume ``steps`` = n steps later when no newer plan arrived.
 
         THEORY10 §4: every step the sender's new plan is compatible with its assumed one stage-wise (its body at
@@ -49,7 +62,8 @@ class AssumedPlan:
         These sets nest from one step to the next (the set for t+n+1, stage k lies inside the set for t+n,
         stage k+1), and the sender's true set is inside them whether its next plan arrives or not.
         ``steps <= 0`` returns the plan itself. ``e`` is not used any more (the margins carry it); it stays in
-        the signature for the call sites that still pass it.
+        the signature for the call sites that still pass it. The hold point stays, its spread grows by
+        ``hold_step`` (Delta_j, how far the sender's hold point moves per step) for every missed step.
         """
         n = int(steps)
         if n <= 0:
@@ -61,7 +75,10 @@ class AssumedPlan:
         s = np.asarray(self.margins, float)
         grow = float(reach) + (float(s[N] - s[N - 1]) if N >= 1 else 0.0)
         margins = s[idx] + beyond * grow
-        return AssumedPlan(self.agent_id, self.step + n, self.states[idx].copy(), margins, self.body)
+        spread = float(self.hold_spread) + n * float(hold_step)
+        return AssumedPlan(
+            self.agent_id, self.step + n, self.states[idx].copy(), margins, self.body, self.hold_point.copy(), spread
+        )
 
     def reachable(
         self, step: int, reach: float, m1: float, stop_steps: int | None = None, w: float | None = None
@@ -76,6 +93,8 @@ class AssumedPlan:
         m1 + min(n, stop_steps) reach + n w (disc growth: the margins are disc radii, the body is not grown).
         The motion term stops growing at ``stop_steps`` when the robot is known to stop by then (its base's
         command timeout; ``None``: never); the disturbance keeps acting on a stopped robot, so its term does not.
+        Its hold point is xi_hat(0)'s head point with the spread margins(N) + reach + w (every point it can reach
+        by the next step's last stage, about that head point, lies within rho_j of that disc).
         """
         N = self.N
         n = (int(step) - int(self.step)) + np.arange(N + 1, dtype=float)
@@ -84,7 +103,10 @@ class AssumedPlan:
         w = float(m1) if w is None else float(w)
         margins = float(m1) + moving * float(reach) + n * w
         states = np.repeat(self.states[:1], N + 1, axis=0)
-        return AssumedPlan(self.agent_id, int(step), states, margins, self.body)
+        spread = float(margins[-1]) + float(reach) + w
+        return AssumedPlan(
+            self.agent_id, int(step), states, margins, self.body, states[0, :2].copy(), max(spread, 1e-12)
+        )
 
 
 def reach_per_step(dt: float, s_bar: float, rho: float, omega_max: float) -> float:

@@ -155,7 +155,7 @@ class DistributedTeam:
         # keep the main process's copies of the assumed trajectories in step with the workers
         for i, r in enumerate(out):
             assert r is not None
-            self.agents[i].shift(r.X, r.U)
+            self.agents[i].shift(r.X, r.U, r.hold)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:

@@ -325,10 +325,25 @@ _WEIGHTS = Section(
         Field.auto_or_number("P", gt=0.0),
     ),
 )
+def _terminal_mode(value: object, path: str) -> str:
+    """``terminal.mode``: auto | strict | hold; the removed ``relaxed`` is refused with what to use instead."""
+    if value == "relaxed":
+        fail(
+            path,
+            "'relaxed' is no longer a terminal mode: it had no terminal constraint and no guarantee (robots drove "
+            "into obstacles). Use 'hold' (goals at any distance, collision-free and recursively feasible) or "
+            "'auto' (strict when its conditions pass, else hold)",
+        )
+    if isinstance(value, str) and value in TERMINAL_MODES:
+        return value
+    options = ", ".join(repr(c) for c in TERMINAL_MODES)
+    fail(path, f"unknown terminal mode {found(value)}; {suggest(value, TERMINAL_MODES)}choose one of {options}")
+
+
 _TERMINAL = Section(
     TerminalSpec,
     (
-        Field.choice("mode", TERMINAL_MODES, "terminal mode"),
+        Field.value("mode", _terminal_mode),
         Field.auto_or_number("gain", gt=0.0),
         Field.auto_or_number("radius", gt=0.0),
     ),

@@ -21,9 +21,9 @@ METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
 #: error tubes (``controller.tube``): §3 componentwise bound (default) or the generic Lipschitz bound
 TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 #: how the t = 0 plan is found (``controller.initial_plan``), §9
-INITIAL_PLANS: tuple[str, ...] = ("joint", "sequential", "stationary")
+INITIAL_PLANS: tuple[str, ...] = ("auto", "joint", "sequential", "stationary")
 #: terminal modes (``controller.terminal.mode``), §7 and §9
-TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
+TERMINAL_MODES: tuple[str, ...] = ("auto", "strict", "hold")
 #: plant integrators (``plant.integrator``): the closed-form arc (default), the paper's Euler step, RK4
 INTEGRATORS: tuple[str, ...] = ("exact", "euler", "rk4")
 #: prediction models (``controller.model``): the closed-form arc (default) or the paper's Euler step, §1
@@ -161,10 +161,12 @@ class CompatibilitySpec:
 class TerminalSpec:
     """Terminal ingredients. ``gain`` k_f and ``radius`` alpha: None means auto (chosen by §8).
 
-    ``mode``: ``strict`` (terminal constraint, guarantees) or ``relaxed`` (terminal cost only).
+    ``mode``: ``strict`` (terminal set about the goal: every guarantee, ISS too), ``hold`` (terminal set about the
+    plan's own hold point: goals at any distance, collision-free and recursively feasible, no ISS) or ``auto``
+    (strict when every strict condition passes, else hold; docs/formulation.md §7).
     """
 
-    mode: str = "strict"
+    mode: str = "auto"
     gain: float | None = None
     radius: float | None = None
 
@@ -211,7 +213,7 @@ class ControllerSpec:
     compatibility: CompatibilitySpec = field(default_factory=CompatibilitySpec)
     terminal: TerminalSpec = field(default_factory=TerminalSpec)
     tube: str = "componentwise"  # or "lipschitz"
-    initial_plan: str = "joint"  # or "sequential", "stationary"
+    initial_plan: str = "auto"  # "joint" (strict), "sequential", "stationary" (hold); auto: by the terminal mode
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only

@@ -2,7 +2,11 @@
 
 Decision variables, stage-wise (so solvers that exploit OCP structure can see it)::
 
-    w = [ x_0 | u_0, x_1, duals_1 | u_1, x_2, duals_2 | ... | u_{N-1}, x_N, duals_N ]
+    w = [ x_0 | u_0, x_1, duals_1 | u_1, x_2, duals_2 | ... | u_{N-1}, x_N, duals_N | h ]
+
+``h`` is the plan's HOLD POINT (2 variables, docs/formulation.md §6): the terminal row is centred on it. In the
+strict terminal mode its bounds fix it to the goal (lbx = ubx = p_r), which is today's problem; in the hold mode
+its bounds are the walls' box and it is free otherwise, subject to the hold rows.
 
 ``duals_k`` holds, for every *avoidance slot*, the multipliers ``lambda`` (one per face of the other
 polytope) and ``mu`` (one per face of the own body). A slot is one convex polytope to keep ``d_min`` away
@@ -12,7 +16,7 @@ packs them into the smallest prebuilt slot count that fits; unused (slot, stage)
 
 Constraints, stage-wise::
 
-    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal ]
+    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal | hold_1..hold_H ]
 
 with ``dyn_k`` the prediction model of the shape (``exact`` ZOH or ``euler``, :func:`drmpc.core.model_step`),
 ``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
@@ -26,7 +30,7 @@ The compatibility and terminal rows are SCALED, so IPOPT's relative bound relaxa
 tolerance act relative to the radius, not in absolute units::
 
     ||p_k - p_hat_k||^2 / eps_p(k)^2 <= 1,   (theta_k - theta_hat_k) / eps_theta(k) in [-1, 1],
-    ||p_N - p_r||^2 / beta^2 <= 1
+    ||p_N - h||^2 / beta^2 <= 1
 
 (the inverse radii are parameters; 0 with an infinite bound switches a row off). :meth:`LocalProblem.scaled`
 says which rows these are and their radii, so the acceptance check can measure them in metres.
@@ -37,6 +41,11 @@ inverse compatibility and terminal radii, the slots' polytopes for every k, weig
 activity mask, which switches a slot's distance row off with ``lbg = -inf``). The symbolic problem therefore
 depends only on its :class:`ProblemShape`, and one compiled solver serves every step and every agent of that
 shape.
+
+Hold rows (hold mode, docs/theory.md "Hold sets"): ``ProblemShape.holds`` = H linear rows ``a_r . h >= c_r``
+after the terminal row, ``a`` and ``c`` parameters (``holdA (H, 2)``, ``holdc (H,)``); an unused row is inert
+(a = 0, c = -1). The stage and terminal COSTS track a separate reference point ``ref`` (a parameter; the goal
+unless a route supplies another), not ``h``.
 """
 
 from __future__ import annotations
@@ -90,6 +99,7 @@ class ProblemShape:
     slots: int
     faces: int
     model: str = "exact"
+    holds: int = 0
 
     @property
     def slot_vars(self) -> int:
@@ -102,7 +112,7 @@ class ProblemShape:
         return self.slots * self.slot_vars
 
     def fingerprint(self, extra: dict[str, Any] | None = None) -> str:
-        doc = {"shape": asdict(self), "extra": extra or {}, "v": 3}
+        doc = {"shape": asdict(self), "extra": extra or {}, "v": 4}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -170,7 +180,7 @@ class LocalProblem:
         N, nG, S, F = sh.N, sh.body_faces, sh.slots, sh.faces
         P = Layout()
         P.add("x0", (3,))
-        P.add("goal", (2,))
+        P.add("ref", (2,))
         P.add("xhat", (N + 1, 3))
         P.add("ell", ())
         P.add("dt", ())
@@ -182,12 +192,16 @@ class LocalProblem:
         P.add("inv_beta", ())
         P.add("slotA", (S, N, F, 2))
         P.add("slotb", (S, N, F))
+        H = sh.holds
+        P.add("holdA", (H, 2))
+        P.add("holdc", (H,))
+        P.add("hold_weight", ())  # w_h of the hold point's cost w_h ||h - ref||^2 (0 in the strict mode)
         self.params = P
         p = ca.SX.sym("p", P.size)
         self.p = p
 
         x0 = P.get(p, "x0")
-        goal = P.get(p, "goal")
+        ref = P.get(p, "ref")
         xhat = ca.reshape(P.get(p, "xhat"), 3, N + 1)  # column k = xhat(k)
         ell, dt = P.get(p, "ell"), P.get(p, "dt")
         wts = P.get(p, "weights")
@@ -198,6 +212,8 @@ class LocalProblem:
         inv_beta = P.get(p, "inv_beta")
         slotA = P.get(p, "slotA")
         slotb = P.get(p, "slotb")
+        holdA = ca.reshape(P.get(p, "holdA"), 2, H).T if H else None
+        holdc = P.get(p, "holdc")
 
         def poly(s: int, k: int) -> tuple[Any, Any]:
             """(A, b) of slot s at stage k (1..N), from the row-major packed parameters."""
@@ -218,6 +234,8 @@ class LocalProblem:
             Us.append(Uk)
             Xs.append(Xk)
             Ds.append(Dk)
+        hvar = ca.SX.sym("h", 2)
+        w_parts.append(hvar)
         w = ca.vertcat(*w_parts)
         self.w = w
         self.n_w = int(w.numel())
@@ -245,8 +263,11 @@ class LocalProblem:
                     f"slot[{s}][k={k}].dual_eq_y",
                     f"slot[{s}][k={k}].dual_norm",
                 ]
-        g_parts.append(ca.sumsqr(Xs[N][:2] - goal) * inv_beta**2)
+        g_parts.append(ca.sumsqr(Xs[N][:2] - hvar) * inv_beta**2)
         labels.append("terminal")
+        if H:
+            g_parts.append(ca.mtimes(holdA, hvar) - holdc)
+            labels += [f"hold[{r}]" for r in range(H)]
         self.g = ca.vertcat(*g_parts)
         self.g_labels = labels
         self.n_g = int(self.g.numel())
@@ -255,8 +276,11 @@ class LocalProblem:
         q, rv, rw, pf = wts[0], wts[1], wts[2], wts[3]
         J = 0
         for k in range(N):
-            J += q * ca.sumsqr(Xs[k][:2] - goal) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
-        J += pf * ca.sumsqr(Xs[N][:2] - goal)
+            J += q * ca.sumsqr(Xs[k][:2] - ref) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
+        J += pf * ca.sumsqr(Xs[N][:2] - ref)
+        # the hold point's own cost: it pulls h to the side of the terminal disc facing the reference, so the
+        # next candidate's kappa step (towards h) moves on instead of back (constant when h is fixed: strict)
+        J += P.get(p, "hold_weight") * ca.sumsqr(hvar - ref)
         self.f = J
 
     # ----------------------------------------------------------------------------------- index helpers
@@ -271,6 +295,25 @@ class LocalProblem:
         base = 3 + k * self.stage_w
         return slice(base, base + 2)
 
+    @property
+    def h_slice(self) -> slice:
+        """Indices of the hold point h in w (the last two)."""
+        return slice(self.n_w - 2, self.n_w)
+
+    @property
+    def terminal_row(self) -> int:
+        """Row of g holding the terminal constraint (the hold rows follow it)."""
+        return 3 + self.shape.N * self.stage_g
+
+    @property
+    def hold_rows(self) -> slice:
+        """Rows of g holding the H hold rows."""
+        return slice(self.terminal_row + 1, self.terminal_row + 1 + self.shape.holds)
+
+    def split_h(self, w: np.ndarray) -> np.ndarray:
+        """The hold point of a primal vector."""
+        return np.asarray(w, float)[self.h_slice].copy()
+
     def distance_row(self, slot: int, k: int) -> int:
         """Row of g holding the distance constraint of ``slot`` at stage ``k`` (1..N)."""
         return 3 + (k - 1) * self.stage_g + BASE_ROWS + ROWS_PER_SLOT * slot
@@ -283,27 +326,31 @@ class LocalProblem:
     def split_w(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """States ``(N+1, 3)``, inputs ``(N, 2)``, duals ``(N, slots, slot_vars)``."""
         N, sh = self.shape.N, self.shape
-        body = np.asarray(w[3:], float).reshape(N, self.stage_w)
+        body = np.asarray(w[3 : 3 + N * self.stage_w], float).reshape(N, self.stage_w)
         X = np.vstack([np.asarray(w[0:3], float)[None], body[:, 2:5]])
         return X, body[:, 0:2].copy(), body[:, 5:].reshape(N, sh.slots, sh.slot_vars).copy()
 
-    def join_w(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
+    def join_w(self, X: np.ndarray, U: np.ndarray, D: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+        """The primal vector of states, inputs, duals and the hold point ``h`` (default 0: a multiplier vector,
+        or a strict problem, whose h is fixed by its bounds)."""
         N = self.shape.N
         body = np.empty((N, self.stage_w))
         body[:, 0:2] = U
         body[:, 2:5] = X[1:]
         body[:, 5:] = np.asarray(D, float).reshape(N, -1)
-        return np.concatenate([X[0], body.reshape(-1)])
+        hv = np.zeros(2) if h is None else np.asarray(h, float).reshape(2)
+        return np.concatenate([X[0], body.reshape(-1), hv])
 
     def split_lam_g(self, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), terminal (1)."""
+        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), and the rows
+        after the stages: terminal (1) then the hold rows (H)."""
         N, S = self.shape.N, self.shape.slots
         body = np.asarray(lg[3 : 3 + N * self.stage_g], float).reshape(N, self.stage_g)
         return (
             np.asarray(lg[:3], float),
             body[:, :BASE_ROWS].copy(),
             body[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT).copy(),
-            np.asarray(lg[-1:], float),
+            np.asarray(lg[self.terminal_row :], float),
         )
 
     def join_lam_g(self, l0: np.ndarray, base: np.ndarray, slots: np.ndarray, term: np.ndarray) -> np.ndarray:
@@ -325,8 +372,13 @@ class LocalProblem:
         d_min: float,
         active: np.ndarray,
         margins: np.ndarray | None = None,
+        hold_box: tuple[float, float, float, float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
+
+        ``hold_box = (x_lo, x_hi, y_lo, y_hi)`` bounds the hold point h (strict mode: the goal twice, which fixes
+        it; hold mode: the walls' box of docs/formulation.md §6); ``None`` leaves it free. The hold rows have the
+        bounds [0, inf) (their right-hand sides are parameters).
 
         The distance row of (slot s, stage k) has the lower bound ``d_min + margins[s, k-1]`` (disc growth:
         m_i(k) for an obstacle, m_i(k) + s_j(k) for a neighbour; default 0). ``eps_p``, ``eps_theta``: a number or
@@ -339,8 +391,8 @@ class LocalProblem:
         x0, x1, y0, y1 = workspace
         lbx = np.full(self.n_w, -INF)
         ubx = np.full(self.n_w, INF)
-        body_lo = lbx[3:].reshape(N, self.stage_w)
-        body_hi = ubx[3:].reshape(N, self.stage_w)
+        body_lo = lbx[3 : 3 + N * self.stage_w].reshape(N, self.stage_w)
+        body_hi = ubx[3 : 3 + N * self.stage_w].reshape(N, self.stage_w)
         body_lo[:, 0], body_hi[:, 0] = -v_max, v_max
         body_lo[:, 1], body_hi[:, 1] = -omega_max, omega_max
         r = np.asarray(r_p, float)[1:]
@@ -366,9 +418,16 @@ class LocalProblem:
         shi[:, :, 0] = INF
         slo[:, :, 3] = -INF
         shi[:, :, 3] = 1.0
-        lbg[-1] = -INF
+        T = self.terminal_row
+        lbg[T] = -INF
         # beta <= 0 (no room for the tightened terminal set) makes the terminal row infeasible, not vacuous
-        ubg[-1] = (one if beta > 0 else -1.0) if beta is not None else INF
+        ubg[T] = (one if beta > 0 else -1.0) if beta is not None else INF
+        lbg[self.hold_rows] = 0.0
+        ubg[self.hold_rows] = INF
+        if hold_box is not None:
+            hx0, hx1, hy0, hy1 = (float(v) for v in hold_box)
+            lbx[self.h_slice] = [hx0, hy0]
+            ubx[self.h_slice] = [hx1, hy1]
         return lbx, ubx, lbg, ubg
 
     def scaled(self, eps_p: Any, eps_theta: Any, beta: float | None, *, compat: bool = True) -> ScaledRows:
@@ -377,7 +436,7 @@ class LocalProblem:
         ep = stagewise(eps_p, N)[1:] if compat else np.full(N, INF)
         et = stagewise(eps_theta, N)[1:] if compat else np.full(N, INF)
         stage0 = 3 + np.arange(N) * self.stage_g
-        rows = np.concatenate([stage0 + 3, stage0 + 4, [self.n_g - 1]])
+        rows = np.concatenate([stage0 + 3, stage0 + 4, [self.terminal_row]])
         radius = np.concatenate([ep, et, [beta if beta is not None and beta > 0 else INF]])
         quadratic = np.concatenate([np.ones(N, bool), np.zeros(N, bool), [True]])
         keep = np.isfinite(radius)
@@ -388,8 +447,8 @@ class LocalProblem:
         self,
         *,
         x0: np.ndarray,
-        goal: np.ndarray,
-        xhat: np.ndarray,
+        ref: np.ndarray | None = None,
+        xhat: np.ndarray | None = None,
         ell: float,
         dt: float,
         weights: tuple[float, float, float, float],
@@ -400,16 +459,27 @@ class LocalProblem:
         eps_p: Any = INF,
         eps_theta: Any = INF,
         beta: float | None = None,
+        hold_A: np.ndarray | None = None,
+        hold_c: np.ndarray | None = None,
+        hold_weight: float = 0.0,
+        goal: np.ndarray | None = None,
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
         ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
-        (``inf`` / ``None``: off, with the matching :meth:`bounds`)."""
+        (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``ref`` is the cost's reference point
+        (``goal`` is the same keyword under its old name); ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows
+        ``hold_A h >= hold_c`` (default: every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost
+        w_h ||h - ref||^2 (hold mode; 0 leaves h out of the cost)."""
         P = self.params
-        N = self.shape.N
+        N, H = self.shape.N, self.shape.holds
+        if ref is None:
+            ref = goal
+        if ref is None or xhat is None:
+            raise TypeError("param_vector needs ref (the cost's reference point) and xhat")
         v = np.zeros(P.size)
         P.put(v, "x0", x0)
-        P.put(v, "goal", goal)
+        P.put(v, "ref", ref)
         P.put(v, "xhat", xhat)
         P.put(v, "ell", ell)
         P.put(v, "dt", dt)
@@ -421,6 +491,11 @@ class LocalProblem:
         P.put(v, "inv_beta", _inverse(np.array([beta if beta is not None else INF]))[0])
         P.put(v, "slotA", slot_A)
         P.put(v, "slotb", slot_b)
+        hA = np.zeros((H, 2)) if hold_A is None else np.asarray(hold_A, float).reshape(H, 2)
+        hc = -np.ones(H) if hold_c is None else np.asarray(hold_c, float).reshape(H)
+        P.put(v, "holdA", hA)
+        P.put(v, "holdc", hc)
+        P.put(v, "hold_weight", hold_weight)
         return v
 
     def nlp(self) -> dict[str, ca.SX]:

@@ -16,7 +16,10 @@ receiver's current step (one for the next step is held until then, one older is 
 sender's scenario margins s_j(k) (and not more than the reach bound above them), keep every state within the
 workspace grown by the reach bound N dt s_bar_j, move no further between stages than one step's input allows,
 and stay within the sender's compatibility bound of its previous announcement shifted by the steps between
-them. A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a ``bad_message``
+them; its hold point must lie within n Delta_j (+ HOLD_SLACK) of the previous announcement's, n steps before
+(Delta_j = 2 beta_j + eps_p_j(N), how far a hold point moves in one step), and equal the goal in the strict mode.
+A late neighbour's plan is shifted with its hold point's spread grown by Delta_j per missed step, so the
+receiver's hold row against it holds whatever the neighbour did (docs/formulation.md §6). A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a ``bad_message``
 event); a sender whose plans fail these checks ``max_bad_plans`` times in a row is no longer trusted and from
 then on treated as lost, without the ``stop_steps`` cap (its robot may still be moving). Of the plans of one
 step that pass, the newest wins. A lost neighbour's later plans are ignored.
@@ -33,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ...core import stagewise
-from ...design import AgentParams
+from ...design import AgentParams, hold_step
 from ...exchange import AssumedPlan, CodecError, PlanCheck, decode_plan, reach_per_step
 from ...scenario import Scenario
 
@@ -55,7 +58,9 @@ STEP_SLACK = 1e-6
 #: at most this many plans of the next step are held per neighbour until that step (the newest ones)
 MAX_HELD = 4
 #: the reasons that count towards ``max_bad_plans``: a well-formed plan of the sender that is implausible
-CONTENT_REASONS = frozenset({"margins", "workspace", "dynamics", "incompatible"})
+CONTENT_REASONS = frozenset({"margins", "workspace", "dynamics", "incompatible", "hold"})
+#: slack of the hold-point checks, metres (the solver's bounds and rows are accepted within 1e-6)
+HOLD_SLACK = 1e-5
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,8 @@ class PlanLimits:
     step_p: float
     step_theta: float
     theta_max: float
+    hold_step: float = 0.0  # Delta_j: how far its hold point moves in one step
+    goal: np.ndarray | None = None  # strict mode: the hold point is the goal
 
     @classmethod
     def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
@@ -94,6 +101,8 @@ class PlanLimits:
             step_p=dt * float(p.s_bar),
             step_theta=dt * float(p.omega_max),
             theta_max=theta0 + 2 * np.pi + (T + N + 1) * per_step,
+            hold_step=hold_step(p),
+            goal=None if p.mode == "hold" else np.asarray(p.goal, float).copy(),
         )
 
     def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
@@ -118,6 +127,11 @@ class PlanLimits:
                 f"state ({X[k, 0]:.6g}, {X[k, 1]:.6g}, {X[k, 2]:.6g}) of stage {k} is out of the workspace's reach "
                 f"(the workspace grown by {self.bound:.4g} m, |theta| <= {self.theta_max:.4g})"
             )
+        hp = plan.hold_point
+        if self.goal is not None and float(np.linalg.norm(hp - self.goal)) > HOLD_SLACK:
+            return "hold", f"hold point ({hp[0]:.6g}, {hp[1]:.6g}) of a strict-mode agent is not its goal"
+        if hp[0] < x0 - b or hp[0] > x1 + b or hp[1] < y0 - b or hp[1] > y1 + b:
+            return "hold", f"hold point ({hp[0]:.6g}, {hp[1]:.6g}) is out of the workspace's reach"
         dp = np.hypot(*np.diff(X[:, :2], axis=0).T)
         dth = np.abs(np.diff(X[:, 2]))
         far = (dp > self.step_p * (1 + STEP_RTOL) + STEP_SLACK) | (dth > self.step_theta * (1 + STEP_RTOL) + STEP_SLACK)
@@ -128,6 +142,21 @@ class PlanLimits:
                 f"{self.step_p:.4g} m and {self.step_theta:.4g} rad"
             )
         return None
+
+    def hold_moved(self, plan: AssumedPlan, prev: AssumedPlan) -> tuple[str, str] | None:
+        """``("hold", detail)`` when ``plan``'s hold point (step t) is further than (t - t0) Delta_j + HOLD_SLACK
+        from the hold point of ``prev`` (step t0 < t), else ``None``."""
+        n = int(plan.step) - int(prev.step)
+        if n <= 0:
+            return None
+        moved = float(np.linalg.norm(plan.hold_point - prev.hold_point))
+        allowed = n * self.hold_step + HOLD_SLACK
+        if moved <= allowed:
+            return None
+        return "hold", (
+            f"hold point moved {moved:.6g} m since its plan of step {prev.step}; in {n} step(s) it moves at most "
+            f"{n} x Delta = {allowed:.6g} m"
+        )
 
     def compatible(self, plan: AssumedPlan, prev: AssumedPlan) -> tuple[str, str] | None:
         """``("incompatible", detail)`` when ``plan`` (step t) is not within the compatibility bound of ``prev``
@@ -357,7 +386,9 @@ class Inbox:
         if failed is not None:
             return failed
         prev = nb.newest(plan.step - 1)
-        return nb.limits.compatible(plan, prev) if prev is not None else None
+        if prev is None:
+            return None
+        return nb.limits.hold_moved(plan, prev) or nb.limits.compatible(plan, prev)
 
     def release_held(self, t: int) -> None:
         """At the start of step ``t``: handle the plans of step t that came early, in the order they came."""
@@ -389,10 +420,12 @@ class Inbox:
 
     # ------------------------------------------------------------------------------------ losses
     def seed(self, X: np.ndarray, params: Sequence[AgentParams]) -> None:
-        """Every neighbour's first announced plan: its part ``X[j]`` of the initial plan, known to all."""
+        """Every neighbour's first announced plan: its part ``X[j]`` of the initial plan, known to all, with its
+        hold point (the goal in the strict mode; where the plan ends, i.e. where it starts, in the hold mode)."""
         for nb in self.nb.values():
             p = params[nb.index]
-            nb.seed = AssumedPlan(nb.id, 0, X[nb.index].copy(), p.s.copy(), p.body)
+            hold = X[nb.index][-1, :2].copy() if p.mode == "hold" else np.asarray(p.goal, float).copy()
+            nb.seed = AssumedPlan(nb.id, 0, X[nb.index].copy(), p.s.copy(), p.body, hold)
 
     def lose(self, name: str, t: int, kind: str, why: str) -> None:
         """From step ``t`` on, neighbour ``name`` is an obstacle: the set it can reach from its newest plan."""
@@ -440,7 +473,7 @@ class Inbox:
                 continue
             n = t - old.step
             self.counters["late_plans"] += 1
-            out[nb.id] = old.shifted(n, reach=nb.reach)
+            out[nb.id] = old.shifted(n, reach=nb.reach, hold_step=nb.limits.hold_step if nb.limits else 0.0)
             self.event(
                 t,
                 "late_plan",
