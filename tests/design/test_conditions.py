@@ -26,7 +26,10 @@ TERMINAL = {"1", "2", "3", "4", "5", "6a"}
 
 
 def paper_with(mutate):
+    """paper changed by ``mutate``, in the strict terminal mode (these are the strict conditions; auto would
+    take the hold mode where they fail)."""
     doc = PAPER.to_dict()
+    doc["controller"]["terminal"]["mode"] = "strict"
     mutate(doc)
     return load_scenario(doc)
 

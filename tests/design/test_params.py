@@ -48,9 +48,12 @@ def modified(name: str, **changes):
 def test_derive_params_is_derive_numbers_then_evaluate(name, method):
     sc = load_scenario(name)
     params, report = derive_params(sc, method)
-    derived = derive_numbers(sc, method)
+    assert {p.mode for p in params} == {"strict"}  # auto resolves the built-ins to strict
+    derived = derive_numbers(sc, method, "strict")
     assert [p.as_dict() for p in params] == [x.params.as_dict() for x in derived]
-    assert report.as_dict() == evaluate(sc, method, derived).as_dict()
+    expected = evaluate(sc, method, derived).as_dict()
+    expected["notes"].append("terminal.mode = auto: every strict condition passes, so the strict mode (ISS too)")
+    assert report.as_dict() == expected
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -211,7 +214,7 @@ def test_auto_passes_the_paper_at_long_horizons(N):
 
 
 def test_no_passing_gain_is_reported_after_the_scan():
-    sc = modified("paper", disturbance={"position": 0.05, "heading": 0.02})
+    sc = modified("paper", disturbance={"position": 0.05, "heading": 0.02}, **{"controller.terminal.mode": "strict"})
     _, report = derive_params(sc)
     assert not report.all_pass
     notes = [n for n in report.notes if n.startswith("auto terminal gain: no passing parameters")]

@@ -49,7 +49,8 @@ def test_plan_round_trip_is_bit_exact():
     assert q.states.tobytes() == p.states.tobytes()
     assert (q.agent_id, q.step, h.step, h.send_time, h.fingerprint, h.kind) == ("a2", 3, 3, 1234.5, FP, PLAN)
     assert q.body is BODY  # the receiver's own copy of the body
-    assert len(data) == 35 + 2 + 4 + 8 * (3 * (N + 1) + (N + 1) + 2 * 4)  # 521 bytes
+    assert np.array_equal(q.hold_point, p.hold_point)
+    assert len(data) == 35 + 2 + 4 + 8 * (3 * (N + 1) + (N + 1) + 2 * 4 + 2)  # 537 bytes
 
 
 @pytest.mark.parametrize("kind", sorted(bad_messages(_plan(), FP, 3)))
@@ -114,7 +115,7 @@ def test_header_checks():
     for bad, reason in [
         (data[:10], "truncated"),
         (b"DRMQ" + data[4:], "magic"),
-        (data[:4] + b"\x02" + data[5:], "version"),
+        (data[:4] + b"\x03" + data[5:], "version"),
         (data[:5] + b"\x09" + data[6:], "kind"),
     ]:
         with pytest.raises(CodecError) as exc:
@@ -165,3 +166,18 @@ def test_random_bodies_behind_a_valid_header_only_raise_codec_errors(tail):
 def test_key_matching():
     assert match("agent/*/plan", "agent/a1/plan") and not match("agent/*/plan", "agent/a1/record")
     assert match("**", "a/b/c") and match("agent/**", "agent/a1/plan") and not match("initial/*", "initial/a/b")
+
+
+def test_hold_point_travels_and_old_versions_are_refused_with_the_reason():
+    p = _plan()
+    held = AssumedPlan(p.agent_id, p.step, p.states, p.margins, p.body, np.array([1.25, -0.5]))
+    q, _ = decode_plan(encode_plan(held, FP), CHECK, "a2")
+    assert q.hold_point.tolist() == [1.25, -0.5] and q.hold_spread == 0.0
+    # a plan built without a hold point announces its last head point
+    q, _ = decode_plan(encode_plan(p, FP), CHECK, "a2")
+    assert np.array_equal(q.hold_point, p.states[-1, :2])
+    old = bytearray(encode_plan(held, FP))
+    old[4] = 1
+    with pytest.raises(CodecError) as exc:
+        decode_plan(bytes(old), CHECK, "a2")
+    assert exc.value.reason == "version" and "no hold point" in str(exc.value)

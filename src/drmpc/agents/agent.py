@@ -164,7 +164,15 @@ class Agent:
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int, holds: int = 0) -> ProblemShape:
-        return ProblemShape(N=self.N, body_faces=self.nG, slots=slots, faces=self.F, model=self.model, holds=holds)
+        return ProblemShape(
+            N=self.N,
+            body_faces=self.nG,
+            slots=slots,
+            faces=self.F,
+            model=self.model,
+            holds=holds,
+            free_hold=self.hold_mode,
+        )
 
     @property
     def full_shape(self) -> ProblemShape:
@@ -288,6 +296,7 @@ class Agent:
             hold_A=hA,
             hold_c=hc,
             hold_weight=p.p_f if self.hold_mode else 0.0,
+            hold=self.h,
             **self.radii(compat),
         )
         margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)

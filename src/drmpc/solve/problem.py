@@ -4,9 +4,11 @@ Decision variables, stage-wise (so solvers that exploit OCP structure can see it
 
     w = [ x_0 | u_0, x_1, duals_1 | u_1, x_2, duals_2 | ... | u_{N-1}, x_N, duals_N | h ]
 
-``h`` is the plan's HOLD POINT (2 variables, docs/formulation.md §6): the terminal row is centred on it. In the
-strict terminal mode its bounds fix it to the goal (lbx = ubx = p_r), which is today's problem; in the hold mode
-its bounds are the walls' box and it is free otherwise, subject to the hold rows.
+``h`` is the plan's HOLD POINT (docs/formulation.md §6): the terminal row is centred on it. In the hold mode
+(``ProblemShape.free_hold``) it is 2 decision variables at the end of w, bounded by the walls' box and subject to
+the hold rows. In the strict terminal mode h is the goal: then it is not a variable but the parameter ``hold``
+(= p_r), and the problem is the strict problem exactly, number for number (fixing two variables by their bounds
+gives the same optimum but not the same floating-point iterates).
 
 ``duals_k`` holds, for every *avoidance slot*, the multipliers ``lambda`` (one per face of the other
 polytope) and ``mu`` (one per face of the own body). A slot is one convex polytope to keep ``d_min`` away
@@ -100,6 +102,7 @@ class ProblemShape:
     faces: int
     model: str = "exact"
     holds: int = 0
+    free_hold: bool = False
 
     @property
     def slot_vars(self) -> int:
@@ -195,6 +198,7 @@ class LocalProblem:
         H = sh.holds
         P.add("holdA", (H, 2))
         P.add("holdc", (H,))
+        P.add("hold", (2,))  # the hold point when it is not a variable (strict: the goal)
         P.add("hold_weight", ())  # w_h of the hold point's cost w_h ||h - ref||^2 (0 in the strict mode)
         self.params = P
         p = ca.SX.sym("p", P.size)
@@ -234,8 +238,11 @@ class LocalProblem:
             Us.append(Uk)
             Xs.append(Xk)
             Ds.append(Dk)
-        hvar = ca.SX.sym("h", 2)
-        w_parts.append(hvar)
+        if sh.free_hold:
+            hvar = ca.SX.sym("h", 2)
+            w_parts.append(hvar)
+        else:
+            hvar = P.get(p, "hold")
         w = ca.vertcat(*w_parts)
         self.w = w
         self.n_w = int(w.numel())
@@ -280,7 +287,8 @@ class LocalProblem:
         J += pf * ca.sumsqr(Xs[N][:2] - ref)
         # the hold point's own cost: it pulls h to the side of the terminal disc facing the reference, so the
         # next candidate's kappa step (towards h) moves on instead of back (constant when h is fixed: strict)
-        J += P.get(p, "hold_weight") * ca.sumsqr(hvar - ref)
+        if sh.free_hold:
+            J += P.get(p, "hold_weight") * ca.sumsqr(hvar - ref)
         self.f = J
 
     # ----------------------------------------------------------------------------------- index helpers
@@ -297,8 +305,8 @@ class LocalProblem:
 
     @property
     def h_slice(self) -> slice:
-        """Indices of the hold point h in w (the last two)."""
-        return slice(self.n_w - 2, self.n_w)
+        """Indices of the hold point h in w (the last two; empty when h is the parameter ``hold``)."""
+        return slice(self.n_w - 2, self.n_w) if self.shape.free_hold else slice(self.n_w, self.n_w)
 
     @property
     def terminal_row(self) -> int:
@@ -311,7 +319,9 @@ class LocalProblem:
         return slice(self.terminal_row + 1, self.terminal_row + 1 + self.shape.holds)
 
     def split_h(self, w: np.ndarray) -> np.ndarray:
-        """The hold point of a primal vector."""
+        """The hold point of a primal vector (a problem without the variable has none: ValueError)."""
+        if not self.shape.free_hold:
+            raise ValueError("this problem's hold point is the parameter 'hold', not a variable")
         return np.asarray(w, float)[self.h_slice].copy()
 
     def distance_row(self, slot: int, k: int) -> int:
@@ -331,13 +341,15 @@ class LocalProblem:
         return X, body[:, 0:2].copy(), body[:, 5:].reshape(N, sh.slots, sh.slot_vars).copy()
 
     def join_w(self, X: np.ndarray, U: np.ndarray, D: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
-        """The primal vector of states, inputs, duals and the hold point ``h`` (default 0: a multiplier vector,
-        or a strict problem, whose h is fixed by its bounds)."""
+        """The primal vector of states, inputs, duals and, when it is a variable, the hold point ``h`` (default
+        0, for a multiplier vector); a problem whose h is a parameter ignores ``h``."""
         N = self.shape.N
         body = np.empty((N, self.stage_w))
         body[:, 0:2] = U
         body[:, 2:5] = X[1:]
         body[:, 5:] = np.asarray(D, float).reshape(N, -1)
+        if not self.shape.free_hold:
+            return np.concatenate([X[0], body.reshape(-1)])
         hv = np.zeros(2) if h is None else np.asarray(h, float).reshape(2)
         return np.concatenate([X[0], body.reshape(-1), hv])
 
@@ -376,9 +388,9 @@ class LocalProblem:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
 
-        ``hold_box = (x_lo, x_hi, y_lo, y_hi)`` bounds the hold point h (strict mode: the goal twice, which fixes
-        it; hold mode: the walls' box of docs/formulation.md §6); ``None`` leaves it free. The hold rows have the
-        bounds [0, inf) (their right-hand sides are parameters).
+        ``hold_box = (x_lo, x_hi, y_lo, y_hi)`` bounds the hold point h when it is a variable (the walls' box of
+        docs/formulation.md §6); ``None`` leaves it free. The hold rows have the bounds [0, inf) (their right-hand
+        sides are parameters).
 
         The distance row of (slot s, stage k) has the lower bound ``d_min + margins[s, k-1]`` (disc growth:
         m_i(k) for an obstacle, m_i(k) + s_j(k) for a neighbour; default 0). ``eps_p``, ``eps_theta``: a number or
@@ -424,7 +436,7 @@ class LocalProblem:
         ubg[T] = (one if beta > 0 else -1.0) if beta is not None else INF
         lbg[self.hold_rows] = 0.0
         ubg[self.hold_rows] = INF
-        if hold_box is not None:
+        if hold_box is not None and self.shape.free_hold:
             hx0, hx1, hy0, hy1 = (float(v) for v in hold_box)
             lbx[self.h_slice] = [hx0, hy0]
             ubx[self.h_slice] = [hx1, hy1]
@@ -462,6 +474,7 @@ class LocalProblem:
         hold_A: np.ndarray | None = None,
         hold_c: np.ndarray | None = None,
         hold_weight: float = 0.0,
+        hold: np.ndarray | None = None,
         goal: np.ndarray | None = None,
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
@@ -470,7 +483,8 @@ class LocalProblem:
         (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``ref`` is the cost's reference point
         (``goal`` is the same keyword under its old name); ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows
         ``hold_A h >= hold_c`` (default: every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost
-        w_h ||h - ref||^2 (hold mode; 0 leaves h out of the cost)."""
+        w_h ||h - ref||^2 (hold mode); ``hold`` the hold point when it is not a variable (default ``ref``: the
+        goal, strict mode)."""
         P = self.params
         N, H = self.shape.N, self.shape.holds
         if ref is None:
@@ -495,6 +509,7 @@ class LocalProblem:
         hc = -np.ones(H) if hold_c is None else np.asarray(hold_c, float).reshape(H)
         P.put(v, "holdA", hA)
         P.put(v, "holdc", hc)
+        P.put(v, "hold", ref if hold is None else hold)
         P.put(v, "hold_weight", hold_weight)
         return v
 

@@ -1,0 +1,149 @@
+"""Hold mode in closed loop (docs/theory.md §8): far goals, adversarial disturbance inside W.
+
+At every step and for every agent the shifted candidate is checked with exact geometry, independently of the
+optimiser and of the slot culling: every stage against every obstacle and every neighbour's announced plan
+(disc margins on d_min), the terminal row about the announced hold point, the hold box, and the invariant H of
+the announced hold points (pairs D_ij apart, R_obs from every obstacle). The run must need no fallback, and
+its continuous-time verdict (drmpc.report.summarize) must be SAFE.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from builders import ROBOT
+from drmpc.agents import Agent
+from drmpc.core import point_polygon_distance, polygon_distance, stagewise
+from drmpc.design import hold_box, hold_distance, obstacle_clearance
+from drmpc.report import summarize
+from drmpc.run import prepare, run
+from drmpc.scenario import (
+    AgentSpec,
+    ControllerSpec,
+    DisturbanceSpec,
+    ObstacleSpec,
+    PlantSpec,
+    Scenario,
+    TerminalSpec,
+)
+
+
+def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="auto") -> Scenario:
+    return Scenario(
+        name="hold-far",
+        dt=0.2,
+        horizon=20,
+        steps=steps,
+        seed=3,
+        workspace=workspace,
+        disturbance=DisturbanceSpec(position=0.0016667, heading=0.00066667),
+        robot=ROBOT,
+        agents=tuple(AgentSpec(id=i, start=s, goal=g, robot=ROBOT) for i, s, g in agents),
+        obstacles=tuple(ObstacleSpec(id=o, vertices=v) for o, v in obstacles),
+        plant=PlantSpec(draw="adversarial"),
+        controller=ControllerSpec(terminal=TerminalSpec(mode=mode)),
+    )
+
+
+PILLAR = ("pillar", ((2.5, 1.0), (3.5, 1.0), (3.5, 2.0), (2.5, 2.0)))
+
+
+def _check_candidate(ag: Agent, measured: np.ndarray, plans: dict, out: list) -> None:
+    """The candidate of this step in exact geometry; appends the worst slack (>= -1e-6 expected) and what."""
+    inp = ag.build_inputs(ag.unwrap(measured), plans)
+    X, U = inp["candidate"]
+    p, N = ag.p, ag.N
+    sc = ag.scenario
+    d_min = sc.controller.d_min
+    worst = [(np.inf, "")]
+
+    def note(v: float, what: str) -> None:
+        if v < worst[0][0]:
+            worst[0] = (v, what)
+
+    m = stagewise(p.m, N)
+    for k in range(1, N + 1):
+        E = p.body.transform(X[k, :2], X[k, 2])
+        for o in sc.obstacles:
+            note(polygon_distance(E, o.polytope) - d_min - m[k], f"obstacle {o.id} k={k}")
+        for j in ag.neighbours:
+            plan = plans[ag.all[j].id]
+            s = stagewise(plan.margins, N)
+            Ej = plan.body.transform(plan.states[k, :2], plan.states[k, 2])
+            note(polygon_distance(E, Ej) - d_min - m[k] - s[k], f"agent {plan.agent_id} k={k}")
+    note(p.beta - float(np.linalg.norm(X[N, :2] - ag.h)), "terminal")
+    x0, x1, y0, y1 = hold_box(p, sc.workspace)
+    note(min(ag.h[0] - x0, x1 - ag.h[0], ag.h[1] - y0, y1 - ag.h[1]), "hold box")
+    for o in sc.obstacles:
+        note(point_polygon_distance(ag.h, o.polytope) - obstacle_clearance(p, d_min), f"hold vs {o.id}")
+    for j in ag.neighbours:
+        hj = plans[ag.all[j].id].hold_point
+        note(float(np.linalg.norm(ag.h - hj)) - hold_distance(p, ag.all[j], d_min), f"hold vs {ag.all[j].id}")
+    for k in range(N):
+        note(p.v_max - abs(U[k, 0]), "v")
+        note(p.omega_max - abs(U[k, 1]), "omega")
+    pair_rows = sum(1 for r in inp["hold_rows"] if r.what.startswith("agent"))
+    out.append((ag.id, worst[0][0], worst[0][1], pair_rows))
+
+
+def _run_checked(sc: Scenario, monkeypatch: pytest.MonkeyPatch) -> tuple[dict, list, object]:
+    seen: list = []
+    original = Agent.step
+
+    def checked(self, t, measured, plans):
+        _check_candidate(self, measured, plans, seen)
+        return original(self, t, measured, plans)
+
+    monkeypatch.setattr(Agent, "step", checked)
+    ctrl = prepare(sc)
+    log = run(sc, controller=ctrl)
+    return summarize(log), seen, ctrl
+
+
+def _assert_hold_run(summary: dict, seen: list, ctrl) -> None:
+    assert all(p.mode == "hold" for p in ctrl.params)
+    assert ctrl.init.method == "stationary"
+    assert summary["verdict"] == "safe"
+    assert summary["fallbacks"] == 0
+    bad = [s for s in seen if s[1] < -1e-6]
+    assert not bad, bad[:5]
+
+
+def test_two_robots_with_goals_12_m_away_hold_mode_safe_without_fallbacks(monkeypatch):
+    sc = _scene([("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (0.0, -6.0, 1.5708), (0.0, 6.0))], [PILLAR], steps=90)
+    summary, seen, ctrl = _run_checked(sc, monkeypatch)
+    _assert_hold_run(summary, seen, ctrl)
+    # progress is measured, not proven: after 18 s both have covered over 4 of the 12 m (c_adm = 0.3 m/s)
+    for ag in ctrl.agents:
+        assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 8.0, (ag.id, ag.Xhat[0])
+
+
+def test_four_robot_crossing_with_far_goals_hold_mode_safe_without_fallbacks(monkeypatch):
+    agents = [
+        ("e", (-6.0, 0.0, 0.0), (6.0, 0.3)),
+        ("w", (6.0, 0.0, 3.1416), (-6.0, -0.3)),
+        ("n", (0.0, 6.0, -1.5708), (0.3, -6.0)),
+        ("s", (0.0, -6.0, 1.5708), (-0.3, 6.0)),
+    ]
+    sc = _scene(agents, [], steps=110)
+    summary, seen, ctrl = _run_checked(sc, monkeypatch)
+    _assert_hold_run(summary, seen, ctrl)
+    # the hold points really interact: at some steps neighbour hold rows survived the culling
+    assert max(s[3] for s in seen) >= 1
+
+
+def test_strict_agents_announce_their_goal_and_hold_agents_their_hold_point():
+    sc = _scene([("a", (-6.0, 0.0, 0.0), (6.0, 0.0))], [], steps=3)
+    ctrl = prepare(sc)
+    ctrl.start()
+    plan = ctrl.agents[0].assumed_plan(0)
+    assert np.allclose(plan.hold_point, [-6.0, 0.0])
+    near = replace(sc, agents=(AgentSpec(id="a", start=(-1.0, 0.0, 0.0), goal=(0.5, 0.0), robot=ROBOT),))
+    ctrl = prepare(near)
+    assert ctrl.params[0].mode == "strict"
+    ctrl.start()
+    assert np.allclose(ctrl.agents[0].assumed_plan(0).hold_point, [0.5, 0.0])
+    ctrl.close()
