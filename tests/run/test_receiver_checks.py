@@ -244,3 +244,34 @@ def test_limits_follow_the_scenario(setup):
     assert lim.bound == pytest.approx(sc.horizon * sc.dt * params[1].s_bar)
     assert lim.step_p == pytest.approx(sc.dt * params[1].s_bar) and lim.box == tuple(sc.workspace)
     assert lim.eps_p.shape == (sc.horizon + 1,)
+
+
+def test_hold_mode_senders_hold_point_may_move_at_most_delta_per_step():
+    """Hold mode (docs/formulation.md §4.4): a plan whose hold point moved more than n Delta_j since the sender's
+    plan n steps before is dropped (reason ``hold``); within it, kept; a late plan's hold point keeps its spread."""
+    sc = replace(load_scenario("paper"), controller=replace(load_scenario("paper").controller))
+    doc = sc.to_dict()
+    doc["controller"]["terminal"]["mode"] = "hold"
+    sc = load_scenario(doc)
+    params, _ = derive_params(sc, "robust")
+    assert params[1].mode == "hold"
+    hold_setup = (sc, params)
+    inbox, events = make(hold_setup)
+    lim = inbox.nb[params[1].id].limits
+    seed_hold = inbox.nb[params[1].id].seed.hold_point
+    base = plan_of(hold_setup, 1, 1)
+    far = replace(base, hold=seed_hold + np.array([lim.hold_step * 1.5, 0.0]))
+    send(inbox, hold_setup, far, 1)
+    assert inbox.counters["bad_by_reason"].get("hold") == 1
+    near = replace(base, hold=seed_hold + np.array([lim.hold_step * 0.9, 0.0]))
+    send(inbox, hold_setup, near, 1)
+    assert inbox.nb[params[1].id].plans[1].hold_point.tolist() == near.hold_point.tolist()
+    # two steps later with no plan in between: 2 Delta allowed
+    two = replace(plan_of(hold_setup, 1, 3), hold=near.hold_point + np.array([0.0, lim.hold_step * 1.9]))
+    send(inbox, hold_setup, two, 3)
+    assert 3 in inbox.nb[params[1].id].plans
+    # a late neighbour: its newest plan shifted, the hold point kept with the spread n Delta
+    out = inbox.assumed(5, AssumedPlan(params[0].id, 5, base.states, params[0].s.copy(), params[0].body))
+    late = out[params[1].id]
+    assert late.hold_point.tolist() == two.hold_point.tolist()
+    assert late.hold_spread == pytest.approx(2 * lim.hold_step)

@@ -25,7 +25,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from .agent import Agent
 
 
-
 #: a row counts as broken when it is violated by more than what an accepted solution may violate it by: the
 #: solver's feasibility tolerance (metres, radians or input units), SCALED_TOL for the scaled rows
 #: (compatibility, terminal), which the acceptance check measures in metres

@@ -213,9 +213,12 @@ def start_clearance(
         x0, x1, y0, y1 = hold_box(p, workspace)
         wall = min(h[0] - x0, x1 - h[0], h[1] - y0, y1 - h[1])
         if wall < best:
-            best, what = wall, (
-                f"the workspace walls: hold point {wall:+.4g} m inside the hold box "
-                f"[{x0:.4g}, {x1:.4g}] x [{y0:.4g}, {y1:.4g}] (walls shrunk by r_p(N) + beta)"
+            best, what = (
+                wall,
+                (
+                    f"the workspace walls: hold point {wall:+.4g} m inside the hold box "
+                    f"[{x0:.4g}, {x1:.4g}] x [{y0:.4g}, {y1:.4g}] (walls shrunk by r_p(N) + beta)"
+                ),
             )
         out.append((p.id, float(best), what))
     return out

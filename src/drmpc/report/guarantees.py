@@ -25,6 +25,10 @@ It rests on three inequalities, which :func:`check_iss` verifies step by step on
   contraction (fallbacks, and solved steps where A2 fails) widen the region to
   ``ISSRegion.upsilon_with(m)`` = (m+1) V_inf / sqrt(q).
 
+In the hold terminal mode (docs/theory.md §8) only the safety promises are made (collision-free at and between
+samples; recursive feasibility): :func:`check_run` still computes the ISS inequalities (they are measured), but
+``"iss"`` is not among the promises it judges (``"promises"`` in its result) and never sets ``"first"``.
+
 J(t) is the cost (docs/formulation.md §6) of the plan the agent applied at t (the optimum, or the shifted candidate
 on a fallback), l(t) its first stage cost, e(t) = p(t) - p_r the measured goal error.
 """
@@ -270,7 +274,8 @@ def check_run(
     """Every promise of §8 checked on a run, with the step at which each one first breaks.
 
     Returns ``{"agents": {id: {...}}, "first_break": {metric: {"step", "detail"}}, "first": the earliest
-    break of a promised outcome (:data:`OUTCOMES`) or None, "first_theory": the earliest break of an
+    break of a promised outcome (:data:`OUTCOMES`; in the hold mode the safety ones only, see ``"promises"``
+    and ``"mode"``) or None, "first_theory": the earliest break of an
     inequality of the ISS argument (:data:`THEORY`) or None, "iss_ok": bool, "counts": {...}}``: the safety
     checks of :func:`drmpc.report.safety.check_safety` (exact polygon distances of :mod:`drmpc.report.metrics`,
     not the optimiser's constraints) and the ISS checks of :func:`check_iss`, as plain Python data.
@@ -278,10 +283,14 @@ def check_run(
     safety = check_safety(log, distance_tol=distance_tol, input_tol=input_tol, state_tol=state_tol)
     iss = check_iss(log, params, plan_inputs=plan_inputs)
     breaks = {**safety["first_break"], **iss["first_break"]}
+    mode = "hold" if any(getattr(p, "mode", "strict") == "hold" for p in params) else "strict"
+    promised = OUTCOMES if mode == "strict" else tuple(SAFETY)
     result = {
         "agents": iss["agents"],
         "first_break": {m: breaks[m] for m in BREAK_ORDER if m in breaks},
-        "first": earliest_break(breaks, OUTCOMES),
+        "first": earliest_break(breaks, promised),
+        "mode": mode,
+        "promises": list(promised),
         "first_theory": iss["first_theory"],
         "iss_ok": bool(iss["iss_ok"]),
         "counts": {**iss["counts"], **safety["counts"]},

@@ -325,6 +325,8 @@ _WEIGHTS = Section(
         Field.auto_or_number("P", gt=0.0),
     ),
 )
+
+
 def _terminal_mode(value: object, path: str) -> str:
     """``terminal.mode``: auto | strict | hold; the removed ``relaxed`` is refused with what to use instead."""
     if value == "relaxed":

@@ -10,19 +10,20 @@ handles them) and asks it, every step t, for the sets to avoid (:meth:`Inbox.ass
 * once it is lost (its liveliness token went, or it never came), the set it can reach from its last known plan
   (:meth:`AssumedPlan.reachable`).
 
-Every plan is decoded and validated (:func:`~drmpc.exchange.decode_plan`), then checked against what the
-receiver can know from the scenario (:class:`PlanLimits`, :meth:`Inbox.check_plan`): it must be for the
-receiver's current step (one for the next step is held until then, one older is stale), announce at least the
-sender's scenario margins s_j(k) (and not more than the reach bound above them), keep every state within the
-workspace grown by the reach bound N dt s_bar_j, move no further between stages than one step's input allows,
-and stay within the sender's compatibility bound of its previous announcement shifted by the steps between
-them; its hold point must lie within n Delta_j (+ HOLD_SLACK) of the previous announcement's, n steps before
-(Delta_j = 2 beta_j + eps_p_j(N), how far a hold point moves in one step), and equal the goal in the strict mode.
-A late neighbour's plan is shifted with its hold point's spread grown by Delta_j per missed step, so the
-receiver's hold row against it holds whatever the neighbour did (docs/formulation.md §6). A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a ``bad_message``
-event); a sender whose plans fail these checks ``max_bad_plans`` times in a row is no longer trusted and from
-then on treated as lost, without the ``stop_steps`` cap (its robot may still be moving). Of the plans of one
-step that pass, the newest wins. A lost neighbour's later plans are ignored.
+Every plan is decoded and validated (:func:`~drmpc.exchange.decode_plan`), then checked against what the receiver
+can know from the scenario (:class:`PlanLimits`, :meth:`Inbox.check_plan`): it must be for the receiver's current
+step (one for the next step is held until then, one older is stale), announce at least the sender's scenario
+margins s_j(k) (and not more than the reach bound above them), keep every state within the workspace grown by the
+reach bound N dt s_bar_j, move no further between stages than one step's input allows, and stay within the sender's
+compatibility bound of its previous announcement shifted by the steps between them; a hold-mode sender's hold point
+must lie within the workspace's reach and within n Delta_j (+ HOLD_SLACK) of the previous announcement's, n steps
+before (Delta_j = 2 beta_j + eps_p_j(N), how far a hold point moves in one step). A strict-mode sender's hold point
+is its goal, which no receiver uses: it is not checked. A late neighbour's plan is shifted with its hold point's
+spread grown by Delta_j per missed step, so the receiver's hold row against it holds whatever the neighbour did
+(docs/formulation.md §6). A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a
+``bad_message`` event); a sender whose plans fail these checks ``max_bad_plans`` times in a row is no longer
+trusted and from then on treated as lost, without the ``stop_steps`` cap (its robot may still be moving). Of the
+plans of one step that pass, the newest wins. A lost neighbour's later plans are ignored.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class PlanLimits:
     step_theta: float
     theta_max: float
     hold_step: float = 0.0  # Delta_j: how far its hold point moves in one step
-    goal: np.ndarray | None = None  # strict mode: the hold point is the goal
+    hold_mode: bool = False  # its plans carry a hold point the receiver uses (and checks)
 
     @classmethod
     def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
@@ -102,7 +103,7 @@ class PlanLimits:
             step_theta=dt * float(p.omega_max),
             theta_max=theta0 + 2 * np.pi + (T + N + 1) * per_step,
             hold_step=hold_step(p),
-            goal=None if p.mode == "hold" else np.asarray(p.goal, float).copy(),
+            hold_mode=p.mode == "hold",
         )
 
     def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
@@ -128,9 +129,7 @@ class PlanLimits:
                 f"(the workspace grown by {self.bound:.4g} m, |theta| <= {self.theta_max:.4g})"
             )
         hp = plan.hold_point
-        if self.goal is not None and float(np.linalg.norm(hp - self.goal)) > HOLD_SLACK:
-            return "hold", f"hold point ({hp[0]:.6g}, {hp[1]:.6g}) of a strict-mode agent is not its goal"
-        if hp[0] < x0 - b or hp[0] > x1 + b or hp[1] < y0 - b or hp[1] > y1 + b:
+        if self.hold_mode and (hp[0] < x0 - b or hp[0] > x1 + b or hp[1] < y0 - b or hp[1] > y1 + b):
             return "hold", f"hold point ({hp[0]:.6g}, {hp[1]:.6g}) is out of the workspace's reach"
         dp = np.hypot(*np.diff(X[:, :2], axis=0).T)
         dth = np.abs(np.diff(X[:, 2]))
@@ -147,7 +146,7 @@ class PlanLimits:
         """``("hold", detail)`` when ``plan``'s hold point (step t) is further than (t - t0) Delta_j + HOLD_SLACK
         from the hold point of ``prev`` (step t0 < t), else ``None``."""
         n = int(plan.step) - int(prev.step)
-        if n <= 0:
+        if n <= 0 or not self.hold_mode:
             return None
         moved = float(np.linalg.norm(plan.hold_point - prev.hold_point))
         allowed = n * self.hold_step + HOLD_SLACK
