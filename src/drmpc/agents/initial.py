@@ -43,6 +43,8 @@ PAIR_MARGIN = 1.0
 TRIES = 3
 #: priority orders tried for a group whose joint solve fails
 ORDERS = 3
+#: agents a refused stationary plan names (the worst first)
+SHOWN = 5
 #: rounds of constraint generation: pairs found too close by the exact check are coupled and planned again
 ROUNDS = 3
 
@@ -390,9 +392,11 @@ def refuse_unclear_starts(agents: list[Agent], scenario: Scenario, H: np.ndarray
     obstacles = [(o.polytope, o.id) for o in scenario.obstacles]
     nb = [list(a.neighbours) for a in agents]
     rows = start_clearance([a.p for a in agents], H, obstacles, scenario.workspace, nb, scenario.controller.d_min)
-    bad = [(aid, slack, what) for aid, slack, what in rows if slack < -1e-9]
+    bad = sorted(((slack, aid, what) for aid, slack, what in rows if slack < -1e-9), key=lambda r: r[0])
     if bad:
-        who = "; ".join(f"{aid}: {what} (short by {-slack:.4g} m)" for aid, slack, what in bad)
+        who = "; ".join(f"{aid}: {what} (short by {-slack:.4g} m)" for slack, aid, what in bad[:SHOWN])
+        if len(bad) > SHOWN:
+            who += f"; and {len(bad) - SHOWN} more agents"
         raise InitialPlanError(
             "controller.initial_plan",
             "the stationary initial plan (every agent holding where it starts) is not feasible, the starts are too "

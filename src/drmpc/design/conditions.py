@@ -366,6 +366,24 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
     return [x.params for x in derived], report
 
 
+def _beyond_reach(scenario: Scenario) -> str | None:
+    """The first agent whose goal fails condition 6a for every terminal gain the scan could pick (trip - beta >
+    N dt s_bar with beta <= c_adm / k_f for the smallest gain, or alpha given), so auto skips the strict scan."""
+    from ..core import speed_bound
+    from .params import gain_grid
+
+    term = scenario.controller.terminal
+    k_lo = float(gain_grid(float(scenario.dt), term.gain)[0])
+    for ag in scenario.agents:
+        rb = ag.robot
+        beta_hi = float(term.radius) if term.radius is not None else min(rb.v_max, rb.offset * rb.omega_max) / k_lo
+        trip = float(np.linalg.norm(ag.goal_array - ag.start_array[:2]))
+        reach = scenario.horizon * float(scenario.dt) * speed_bound(rb.v_max, rb.omega_max, rb.offset)
+        if trip - beta_hi > reach * (1 + 1e-9):
+            return ag.id
+    return None
+
+
 def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Report]:
     """The derived numbers and report of the scenario's terminal mode; ``auto``: strict when every strict
     condition (:data:`STRICT_CONDITIONS`) passes, else hold (a note says which and why)."""
@@ -373,6 +391,15 @@ def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Rep
     if mode != "auto":
         derived = derive_numbers(scenario, method, mode)
         return derived, evaluate(scenario, method, derived)
+    unreachable = _beyond_reach(scenario)
+    if unreachable is not None:
+        derived = derive_numbers(scenario, method, "hold")
+        report = evaluate(scenario, method, derived)
+        report.notes.append(
+            f"terminal.mode = auto: the hold mode, since strict condition 6a fails for {unreachable} at any "
+            "terminal gain (its goal is beyond one horizon's reach plus the largest admissible radius)"
+        )
+        return derived, report
     derived = derive_numbers(scenario, method, "strict")
     report = evaluate(scenario, method, derived)
     failed = [c for c in report.conditions if c.id in STRICT_CONDITIONS and not c.passed]
@@ -432,6 +459,9 @@ def initial_feasibility(
     x0, x1, y0, y1 = scenario.workspace
     placed: dict[tuple[int, int], Polytope] = {}
 
+    # exact distances once per pair of poses (a plan that holds still repeats its pose at every stage)
+    distances: dict[tuple[object, ...], float] = {}
+
     def body(i: int, k: int) -> Polytope:
         if (i, k) not in placed:
             placed[(i, k)] = params[i].body.transform(states[i, k, :2], states[i, k, 2])
@@ -440,30 +470,46 @@ def initial_feasibility(
     for i, p in enumerate(params):
         # lower bounds of every slack from the bodies' bounding discs; exact distances only where they can
         # set the minimum
-        cands: list[tuple[float, str, int, int]] = []
-        for k in range(N + 1):
-            need_o = d_min + float(p.m[k])
-            for o, (_, O) in enumerate(obstacles):
-                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - p.rho - need_o
-                cands.append((lb, "o", o, k))
-            for j in nb[i]:
-                need = d_min + float(p.m[k]) + float(params[j].s[k])
-                gap = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2]))
-                cands.append((gap - p.rho - params[j].rho - need, "a", j, k))
-        cands.sort(key=lambda c: c[0])
+        # (vectorised over stages and neighbours; the same numbers as one pair and stage at a time)
+        mi = np.asarray(p.m, float)[: N + 1]
+        lbs, kinds, idxs, ks = [], [], [], []
+        Pi = states[i, :, :2]
+        for o, (_, O) in enumerate(obstacles):
+            lbs.append(np.max(Pi @ O.A.T - O.b, axis=1) - p.rho - (d_min + mi))
+            kinds.append(np.zeros(N + 1, int))
+            idxs.append(np.full(N + 1, o))
+            ks.append(np.arange(N + 1))
+        if nb[i]:
+            J = np.asarray(nb[i], int)
+            gap = np.linalg.norm(Pi[None, :, :] - states[J, :, :2], axis=2)  # (|J|, N+1)
+            sj = np.stack([np.asarray(params[j].s, float)[: N + 1] for j in J])
+            rj = np.array([params[j].rho for j in J])[:, None]
+            lbs.append((gap - p.rho - rj - (d_min + mi[None, :] + sj)).ravel())
+            kinds.append(np.ones(gap.size, int))
+            idxs.append(np.repeat(J, N + 1))
+            ks.append(np.tile(np.arange(N + 1), len(J)))
         worst, where = np.inf, ""
-        for lb, kind, idx, k in cands:
+        lb_all = np.concatenate(lbs) if lbs else np.zeros(0)
+        kind_all = np.concatenate(kinds) if lbs else np.zeros(0, int)
+        idx_all = np.concatenate(idxs) if lbs else np.zeros(0, int)
+        k_all = np.concatenate(ks) if lbs else np.zeros(0, int)
+        for r in np.argsort(lb_all, kind="stable"):
+            lb, kind, idx, k = float(lb_all[r]), "a" if kind_all[r] else "o", int(idx_all[r]), int(k_all[r])
             if lb >= worst:
                 break
+            key = (i, states[i, k].tobytes(), kind, idx, states[idx, k].tobytes() if kind == "a" else b"")
+            if key not in distances:
+                other = obstacles[idx][1] if kind == "o" else body(idx, k)
+                distances[key] = polygon_distance(body(i, k), other)
             if kind == "o":
-                dist = polygon_distance(body(i, k), obstacles[idx][1]) - d_min - float(p.m[k])
+                dist = distances[key] - d_min - float(p.m[k])
                 name = f"obstacle {obstacles[idx][0]} at k={k}"
             else:
-                dist = polygon_distance(body(i, k), body(idx, k)) - d_min - float(p.m[k]) - float(params[idx].s[k])
+                dist = distances[key] - d_min - float(p.m[k]) - float(params[idx].s[k])
                 name = f"agent {params[idx].id} at k={k}"
             if dist < worst:
                 worst, where = dist, name
-        if not cands:
+        if not lb_all.size:
             worst, where = np.inf, "nothing to avoid"
         r = p.tube.r_p
         ws = min(

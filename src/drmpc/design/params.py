@@ -429,10 +429,26 @@ def terminal_scan(
     return closest[2], note
 
 
+#: the room of condition 5 is not used in the hold mode (condition 5h replaces it)
+HOLD_ROOM = Room((("nothing: the hold mode has no goal room (condition 5h instead)", float("inf")),))
+
+
 def beta_min(a: AgentTube, k_f: float, dt: float) -> float:
     """The smallest beta with rho_kappa(beta + d) (beta + d) <= beta (condition 2): the fixed point of
     b <- rho_kappa(b + d) (b + d) from b = 0 (increasing; ``inf`` when it does not converge)."""
     d = float(a.true_tube.d_p[-1])
+    rb = a.spec.robot
+    key = (a.model, float(k_f), float(dt), d, float(rb.offset), float(rb.omega_max))
+    if key not in _BETA_MIN:
+        _BETA_MIN[key] = _beta_min(a, k_f, dt, d)
+    return _BETA_MIN[key]
+
+
+#: beta_min by (model, k_f, dt, d, ell, omega_max): agents of one kind share it (a pure function of these)
+_BETA_MIN: dict[tuple[object, ...], float] = {}
+
+
+def _beta_min(a: AgentTube, k_f: float, dt: float, d: float) -> float:
     b = 0.0
     for _ in range(BETA_MIN_ROUNDS):
         nb = contraction_at(a, k_f, b, dt) * (b + d)
@@ -454,25 +470,39 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
     grid = gain_grid(dt, term.gain)
     best: tuple[float, list[TerminalChoice]] | None = None
     closest: tuple[float, str, list[TerminalChoice]] | None = None
+    # agents of one kind (same robot, tube and margins) get the same numbers: computed once per kind
+    kind_of: dict[tuple[object, ...], int] = {}
+    first: list[int] = []
+    for i, a in enumerate(agents):
+        kind_of.setdefault(_kind(a), len(first))
+        if kind_of[_kind(a)] == len(first):
+            first.append(i)
+    which = [kind_of[_kind(a)] for a in agents]
+    reps = [agents[i] for i in first]
     for k_f in grid:
-        choices = []
-        for a in agents:
+        per_kind = []
+        for a in reps:
             d = float(a.true_tube.d_p[-1])
             if term.radius is not None:
                 b, src = float(term.radius) - a.r_p_N, "terminal.radius"
             else:
                 cap = a.c_adm / float(k_f) - d
                 b, src = HOLD_ADMISSIBLE * cap, "admissibility"
-                low = HOLD_FACTOR * beta_min(a, float(k_f), dt)
-                if not b >= low:
-                    b, src = (low, "hold") if low <= cap else (cap, "admissibility")
+                # b >= HOLD_FACTOR beta_min when the increasing map g(x) = rho_kappa(x + d)(x + d) has g(x) <= x
+                # at x = b / HOLD_FACTOR (the iteration from 0 then stays below x); else compute beta_min
+                x = b / HOLD_FACTOR
+                if not (x > 0 and contraction_at(a, float(k_f), x, dt) * (x + d) <= x):
+                    low = HOLD_FACTOR * beta_min(a, float(k_f), dt)
+                    if not b >= low:
+                        b, src = (low, "hold") if low <= cap else (cap, "admissibility")
             e = compatibility(comp, compatibility_min(a, float(k_f), b, dt))
-            choices.append(TerminalChoice(float(k_f), b, e[0], e[1], src, float(k_f)))
-        miss, what = choice_miss(scenario, agents, choices)
+            per_kind.append(TerminalChoice(float(k_f), b, e[0], e[1], src, float(k_f)))
+        choices = [per_kind[w] for w in which]
+        miss, what = choice_miss(scenario, reps, per_kind)
         if miss <= 0:
             size = max(
                 c.beta + float(announced_margins(a, (c.eps_p, c.eps_theta))[-1])
-                for a, c in zip(agents, choices, strict=True)
+                for a, c in zip(reps, per_kind, strict=True)
             )
             if best is None or size < best[0] - SCAN_TIE:
                 best = (size, choices)
@@ -489,6 +519,25 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
         f"({closest[1]} by {closest[0]:.3g})"
     )
     return closest[2], note
+
+
+def _kind(a: AgentTube) -> tuple[object, ...]:
+    """What the hold-mode numbers of agent ``a`` depend on (agents with equal keys get equal numbers)."""
+    rb = a.spec.robot
+    tt = a.true_tube
+    return (
+        a.model,
+        a.rho,
+        a.s_bar,
+        a.c_adm,
+        a.sigma,
+        float(rb.offset),
+        float(rb.omega_max),
+        tuple(np.asarray(tt.d_p, float)),
+        tuple(np.asarray(tt.d_theta, float)),
+        tuple(np.asarray(a.m, float)),
+        tuple(np.asarray(a.tube.r_p, float)),
+    )
 
 
 def derive_numbers(scenario: Scenario, method: str | None = None, mode: str | None = None) -> list[Derived]:
@@ -559,7 +608,7 @@ def derive_numbers(scenario: Scenario, method: str | None = None, mode: str | No
                 rho_kappa=rk,
                 stage_bound=terminal_stage_bound(q, r_v, r_w, c.k_f, ell),
                 p_min=p_min,
-                room=goal_room(scenario, agents, eps, i, neighbours),
+                room=goal_room(scenario, agents, eps, i, neighbours) if mode == "strict" else HOLD_ROOM,
                 radius_from=c.radius_from,
                 k_min=c.k_min,
                 scan_note=note,
