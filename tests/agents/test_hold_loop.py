@@ -147,3 +147,31 @@ def test_strict_agents_announce_their_goal_and_hold_agents_their_hold_point():
     ctrl.start()
     assert np.allclose(ctrl.agents[0].assumed_plan(0).hold_point, [0.5, 0.0])
     ctrl.close()
+
+
+def test_a_run_of_fallbacks_comes_to_rest_in_the_hold_disc(monkeypatch):
+    """docs/theory.md §8: after a run of fallbacks (forced from step 15 to the end) the robot applies kappa_h about
+    its announced hold point, which it never leaves by more than beta + d; every fallback's candidate is
+    feasible in exact geometry, and the run stays SAFE (the neighbour keeps solving around it)."""
+    sc = _scene([("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (-3.0, -3.0, 0.7854), (3.0, 3.0))], [PILLAR], steps=60)
+    seen: list = []
+    original = Agent.step
+
+    def checked(self, t, measured, plans):
+        _check_candidate(self, measured, plans, seen)
+        return original(self, t, measured, plans)
+
+    monkeypatch.setattr(Agent, "step", checked)
+    ctrl = prepare(sc)
+    log = run(sc, controller=ctrl, failures={"a": set(range(15, 60))})
+    summary = summarize(log)
+    assert summary["verdict"] == "safe"
+    assert not [s for s in seen if s[1] < -1e-6]
+    a = ctrl.agents[0]
+    d = float(a.p.tube.d_p[-1])
+    states = np.asarray(log.states, float)
+    held = np.linalg.norm(states[0, 15 + sc.horizon :, :2] - a.h, axis=1)
+    assert held.size and np.all(held <= a.p.beta + d + 1e-9), held.max()
+    # and it has stopped: the last steps move less than a millimetre per step beyond the disturbance
+    step_len = np.linalg.norm(np.diff(states[0, -5:, :2], axis=0), axis=1)
+    assert np.all(step_len <= 1e-3 + sc.disturbance.position), step_len

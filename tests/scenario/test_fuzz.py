@@ -39,6 +39,7 @@ WORDS = [
     "auto",
     "strict",
     "relaxed",
+    "hold",
     "box",
     "polygon",
     "length",

@@ -165,7 +165,7 @@ def test_round_trip_with_every_option_set():
         "d_min": 0.0,
         "weights": {"Q": 2, "R": [0.5, 0.25], "P": 30},
         "compatibility": {"position": 0.01, "heading": 0.02},
-        "terminal": {"mode": "relaxed", "gain": 0.5, "radius": "auto"},
+        "terminal": {"mode": "hold", "gain": 0.5, "radius": "auto"},
         "tube": "lipschitz",
         "initial_plan": "sequential",
         "require_guarantees": False,
@@ -184,7 +184,7 @@ def test_round_trip_with_every_option_set():
     out = s.to_dict()
     assert_plain(out)
     assert load_scenario(out) == s
-    assert out["controller"]["terminal"] == {"mode": "relaxed", "gain": 0.5, "radius": "auto"}
+    assert out["controller"]["terminal"] == {"mode": "hold", "gain": 0.5, "radius": "auto"}
     assert out["communication"] == {"edges": [["a1", "a2"], ["a3", "a2"]]}
     for comm in ({"radius": 3.0}, "complete"):
         d["communication"] = comm
@@ -214,7 +214,7 @@ def test_to_dict_writes_polygons_and_full_agent_robot_keys():
     d = load_scenario("paper").to_dict()
     assert d["controller"]["weights"]["P"] == "auto"
     assert d["controller"]["compatibility"] == "auto"
-    assert d["controller"]["terminal"] == {"mode": "strict", "gain": "auto", "radius": "auto"}
+    assert d["controller"]["terminal"] == {"mode": "auto", "gain": "auto", "radius": "auto"}
     assert d["communication"] == "complete"
     assert set(d["robot"]["footprint"]) == {"polygon"}
     for a in d["agents"]:
@@ -277,7 +277,7 @@ def test_compatibility_and_terminal_forms():
     c = load_scenario(d).controller.compatibility
     assert (c.position, c.heading, c.auto) == (0.01, 0.002, False)
     d["controller"]["terminal"] = {"gain": 0.8, "radius": "auto"}
-    assert load_scenario(d).controller.terminal == TerminalSpec(mode="strict", gain=0.8, radius=None)
+    assert load_scenario(d).controller.terminal == TerminalSpec(mode="auto", gain=0.8, radius=None)
     d["controller"]["terminal"] = "auto"
     assert load_scenario(d).controller.terminal == TerminalSpec()
 

@@ -436,20 +436,7 @@ HOLD_ROOM = Room((("nothing: the hold mode has no goal room (condition 5h instea
 def beta_min(a: AgentTube, k_f: float, dt: float) -> float:
     """The smallest beta with rho_kappa(beta + d) (beta + d) <= beta (condition 2): the fixed point of
     b <- rho_kappa(b + d) (b + d) from b = 0 (increasing; ``inf`` when it does not converge)."""
-    d = float(a.true_tube.d_p[-1])
-    rb = a.spec.robot
-    key = (a.model, float(k_f), float(dt), d, float(rb.offset), float(rb.omega_max))
-    if key not in _BETA_MIN:
-        _BETA_MIN[key] = _beta_min(a, k_f, dt, d)
-    return _BETA_MIN[key]
-
-
-#: beta_min by (model, k_f, dt, d, ell, omega_max): agents of one kind share it (a pure function of these)
-_BETA_MIN: dict[tuple[object, ...], float] = {}
-
-
-def _beta_min(a: AgentTube, k_f: float, dt: float, d: float) -> float:
-    b = 0.0
+    d, b = float(a.true_tube.d_p[-1]), 0.0
     for _ in range(BETA_MIN_ROUNDS):
         nb = contraction_at(a, k_f, b, dt) * (b + d)
         if not np.isfinite(nb) or nb > 1e6:
@@ -471,14 +458,11 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
     best: tuple[float, list[TerminalChoice]] | None = None
     closest: tuple[float, str, list[TerminalChoice]] | None = None
     # agents of one kind (same robot, tube and margins) get the same numbers: computed once per kind
-    kind_of: dict[tuple[object, ...], int] = {}
-    first: list[int] = []
-    for i, a in enumerate(agents):
-        kind_of.setdefault(_kind(a), len(first))
-        if kind_of[_kind(a)] == len(first):
-            first.append(i)
-    which = [kind_of[_kind(a)] for a in agents]
-    reps = [agents[i] for i in first]
+    kinds = [_kind(a) for a in agents]
+    firsts = {k: i for i, k in reversed(list(enumerate(kinds)))}  # each kind's first agent
+    order = sorted(set(firsts.values()))
+    reps = [agents[i] for i in order]
+    which = [order.index(firsts[k]) for k in kinds]
     for k_f in grid:
         per_kind = []
         for a in reps:
@@ -523,21 +507,9 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
 
 def _kind(a: AgentTube) -> tuple[object, ...]:
     """What the hold-mode numbers of agent ``a`` depend on (agents with equal keys get equal numbers)."""
-    rb = a.spec.robot
-    tt = a.true_tube
-    return (
-        a.model,
-        a.rho,
-        a.s_bar,
-        a.c_adm,
-        a.sigma,
-        float(rb.offset),
-        float(rb.omega_max),
-        tuple(np.asarray(tt.d_p, float)),
-        tuple(np.asarray(tt.d_theta, float)),
-        tuple(np.asarray(a.m, float)),
-        tuple(np.asarray(a.tube.r_p, float)),
-    )
+    rb, tt = a.spec.robot, a.true_tube
+    arrays = (tt.d_p, tt.d_theta, a.m, a.tube.r_p)
+    return (a.model, a.rho, a.s_bar, a.c_adm, a.sigma, rb.offset, rb.omega_max, *(tuple(x) for x in arrays))
 
 
 def derive_numbers(scenario: Scenario, method: str | None = None, mode: str | None = None) -> list[Derived]:
