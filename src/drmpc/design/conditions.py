@@ -1,7 +1,10 @@
 """The sufficient conditions of docs/formulation.md §8 and the report that states them.
 
 :func:`derive_params` derives the numbers (:func:`~drmpc.design.params.derive_numbers`) and evaluates on them
-conditions 1–5 (one function per condition) plus the checks on the plant and the communication graph.
+conditions 1–5 (one function per condition) plus the checks on the plant and the communication graph. In the
+hold terminal mode condition 5 and 6a are replaced by condition 5h (the starts' hold discs keep the hold rows'
+distances, docs/theory.md "Hold sets"); ``terminal.mode: auto`` takes the strict mode when every strict
+condition passes, else the hold mode.
 Condition 6 (initial feasibility) needs the initial plan and is added by :func:`initial_feasibility`.
 A condition that concerns the terminal set fails when that set is empty (alpha <= 0 or beta <= 0) and says
 why; a slack within the check's tolerance is reported as such, never as a negative number on a PASS line.
@@ -17,11 +20,22 @@ import numpy as np
 from ..core import Polytope, polygon_distance
 from ..errors import GuaranteeError
 from ..scenario import AgentSpec, Scenario, neighbour_graph
+from .hold import start_clearance
 from .params import Derived, derive_numbers, model_mismatch
 from .terminal import AgentParams
 
 #: the order of the conditions in :func:`format_report`
-CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
+CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "5h", "6a", "6", "7")
+#: the conditions ``terminal.mode: auto`` asks to pass before it takes the strict mode
+STRICT_CONDITIONS = ("1", "2", "3", "4", "5", "6a")
+#: what each terminal mode promises when every condition passes (the report's last line)
+PROMISES = {
+    "strict": "Guarantees (recursive feasibility, constraint satisfaction at and between samples, ISS)",
+    "hold": (
+        "Guarantees of the hold mode (recursive feasibility, collision-free at and between samples; convergence "
+        "to the goal / ISS is NOT certified in the hold mode: progress is measured, not proven)"
+    ),
+}
 
 
 @dataclass
@@ -52,6 +66,7 @@ class Report:
 
     conditions: list[Condition] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    mode: str = "strict"  # the terminal mode the numbers are for
 
     @property
     def all_pass(self) -> bool:
@@ -67,6 +82,8 @@ class Report:
         return {
             "all_pass": self.all_pass,
             "guarantees": "hold" if self.all_pass else "do not hold",
+            "mode": self.mode,
+            "iss": bool(self.all_pass and self.mode == "strict"),
             "conditions": [c.as_dict() for c in self.conditions],
             "notes": list(self.notes),
         }
@@ -251,6 +268,33 @@ def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     )
 
 
+def hold_start_condition(scenario: Scenario, params: list[AgentParams]) -> list[Condition]:
+    """5h (hold mode): the starts' hold discs keep the hold rows' distances (pairs D_ij, obstacles R_obs_i, the
+    walls' hold box), so that every agent holding where it starts is a feasible t = 0 plan."""
+    heads = np.array([p.start[:2] for p in params])
+    obstacles = [(o.polytope, o.id) for o in scenario.obstacles]
+    rows = start_clearance(
+        params, heads, obstacles, scenario.workspace, neighbour_graph(scenario), scenario.controller.d_min
+    )
+    out = []
+    for (aid, slack, what), p in zip(rows, params, strict=True):
+        out.append(
+            Condition(
+                "5h",
+                "hold disc at the start clear of the other hold discs, obstacles and walls",
+                slack >= -1e-9 and not p.terminal_empty,
+                (
+                    f"slack {slack:.4g} m (tightest: {what})"
+                    if not p.terminal_empty
+                    else f"hold disc empty (beta = {p.beta:.4g} <= 0, see conditions 2-4)"
+                ),
+                aid,
+                {"slack": slack},
+            )
+        )
+    return out
+
+
 def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> list[Condition]:
     """7: every pair of agents is linked (nothing else keeps two agents apart)."""
     if scenario.communication.mode == "complete":
@@ -276,7 +320,9 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     report.conditions.extend(plant_condition(scenario, ag) for ag in scenario.agents)
     if method == "nominal":
         report.conditions.append(tube_condition(scenario))
-    strict = scenario.controller.terminal.mode == "strict"
+    mode = derived[0].params.mode if derived else "strict"
+    report.mode = mode
+    strict = mode == "strict"
     for x in derived:
         report.conditions.extend(
             [
@@ -284,17 +330,16 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
                 invariance_condition(x, dt),
                 admissibility_condition(x),
                 decrease_condition(x, dt),
-                clearance_condition(x),
             ]
         )
         if strict:
-            report.conditions.append(reach_condition(x, scenario))
-        else:
-            report.notes.append(
-                f"{x.params.id}: relaxed terminal mode (no terminal constraint): guarantees do not hold"
-            )
+            report.conditions.extend([clearance_condition(x), reach_condition(x, scenario)])
     if not strict:
-        report.add("T", "strict terminal constraint", False, "terminal.mode = relaxed: terminal cost only")
+        report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
+        report.notes.append(
+            "hold terminal mode: every plan ends within beta of its own hold point; collision freedom and recursive "
+            "feasibility are certified, convergence to the goal is not (progress is measured)"
+        )
     report.conditions.extend(communication_conditions(scenario, [x.params for x in derived]))
     notes = {x.scan_note for x in derived if x.scan_note}
     report.notes.extend(sorted(notes))
@@ -317,8 +362,59 @@ def derive_params(scenario: Scenario, method: str | None = None) -> tuple[list[A
     ``method``: ``robust`` (tube and margins) or ``nominal`` (every margin zero, same controller otherwise).
     """
     method = method or scenario.controller.method
-    derived = derive_numbers(scenario, method)
-    return [x.params for x in derived], evaluate(scenario, method, derived)
+    derived, report = derive_resolved(scenario, method)
+    return [x.params for x in derived], report
+
+
+def _beyond_reach(scenario: Scenario) -> str | None:
+    """The first agent whose goal fails condition 6a for every terminal gain the scan could pick (trip - beta >
+    N dt s_bar with beta <= c_adm / k_f for the smallest gain, or alpha given), so auto skips the strict scan."""
+    from ..core import speed_bound
+    from .params import gain_grid
+
+    term = scenario.controller.terminal
+    k_lo = float(gain_grid(float(scenario.dt), term.gain)[0])
+    for ag in scenario.agents:
+        rb = ag.robot
+        beta_hi = float(term.radius) if term.radius is not None else min(rb.v_max, rb.offset * rb.omega_max) / k_lo
+        trip = float(np.linalg.norm(ag.goal_array - ag.start_array[:2]))
+        reach = scenario.horizon * float(scenario.dt) * speed_bound(rb.v_max, rb.omega_max, rb.offset)
+        if trip - beta_hi > reach * (1 + 1e-9):
+            return ag.id
+    return None
+
+
+def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Report]:
+    """The derived numbers and report of the scenario's terminal mode; ``auto``: strict when every strict
+    condition (:data:`STRICT_CONDITIONS`) passes, else hold (a note says which and why)."""
+    mode = scenario.controller.terminal.mode
+    if mode != "auto":
+        derived = derive_numbers(scenario, method, mode)
+        return derived, evaluate(scenario, method, derived)
+    unreachable = _beyond_reach(scenario)
+    if unreachable is not None:
+        derived = derive_numbers(scenario, method, "hold")
+        report = evaluate(scenario, method, derived)
+        report.notes.append(
+            f"terminal.mode = auto: the hold mode, since strict condition 6a fails for {unreachable} at any "
+            "terminal gain (its goal is beyond one horizon's reach plus the largest admissible radius)"
+        )
+        return derived, report
+    derived = derive_numbers(scenario, method, "strict")
+    report = evaluate(scenario, method, derived)
+    failed = [c for c in report.conditions if c.id in STRICT_CONDITIONS and not c.passed]
+    if not failed:
+        report.notes.append("terminal.mode = auto: every strict condition passes, so the strict mode (ISS too)")
+        return derived, report
+    derived = derive_numbers(scenario, method, "hold")
+    report = evaluate(scenario, method, derived)
+    first = failed[0]
+    report.notes.append(
+        f"terminal.mode = auto: the hold mode, since strict condition {first.id} fails"
+        + (f" for {first.agent}" if first.agent else "")
+        + f" ({len(failed)} strict condition line(s) fail)"
+    )
+    return derived, report
 
 
 # --- condition 6 ------------------------------------------------------------------------------------------
@@ -345,6 +441,7 @@ def initial_feasibility(
     inputs: np.ndarray,
     report: Report,
     tol: float = 1e-6,
+    holds: np.ndarray | None = None,
 ) -> None:
     """Condition 6, checked with exact polygon distances of the UN-GROWN bodies (independent of the optimiser).
 
@@ -352,7 +449,8 @@ def initial_feasibility(
     starts) every pair must be d_min + m_i(k) + s_j(k) apart and every body d_min + m_i(k) from the obstacles
     (disc growth: dist(E_i + B(m_i), E_j + B(s_j)) = dist(E_i, E_j) - m_i - s_j); at k = 0 the margins are the
     inter-sample ones, sigma_i + sigma_j and sigma_i. The head points must stay in the tightened workspace,
-    the inputs in U, the last state in the terminal set (which must not be empty). Each may miss by ``tol``.
+    the inputs in U, the last state in the terminal set (which must not be empty): within beta_i of the goal,
+    or of the hold point ``holds[i]`` in the hold mode. Each may miss by ``tol``.
     """
     N = scenario.horizon
     d_min = scenario.controller.d_min
@@ -360,6 +458,9 @@ def initial_feasibility(
     nb = neighbour_graph(scenario)
     x0, x1, y0, y1 = scenario.workspace
     placed: dict[tuple[int, int], Polytope] = {}
+
+    # exact distances once per pair of poses (a plan that holds still repeats its pose at every stage)
+    distances: dict[tuple[object, ...], float] = {}
 
     def body(i: int, k: int) -> Polytope:
         if (i, k) not in placed:
@@ -369,30 +470,46 @@ def initial_feasibility(
     for i, p in enumerate(params):
         # lower bounds of every slack from the bodies' bounding discs; exact distances only where they can
         # set the minimum
-        cands: list[tuple[float, str, int, int]] = []
-        for k in range(N + 1):
-            need_o = d_min + float(p.m[k])
-            for o, (_, O) in enumerate(obstacles):
-                lb = float(np.max(O.A @ states[i, k, :2] - O.b)) - p.rho - need_o
-                cands.append((lb, "o", o, k))
-            for j in nb[i]:
-                need = d_min + float(p.m[k]) + float(params[j].s[k])
-                gap = float(np.linalg.norm(states[i, k, :2] - states[j, k, :2]))
-                cands.append((gap - p.rho - params[j].rho - need, "a", j, k))
-        cands.sort(key=lambda c: c[0])
+        # (vectorised over stages and neighbours; the same numbers as one pair and stage at a time)
+        mi = np.asarray(p.m, float)[: N + 1]
+        lbs, kinds, idxs, ks = [], [], [], []
+        Pi = states[i, :, :2]
+        for o, (_, O) in enumerate(obstacles):
+            lbs.append(np.max(Pi @ O.A.T - O.b, axis=1) - p.rho - (d_min + mi))
+            kinds.append(np.zeros(N + 1, int))
+            idxs.append(np.full(N + 1, o))
+            ks.append(np.arange(N + 1))
+        if nb[i]:
+            J = np.asarray(nb[i], int)
+            gap = np.linalg.norm(Pi[None, :, :] - states[J, :, :2], axis=2)  # (|J|, N+1)
+            sj = np.stack([np.asarray(params[j].s, float)[: N + 1] for j in J])
+            rj = np.array([params[j].rho for j in J])[:, None]
+            lbs.append((gap - p.rho - rj - (d_min + mi[None, :] + sj)).ravel())
+            kinds.append(np.ones(gap.size, int))
+            idxs.append(np.repeat(J, N + 1))
+            ks.append(np.tile(np.arange(N + 1), len(J)))
         worst, where = np.inf, ""
-        for lb, kind, idx, k in cands:
+        lb_all = np.concatenate(lbs) if lbs else np.zeros(0)
+        kind_all = np.concatenate(kinds) if lbs else np.zeros(0, int)
+        idx_all = np.concatenate(idxs) if lbs else np.zeros(0, int)
+        k_all = np.concatenate(ks) if lbs else np.zeros(0, int)
+        for r in np.argsort(lb_all, kind="stable"):
+            lb, kind, idx, k = float(lb_all[r]), "a" if kind_all[r] else "o", int(idx_all[r]), int(k_all[r])
             if lb >= worst:
                 break
+            key = (i, states[i, k].tobytes(), kind, idx, states[idx, k].tobytes() if kind == "a" else b"")
+            if key not in distances:
+                other = obstacles[idx][1] if kind == "o" else body(idx, k)
+                distances[key] = polygon_distance(body(i, k), other)
             if kind == "o":
-                dist = polygon_distance(body(i, k), obstacles[idx][1]) - d_min - float(p.m[k])
+                dist = distances[key] - d_min - float(p.m[k])
                 name = f"obstacle {obstacles[idx][0]} at k={k}"
             else:
-                dist = polygon_distance(body(i, k), body(idx, k)) - d_min - float(p.m[k]) - float(params[idx].s[k])
+                dist = distances[key] - d_min - float(p.m[k]) - float(params[idx].s[k])
                 name = f"agent {params[idx].id} at k={k}"
             if dist < worst:
                 worst, where = dist, name
-        if not cands:
+        if not lb_all.size:
             worst, where = np.inf, "nothing to avoid"
         r = p.tube.r_p
         ws = min(
@@ -402,15 +519,15 @@ def initial_feasibility(
             np.min((y1 - r) - states[i, :, 1]),
         )
         uv = max(np.max(np.abs(inputs[i, :, 0])) - p.v_max, np.max(np.abs(inputs[i, :, 1])) - p.omega_max)
-        term = float(np.linalg.norm(states[i, N, :2] - p.goal)) - p.beta if p.strict else -np.inf
-        empty = p.strict and p.terminal_empty
+        centre = p.goal if holds is None else np.asarray(holds[i], float)
+        term = float(np.linalg.norm(states[i, N, :2] - centre)) - p.beta
+        empty = p.terminal_empty
         ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and not empty
         detail = (
             f"{_at_least_zero('separation slack', worst, tol, '.4g', ' m')} (tightest: {where}); "
             f"{_at_least_zero('workspace slack', ws, tol, '.4g')}; {_at_most_zero('input excess', uv, tol, '.3g')}"
         )
-        if p.strict:
-            detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
+        detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
         if empty:
             detail = f"terminal set is empty (beta = {p.beta:.4g} <= 0, see conditions 2-5); " + detail
         report.add(
@@ -442,7 +559,8 @@ def format_report(report: dict[str, Any] | Report) -> str:
     for n in rep.get("notes", []):
         lines.append(f"  note: {n}")
     lines.append(
-        "Guarantees (recursive feasibility, constraint satisfaction, ISS) "
+        PROMISES.get(rep.get("mode", "strict"), PROMISES["strict"])
+        + " "
         + ("HOLD." if rep["all_pass"] else "DO NOT HOLD for this scenario.")
     )
     return "\n".join(lines)
