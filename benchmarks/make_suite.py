@@ -86,7 +86,8 @@ def hold_sizes(dt: float = DT, horizon: int = HORIZON, disturbance: dict[str, fl
         beta = min(HOLD_FACTOR * b, a.c_adm / k_f - d)
         if beta <= 0 or contraction_at(a, k_f, beta, dt) * (beta + d) > beta:
             continue
-        s_N = float(announced_margins(a, compatibility(sc.controller.compatibility, compatibility_min(a, k_f, beta, dt)))[-1])
+        eps = compatibility(sc.controller.compatibility, compatibility_min(a, k_f, beta, dt))
+        s_N = float(announced_margins(a, eps)[-1])
         if best is None or beta + s_N < best[0]:
             best = (beta + s_N, beta, float(k_f), s_N)
     assert best is not None, "no gain passes conditions 2-3"
@@ -239,9 +240,7 @@ def warehouse(z: dict[str, float] | None = None) -> dict:
     return _doc("warehouse", desc, _steps(max(far) * 1.3), [0.0, 20.0, 0.0, 12.0], agents, obstacles)
 
 
-def forest(
-    n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = None, name: str | None = None
-) -> dict:
+def forest(n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = None, name: str | None = None) -> dict:
     """n robots crossing a field of seeded random convex obstacles: half start on the left edge, half on the
     right, each to the far side at the mirrored height (the flows cross).
 

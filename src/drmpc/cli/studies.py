@@ -1,5 +1,5 @@
-"""The study commands: ``drmpc compare`` (the paper's Table 1), ``drmpc montecarlo`` (many seeds, the
-guarantee check) and ``drmpc bench`` (solve times)."""
+"""The study commands: ``drmpc compare`` (the paper's Table 1; with ``--suite`` the navigation suite),
+``drmpc montecarlo`` (many seeds, the guarantee check) and ``drmpc bench`` (solve times)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UsageError
+from ..scenario import DRAWS
 from .common import (
     Progress,
     add_plant_args,
@@ -75,13 +76,68 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
-    from ..studies import compare, parse_methods, print_progress
+def cmd_suite(args: argparse.Namespace) -> int:
+    """``drmpc compare --suite NAME``: every scenario of the suite (:func:`drmpc.studies.run_suite`)."""
+    from ..studies import (
+        DEFAULT_SUITE_METHODS,
+        GOAL_TOLERANCE,
+        parse_methods,
+        print_suite_progress,
+        run_suite,
+        scaled_scenario,
+        suite_scenarios,
+    )
 
+    if args.scenario is not None:
+        raise UsageError(f"give a scenario or --suite, not both (found {args.scenario!r} and --suite {args.suite})")
+    if args.seed is not None:
+        raise UsageError("--seed: not with --suite (each scenario's seeds start at its own seed)")
+    plant = plant_choice(args)
+    with flag_errors():
+        methods = parse_methods(args.methods or DEFAULT_SUITE_METHODS)
+        scenarios = [scaled_scenario(sc, args.disturbance_scale) for sc in suite_scenarios(args.suite)]
+    out = Path(args.out) if args.out else Path("runs") / f"suite-{args.suite.replace(',', '-')}"
+    draw = args.disturbance or "adversarial"
+    print(
+        f"drmpc compare --suite {args.suite}: {len(scenarios)} scenarios ({', '.join(sc.name for sc in scenarios)}), "
+        f"methods {', '.join(methods)}, {args.seeds} seed(s) each, disturbance {draw}"
+        + (f" x {args.disturbance_scale:g}" if args.disturbance_scale != 1.0 else "")
+        + f", {args.workers} worker(s)"
+        + ("" if plant is None else f", plant {plant}")
+    )
+    command = "drmpc compare " + " ".join(sys.argv[2:] if args.argv is None else args.argv)
+    with flag_errors():
+        res = run_suite(
+            scenarios,
+            methods,
+            seeds=args.seeds,
+            workers=args.workers,
+            out=out,
+            draw=draw,
+            steps=args.steps,
+            goal_tolerance=GOAL_TOLERANCE if args.goal_tolerance is None else args.goal_tolerance,
+            force=args.force,
+            figures=not args.no_figures,
+            plant=plant,
+            progress=None if args.quiet else print_suite_progress,
+            command=command,
+        )
+    print((out / "suite.md").read_text(encoding="utf-8"))
+    print(f"  outputs in {out}/ ({res.wall_s:.1f} s)")
+    return 0 if all(r["status"] == "ok" for r in res.rows) else 1
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from ..studies import DEFAULT_METHODS, compare, parse_methods, print_progress
+
+    if args.suite is not None:
+        return cmd_suite(args)
+    if args.scenario is None:
+        raise UsageError("give a scenario (a built-in name or a YAML file) or --suite NAME")
     sc = load_arg(args)
     plant = plant_choice(args)
     with flag_errors():
-        methods = parse_methods(args.methods)
+        methods = parse_methods(args.methods or DEFAULT_METHODS)
     out = Path(args.out) if args.out else Path("runs") / f"compare-{sc.name}"
     print(
         f"drmpc compare: scenario '{sc.name}', methods {', '.join(methods)}, {args.seeds} seed(s) from "
@@ -112,13 +168,17 @@ def add_compare(sub: Any) -> None:
         "compare",
         help="run several methods on the same disturbance realisations and write the paper's Table 1",
     )
-    p.add_argument("scenario", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+    p.add_argument("scenario", nargs="?", help="built-in scenario name (see 'drmpc scenarios') or path to a YAML file")
+    p.add_argument(
+        "--suite",
+        help="instead of one scenario, a suite: 'nav' (the navigation suite) or a comma-separated list of "
+        "scenarios; writes suite.csv, suite.md and suite_runs.csv",
+    )
     p.add_argument(
         "--methods",
-        default="robust,nominal,capf,centralized",
-        help="comma-separated methods (default: robust,nominal,capf,centralized)",
+        help="comma-separated methods (default: robust,nominal,capf,centralized; with --suite: robust)",
     )
-    p.add_argument("--out", help="output folder (default: runs/compare-<scenario name>)")
+    p.add_argument("--out", help="output folder (default: runs/compare-<scenario name>, runs/suite-<suite>)")
     p.add_argument("--seeds", type=int, default=1, help="K disturbance realisations: seeds S..S+K-1 (default 1)")
     p.add_argument("--seed", type=int, help="first seed S (default: the scenario's)")
     p.add_argument("--steps", type=int, help="override the number of closed-loop steps")
@@ -128,6 +188,16 @@ def add_compare(sub: Any) -> None:
         type=float,
         default=1.0,
         help="scale the disturbance bound W: the plant's draws and the controllers' assumed bound together",
+    )
+    p.add_argument(
+        "--disturbance",
+        choices=DRAWS,
+        help="override plant.draw (how w is drawn from W; default: the scenario's, with --suite adversarial)",
+    )
+    p.add_argument(
+        "--goal-tolerance",
+        type=float,
+        help="with --suite: a robot has arrived within this distance of its goal [m] (default 0.1)",
     )
     p.add_argument("--force", action="store_true", help="run robust even when the §8 conditions fail")
     add_plant_choice(p)

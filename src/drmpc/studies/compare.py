@@ -170,41 +170,17 @@ def _save_capf_figures(log: Any, out: Path) -> None:
         save_figure(fn(log), out / f"{stem}.png", 120)
 
 
-def run_case(
-    doc: dict[str, Any],
-    method: str,
-    seed: int,
-    out_dir: str | None = None,
-    *,
-    force: bool = False,
-    figures: bool = True,
-    plant: str | None = None,
-) -> dict[str, Any]:
-    """Run one method on one seed; return its ``runs.csv`` row (``status`` says why a run did not complete).
-
-    ``doc`` is the scenario document (plain data, so this runs in a worker process); with ``out_dir`` the run
-    folder is written there (with figures; CAPF's also with Figs. 8-10). ``plant`` names the plant
-    (:func:`drmpc.run.run`: None or ``"default"`` the scenario's own, ``"irsim"``).
-    """
+def run_metrics(log: Any, sc: Scenario, summary: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The metric columns of a ``runs.csv`` row (``status`` and the :data:`METRICS` keys, the verdict, the
+    disturbance hash) of a finished run ``log`` of ``sc``; ``summary`` is its
+    :func:`drmpc.report.metrics.summarize` when already computed."""
     from ..design import derive_params
     from ..report import metrics
-    from ..run import run
 
-    row: dict[str, Any] = {k: None for k in RUN_COLUMNS}
-    row.update(method=method, seed=int(seed))
-    t0 = time.perf_counter()
-    sc = load_scenario({**doc, "seed": int(seed)})
-    try:
-        log = run(sc, method=method, force=force, plant=plant)
-    except ScenarioError as exc:  # guarantees fail (robust), no initial plan ...
-        row.update(
-            status=f"error: {type(exc).__name__}: {exc.message.splitlines()[0]}", wall_s=time.perf_counter() - t0
-        )
-        return row
-    m = metrics.summarize(log)
+    m = metrics.summarize(log) if summary is None else summary
     robust_params, _ = derive_params(sc, "robust")
     goals = np.array([a.goal for a in sc.agents], float).reshape(-1, 2)
-    row.update(
+    return dict(
         status="interrupted" if log.interrupted else "ok",
         total_cost=m["total_cost"],
         min_agent_distance=(m["min_agent_distance"] or {}).get("value"),
@@ -225,6 +201,38 @@ def run_case(
         guarantees_hold=m["guarantees_hold"],
         disturbance_crc32=f"{zlib.crc32(np.ascontiguousarray(log.disturbance, dtype=np.float64).tobytes()):08x}",
     )
+
+
+def run_case(
+    doc: dict[str, Any],
+    method: str,
+    seed: int,
+    out_dir: str | None = None,
+    *,
+    force: bool = False,
+    figures: bool = True,
+    plant: str | None = None,
+) -> dict[str, Any]:
+    """Run one method on one seed; return its ``runs.csv`` row (``status`` says why a run did not complete).
+
+    ``doc`` is the scenario document (plain data, so this runs in a worker process); with ``out_dir`` the run
+    folder is written there (with figures; CAPF's also with Figs. 8-10). ``plant`` names the plant
+    (:func:`drmpc.run.run`: None or ``"default"`` the scenario's own, ``"irsim"``).
+    """
+    from ..run import run
+
+    row: dict[str, Any] = {k: None for k in RUN_COLUMNS}
+    row.update(method=method, seed=int(seed))
+    t0 = time.perf_counter()
+    sc = load_scenario({**doc, "seed": int(seed)})
+    try:
+        log = run(sc, method=method, force=force, plant=plant)
+    except ScenarioError as exc:  # guarantees fail (robust), no initial plan ...
+        row.update(
+            status=f"error: {type(exc).__name__}: {exc.message.splitlines()[0]}", wall_s=time.perf_counter() - t0
+        )
+        return row
+    row.update(run_metrics(log, sc))
     if out_dir is not None:
         out = Path(out_dir)
         save_run(log, out, figures=figures)
@@ -236,6 +244,35 @@ def run_case(
 
 # ---------------------------------------------------------------------------------------------------------
 # many runs
+
+
+def run_tasks(
+    fn: Callable[..., dict[str, Any]],
+    tasks: Sequence[tuple[Any, ...]],
+    options: dict[str, Any],
+    *,
+    workers: int = 1,
+    progress: Callable[[dict[str, Any], int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """``fn(*task, **options)`` for every task, in this process (``workers`` 1) or in ``workers`` spawned
+    processes (``fn`` a module-level function, the tasks plain data); the rows in the order they finished,
+    ``progress(row, done, total)`` after each."""
+    rows: list[dict[str, Any]] = []
+    if workers == 1 or len(tasks) == 1:
+        for n, task in enumerate(tasks, start=1):
+            rows.append(fn(*task, **options))
+            if progress is not None:
+                progress(rows[-1], n, len(tasks))
+        return rows
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn")) as ex:
+        futs = [ex.submit(fn, *task, **options) for task in tasks]
+        for n, fut in enumerate(as_completed(futs), start=1):
+            rows.append(fut.result())
+            if progress is not None:
+                progress(rows[-1], n, len(tasks))
+    return rows
 
 
 def compare(
@@ -270,21 +307,8 @@ def compare(
         for m in methods:
             folder = str(out_path / m) if out_path is not None and s == seed_list[0] else None
             tasks.append((doc, m, s, folder))
-    rows: list[dict[str, Any]] = []
-    if workers == 1 or len(tasks) == 1:
-        for n, (d, m, s, f) in enumerate(tasks, start=1):
-            rows.append(run_case(d, m, s, f, force=force, figures=figures, plant=plant))
-            if progress is not None:
-                progress(rows[-1], n, len(tasks))
-    else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn")) as ex:
-            futs = [ex.submit(run_case, d, m, s, f, force=force, figures=figures, plant=plant) for d, m, s, f in tasks]
-            for n, fut in enumerate(as_completed(futs), start=1):
-                rows.append(fut.result())
-                if progress is not None:
-                    progress(rows[-1], n, len(tasks))
+    options = {"force": force, "figures": figures, "plant": plant}
+    rows = run_tasks(run_case, tasks, options, workers=workers, progress=progress)
     order = {m: k for k, m in enumerate(methods)}
     rows.sort(key=lambda r: (order[r["method"]], r["seed"]))
     res = CompareResult(
@@ -341,7 +365,7 @@ def aggregate(rows: list[dict[str, Any]], methods: Sequence[str]) -> list[dict[s
 # output
 
 
-def _num(x: float | None, digits: int = 4) -> str:
+def num(x: float | None, digits: int = 4) -> str:
     if x is None or not math.isfinite(float(x)):
         return "n/a"
     x = float(x)
@@ -356,9 +380,9 @@ def _cell(t: dict[str, Any], key: str, kind: str, k: int) -> str:
     if kind == "count":
         return str(t[f"{key}_total"]) if t[f"{key}_total"] is not None else "n/a"
     mean, std = t[f"{key}_mean"], t[f"{key}_std"]
-    text = _num(mean) if k == 1 or mean is None else f"{_num(mean)} ± {_num(std, 2)}"
+    text = num(mean) if k == 1 or mean is None else f"{num(mean)} ± {num(std, 2)}"
     if key in _WORST and k > 1 and t[f"{key}_worst"] is not None:
-        text += f" (min {_num(t[f'{key}_worst'])})"
+        text += f" (min {num(t[f'{key}_worst'])})"
     if key == "steps_to_goal" and t["goal_reached_runs"] < t["runs_ok"]:
         text += f" ({t['runs_ok'] - t['goal_reached_runs']} of {t['runs_ok']} not reached)"
     return text
@@ -410,7 +434,7 @@ def table_markdown(res: CompareResult) -> str:
     return "\n".join(head + lines + notes) + "\n"
 
 
-def _csv_text(columns: Sequence[str], rows: list[dict[str, Any]]) -> str:
+def csv_text(columns: Sequence[str], rows: list[dict[str, Any]]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
@@ -426,15 +450,15 @@ def write_outputs(res: CompareResult, out: str | Path) -> dict[str, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     return {
-        "table1.csv": write_text_atomic(out / "table1.csv", _csv_text(TABLE_COLUMNS, res.table)),
+        "table1.csv": write_text_atomic(out / "table1.csv", csv_text(TABLE_COLUMNS, res.table)),
         "table1.md": write_text_atomic(out / "table1.md", table_markdown(res)),
-        "runs.csv": write_text_atomic(out / "runs.csv", _csv_text(RUN_COLUMNS, res.rows)),
+        "runs.csv": write_text_atomic(out / "runs.csv", csv_text(RUN_COLUMNS, res.rows)),
     }
 
 
 def print_progress(row: dict[str, Any], done: int, total: int) -> None:
     """A line per finished run on stderr (a :class:`~drmpc.studies.progress.ProgressLine` without a bar: the
     runs finish out of order in parallel, and each line says which one it was)."""
-    what = row["status"] if row["status"] != "ok" else f"cost {_num(row['total_cost'])}, {row['verdict']}"
+    what = row["status"] if row["status"] != "ok" else f"cost {num(row['total_cost'])}, {row['verdict']}"
     text = f"{row['method']} seed {row['seed']}: {what} ({row['wall_s']:.1f} s)"
     ProgressLine(True, bar=False).update(done, total, text)
