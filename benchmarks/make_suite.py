@@ -15,8 +15,8 @@ D_ij = 2 (beta + rho) + d_min + m(N) + s(N) apart. m(N), s(N), rho come from :mo
 settings; beta is estimated with the hold rule (1.5 x the smallest kappa-invariant radius at the gain that
 minimises beta + s(N), conditions 2-3 passing). :func:`hold_sizes` prints them; the rules every scene obeys:
 
-* starts, and goals, pairwise at least ``SPACING`` x D_ij apart; every start and goal at least R_obs + 0.3 m
-  from every obstacle (so the stationary initial plan is feasible with room to spare);
+* starts, and goals, pairwise at least ``SPACING`` x D_ij apart; every start and goal at least R_obs + 0.2 m
+  (``CLEAR``) from every obstacle (so the stationary initial plan is feasible with room to spare);
 * a door or a corridor is one lane: wider than 2 R_obs + ``LANE_SLACK`` and narrower than 2 R_obs + D_ij (two
   robots cannot hold side by side in it); a passing bay is wider than 2 R_obs + D_ij + ``LANE_SLACK``;
 * walls are obstacles 0.3-0.4 m thick that reach past the workspace, so no body slips around a wall end.
@@ -52,7 +52,7 @@ OUT = Path(__file__).resolve().parents[1] / "src" / "drmpc" / "scenario" / "buil
 DT, HORIZON = 0.2, 20
 DISTURBANCE = {"position": 0.00167, "heading": 0.00067}
 SPACING = 1.25  # starts (and goals) at least SPACING x D_ij apart
-CLEAR = 0.3  # starts and goals at least R_obs + CLEAR from every obstacle
+CLEAR = 0.2  # starts and goals at least R_obs + CLEAR from every obstacle (half a lane's slack)
 LANE_SLACK = 0.4  # a lane is at least 2 R_obs + LANE_SLACK wide
 HOLD_FACTOR = 1.5  # hold-mode beta = HOLD_FACTOR x the smallest invariant radius (the hold rule)
 FOREST_SEED = 11
@@ -318,7 +318,21 @@ def suite_docs() -> dict[str, dict]:
     docs["forest"] = forest(8, FOREST_SEED, z)
     docs["corridor"] = corridor(z)
     assert tuple(docs) == NAMES
+    for doc in docs.values():
+        check_rules(doc, z)
     return docs
+
+
+def check_rules(doc: dict, z: dict[str, float]) -> None:
+    """Assert the spacing and clearance rules of the module docstring on a generated document."""
+    obstacles = [from_vertices(o["vertices"]) for o in doc.get("obstacles", [])]
+    for key in ("start", "goal"):
+        points = [np.asarray(a[key][:2], float) for a in doc["agents"]]
+        for k, p in enumerate(points):
+            for q in points[k + 1 :]:
+                assert np.linalg.norm(p - q) >= SPACING * z["D"] - 1e-9, (doc["name"], key, p, q)
+            for P in obstacles:
+                assert point_polygon_distance(p, P) >= z["R_obs"] + CLEAR - 1e-9, (doc["name"], key, p)
 
 
 def yaml_text(doc: dict) -> str:

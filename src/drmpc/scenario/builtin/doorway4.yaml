@@ -4,7 +4,7 @@ description: 'Doorway: 4 robots swap sides through one door 1.8 m wide in a wall
   2 R_obs + 0.4 m rounded up, below 2 R_obs + D_ij, so the robots must pass one at a time. Sizes (hold-set terminal, dt 0.2
   s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold disc radius R_obs = beta
   + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434 m apart; starts and goals
-  >= 1.25 D_ij apart and >= R_obs + 0.3 m from obstacles.'
+  >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 103

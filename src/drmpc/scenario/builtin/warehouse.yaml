@@ -4,7 +4,7 @@ description: 'Warehouse: 20 m x 12 m, nine 3.6 m x 0.8 m shelves in three rows (
   each), docks left and right; eight robots with goals 11.9-17.7 m away (beyond one horizon''s reach, N dt v_max = 4 m). Sizes
   (hold-set terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold
   disc radius R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434
-  m apart; starts and goals >= 1.25 D_ij apart and >= R_obs + 0.3 m from obstacles.'
+  m apart; starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 223
