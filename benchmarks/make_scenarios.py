@@ -17,7 +17,7 @@ import yaml
 PITCH = 7.5
 ARM = 2.2
 LAYOUT = {8: (2, 1), 16: (2, 2), 32: (4, 2), 64: (4, 4)}
-OUT = Path(__file__).resolve().parents[1] / "src" / "drmpc" / "scenarios"
+OUT = Path(__file__).resolve().parents[1] / "src" / "drmpc" / "scenario" / "builtin"
 
 
 def grid(n: int) -> dict:
