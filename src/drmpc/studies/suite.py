@@ -405,8 +405,14 @@ def _md_cells(t: dict[str, Any]) -> list[str]:
         n("min_obstacle_distance_continuous_min"),
         count("fallbacks_total"),
         ms,
-        t["not_run"] or "",
+        "; ".join(_short(x) for x in t["not_run"].split("; ")) if t["not_run"] else "",
     ]
+
+
+def _short(reason: str, limit: int = 160) -> str:
+    """A reason's first sentence (at most ``limit`` characters), for a table cell."""
+    first = reason.split(". ", 1)[0]
+    return first if len(first) <= limit else first[: limit - 1] + "…"
 
 
 MD_HEADERS: tuple[str, ...] = (
