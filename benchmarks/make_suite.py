@@ -50,7 +50,7 @@ from drmpc.scenario import load_scenario
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "drmpc" / "scenario" / "builtin"
 DT, HORIZON = 0.2, 20
-DISTURBANCE = {"position": 0.00167, "heading": 0.00067}
+DISTURBANCE = {"position": 0.0016667, "heading": 0.00066667}  # the per-second rate of paper, as swap
 SPACING = 1.25  # starts (and goals) at least SPACING x D_ij apart
 CLEAR = 0.2  # starts and goals at least R_obs + CLEAR from every obstacle (half a lane's slack)
 LANE_SLACK = 0.4  # a lane is at least 2 R_obs + LANE_SLACK wide

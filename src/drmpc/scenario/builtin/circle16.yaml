@@ -2,15 +2,15 @@
 name: circle16
 description: 'Antipodal swap: 16 robots on a circle of radius 4.6 m, each to the opposite point (all paths cross at the centre;
   no obstacles). The radius is max(3 m, 1.25 D_ij / (2 sin(pi/16))) so neighbouring starts are 1.25 D_ij apart. Sizes (hold-set
-  terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold disc radius
-  R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434 m apart;
+  terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037 m (estimate), so the hold disc radius
+  R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.432 m apart;
   starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 119
 seed: 0
 workspace: [-6.1, 6.1, -6.1, 6.1]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: c0
   start: [4.6, 0.0, -3.1416]

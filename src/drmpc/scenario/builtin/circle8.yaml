@@ -2,15 +2,15 @@
 name: circle8
 description: 'Antipodal swap: 8 robots on a circle of radius 3 m, each to the opposite point (all paths cross at the centre;
   no obstacles). The radius is max(3 m, 1.25 D_ij / (2 sin(pi/8))) so neighbouring starts are 1.25 D_ij apart. Sizes (hold-set
-  terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold disc radius
-  R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434 m apart;
+  terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037 m (estimate), so the hold disc radius
+  R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.432 m apart;
   starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 95
 seed: 0
 workspace: [-4.5, 4.5, -4.5, 4.5]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: c0
   start: [3.0, 0.0, -3.1416]

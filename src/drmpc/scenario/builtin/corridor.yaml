@@ -2,15 +2,15 @@
 name: corridor
 description: 'Corridor: two robots meet head-on in a 14 m corridor 1.8 m wide (one lane: 2 R_obs + 0.4 m rounded up, below
   2 R_obs + D_ij) with a passing bay 3 m long in the middle where it is 3.3 m wide (2 R_obs + D_ij + 0.4 m rounded up: room
-  to hold side by side). Sizes (hold-set terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037
+  to hold side by side). Sizes (hold-set terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037
   m (estimate), so the hold disc radius R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho)
-  + d_min + m(N) + s(N) ~ 1.434 m apart; starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
+  + d_min + m(N) + s(N) ~ 1.432 m apart; starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 140
 seed: 0
 workspace: [0.0, 14.0, -0.9, 2.4]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: a1
   start: [1.0, 0.0, 0.0]

@@ -2,15 +2,15 @@
 name: doorway
 description: 'Doorway: 2 robots swap sides through one door 1.8 m wide in a wall 0.4 m thick (x = 0). The door is one lane:
   2 R_obs + 0.4 m rounded up, below 2 R_obs + D_ij, so the robots must pass one at a time. Sizes (hold-set terminal, dt 0.2
-  s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold disc radius R_obs = beta
-  + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434 m apart; starts and goals
+  s, N 20): rho 0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037 m (estimate), so the hold disc radius R_obs = beta
+  + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.432 m apart; starts and goals
   >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 103
 seed: 0
 workspace: [-5.0, 5.0, -4.0, 4.0]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: a1
   start: [-3.5, 0.0, 0.0]

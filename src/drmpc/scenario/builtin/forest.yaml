@@ -3,15 +3,15 @@ name: forest
 description: 'Forest: 8 robots cross a 16 m x 10 m field of 10 random convex obstacles, drawn by benchmarks/make_suite.py
   forest(n=8, seed=11) with numpy.random.default_rng(11) (307 draws: hulls of 6 points at radius U(0.4, 1.0) m, rejected within
   R_obs + 0.2 m of a start or goal or 2 R_obs + 0.4 m of another obstacle). Sizes (hold-set terminal, dt 0.2 s, N 20): rho
-  0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold disc radius R_obs = beta + rho + m(N) +
-  d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434 m apart; starts and goals >= 1.25 D_ij
+  0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037 m (estimate), so the hold disc radius R_obs = beta + rho + m(N) +
+  d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.432 m apart; starts and goals >= 1.25 D_ij
   apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 170
 seed: 0
 workspace: [0.0, 16.0, 0.0, 10.0]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: f0
   start: [1.0, 1.25, 0.0]

@@ -2,15 +2,15 @@
 name: warehouse
 description: 'Warehouse: 20 m x 12 m, nine 3.6 m x 0.8 m shelves in three rows (aisles 2.2 m, cross aisles 1.8 m: one lane
   each), docks left and right; eight robots with goals 11.9-17.7 m away (beyond one horizon''s reach, N dt v_max = 4 m). Sizes
-  (hold-set terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.228 m, s(N) 0.321 m, hold beta ~ 0.037 m (estimate), so the hold
-  disc radius R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.434
+  (hold-set terminal, dt 0.2 s, N 20): rho 0.381 m, m(N) 0.227 m, s(N) 0.320 m, hold beta ~ 0.037 m (estimate), so the hold
+  disc radius R_obs = beta + rho + m(N) + d_min ~ 0.695 m and hold points D_ij = 2 (beta + rho) + d_min + m(N) + s(N) ~ 1.432
   m apart; starts and goals >= 1.25 D_ij apart and >= R_obs + 0.2 m from obstacles.'
 dt: 0.2
 horizon: 20
 steps: 223
 seed: 0
 workspace: [0.0, 20.0, 0.0, 12.0]
-disturbance: {position: 0.00167, heading: 0.00067}
+disturbance: {position: 0.0016667, heading: 0.00066667}
 agents:
 - id: r1
   start: [1.0, 1.3, 0.0]
