@@ -173,3 +173,14 @@ def test_worker_processes_give_the_serial_rows():
     parallel = run_suite(["paper"], seeds=2, steps=2, workers=2)
     keys = ("seed", "status", "total_cost", "path_length", "disturbance_crc32", "min_obstacle_distance_continuous")
     assert [[r[k] for k in keys] for r in parallel.rows] == [[r[k] for k in keys] for r in serial.rows]
+
+
+def test_compare_scales_w_once(tmp_path):
+    """``compare --disturbance-scale`` scales W for plant and controller together, not the plant's draws again
+    on top (which put the draws outside the scaled W: the robust run was refused by condition 0a)."""
+    out = tmp_path / "cmp"
+    args = ["compare", "paper", "--methods", "robust", "--steps", "2", "--disturbance-scale", "1.2"]
+    assert main([*args, "--out", str(out), "--quiet", "--no-figures"]) == 0
+    _, runs = read_csv(out / "runs.csv")
+    assert [r["status"] for r in runs] == ["ok"]
+    assert "scale: 1.0" in (out / "robust" / "scenario.yaml").read_text(encoding="utf-8")

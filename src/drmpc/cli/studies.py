@@ -134,7 +134,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return cmd_suite(args)
     if args.scenario is None:
         raise UsageError("give a scenario (a built-in name or a YAML file) or --suite NAME")
-    sc = load_arg(args)
+    # --disturbance-scale scales W here (compare's scaled_scenario), not plant.scale on top of it: both would
+    # draw scale^2 x W, outside the scaled W (condition 0a failed for any scale != 1)
+    sc = load_arg(argparse.Namespace(**{**vars(args), "disturbance_scale": None}))
     plant = plant_choice(args)
     with flag_errors():
         methods = parse_methods(args.methods or DEFAULT_METHODS)
