@@ -22,6 +22,7 @@ LAYERS = {
     "solve": 5,
     "plant": 5,
     "log": 5,
+    "ros": 5,
     "agents": 6,
     "run": 7,
     "report": 8,

@@ -82,6 +82,7 @@ class AgentNode:
         log: Callable[[str], None] | None = None,
         log_dir: str | os.PathLike[str] | None = None,
         bad_record: int | None = None,
+        ros: Any | None = None,
     ) -> None:
         ids = list(scenario.agent_ids)
         if agent_id not in ids:
@@ -122,6 +123,10 @@ class AgentNode:
             path = record_log_path(log_dir, agent_id)
             path.parent.mkdir(parents=True, exist_ok=True)
             self._rec_file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        #: the ROS 2 side (a :class:`drmpc.ros.RosBridge`, ``--ros``): measured state, goals, publishing
+        self.ros = ros
+        if ros is not None:
+            ros.bind(self)
 
     # ---------------------------------------------------------------------------------------- events
     def event(self, step: int, kind: str, detail: str, **extra: Any) -> None:
@@ -252,8 +257,13 @@ class AgentNode:
                 x = self._stopped_step(t, t_begin, x, wait_ms)
                 continue
             plans = self.assumed_neighbours(t)
+            if self.ros is not None:  # odometry as the measured state; a goal from ROS, slid in safely
+                x = self.ros.measure(t, x)
+                self.ros.steer(t, x, plans)
             res = self.agent.step(t, x, plans)
             x_next, w = self.plant.step(self.index, x, res.u)
+            if self.ros is not None:
+                self.ros.publish_step(t, x, res.u, res.X)
             if res.status != "ok":
                 self.event(t, res.status, res.detail)
             for ev in (res.extra or {}).get("events", ()):  # e.g. fallback_infeasible
@@ -339,6 +349,8 @@ class AgentNode:
         """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
         u = np.zeros(2)
         x_next, w = self.plant.step(self.index, x, u)
+        if self.ros is not None:
+            self.ros.publish_step(t, x, u, np.repeat(np.asarray(x, float)[None, :], self.scenario.horizon + 1, axis=0))
         step_ms = (time.time() - t_begin) * 1e3
         self.step_ms.append(step_ms)
         self.wait_ms.append(wait_ms)
@@ -393,6 +405,8 @@ class AgentNode:
             tm.join(timeout=5.0)
         time.sleep(0.2)  # let the final record leave before the liveliness token goes
         self.bus.close()
+        if self.ros is not None:
+            self.ros.close()
         if self._rec_file is not None:
             self._rec_file.close()
             self._rec_file = None

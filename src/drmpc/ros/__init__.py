@@ -1,0 +1,25 @@
+"""ROS 2 without ROS: agents that nodes on rmw_zenoh can see and drive (the ``ros`` extra: ``rosbags``).
+
+:mod:`~drmpc.ros.wire` is rmw_zenoh's wire format (keys, liveliness tokens, QoS chunk, attachment),
+:mod:`~drmpc.ros.messages` the ROS 2 messages through rosbags (CDR, type hashes, definitions),
+:mod:`~drmpc.ros.goal` how a goal from ROS is applied safely, :mod:`~drmpc.ros.bridge` the node one agent
+runs (``drmpc agent|launch ... --ros``). README, "ROS 2".
+"""
+
+from . import messages, wire
+from .bridge import DEFAULT_ROUTER, MAX_AGE_S, RosBridge, announced_outlines, grown_outline, mitre_directions, ros_config
+from .goal import FRACTIONS, GoalSteer
+
+__all__ = [
+    "DEFAULT_ROUTER",
+    "FRACTIONS",
+    "MAX_AGE_S",
+    "GoalSteer",
+    "RosBridge",
+    "announced_outlines",
+    "grown_outline",
+    "messages",
+    "mitre_directions",
+    "ros_config",
+    "wire",
+]
