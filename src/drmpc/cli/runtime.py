@@ -87,6 +87,39 @@ def _check_run_id(run_id: str | None) -> None:
         raise UsageError(f"--run: {exc}") from None
 
 
+# ------------------------------------------------------------------------------------------------- ROS 2
+
+
+def _ros_flags(args: argparse.Namespace) -> list[str]:
+    """``--ros [--ros-domain D] [--ros-router ENDPOINT]`` checked before anything starts, as agent arguments."""
+    import re
+
+    domain, router = args.ros_domain, args.ros_router
+    if not args.ros:
+        if domain is not None or router is not None:
+            raise UsageError("--ros-domain/--ros-router: add --ros (they configure the ROS 2 interface)")
+        return []
+    if domain is not None and not 0 <= domain <= 232:
+        raise UsageError(f"--ros-domain: a ROS domain id (ROS_DOMAIN_ID) is 0..232, found {domain}")
+    if router is not None and not re.fullmatch(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+", router):
+        raise UsageError(f"--ros-router: expected a Zenoh endpoint such as tcp/127.0.0.1:7447, found {router!r}")
+    out = ["--ros"]
+    if domain is not None:
+        out += ["--ros-domain", str(domain)]
+    if router is not None:
+        out += ["--ros-router", router]
+    return out
+
+
+def _ros_bridge(args: argparse.Namespace) -> Any:
+    """The agent's :class:`~drmpc.ros.RosBridge` when ``--ros`` is given, else None."""
+    if not _ros_flags(args):
+        return None
+    from ..ros import DEFAULT_ROUTER, RosBridge
+
+    return RosBridge(args.id, domain=args.ros_domain or 0, router=args.ros_router or DEFAULT_ROUTER)
+
+
 # ------------------------------------------------------------------------------------------------- agent
 
 
@@ -119,11 +152,20 @@ def cmd_agent(args: argparse.Namespace) -> int:
         fail_steps=parse_steps(args.fail_steps) if args.fail_steps else frozenset(),
     )
     say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    ros = _ros_bridge(args)
     bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
     node = None
     try:
         node = AgentNode(
-            sc, args.id, bus, steps=sc.steps, faults=faults, log=say, log_dir=args.log_dir, bad_record=args.bad_record
+            sc,
+            args.id,
+            bus,
+            steps=sc.steps,
+            faults=faults,
+            log=say,
+            log_dir=args.log_dir,
+            bad_record=args.bad_record,
+            ros=ros,
         )
         say(f"drmpc agent {args.id}: run {args.run!r}, scenario {sc.name!r} ({sc.fingerprint()}), {sc.steps} steps")
         node.start(local=args.initial == "local")
@@ -133,6 +175,10 @@ def cmd_agent(args: argparse.Namespace) -> int:
             node.close()
         else:
             bus.close()
+        if ros is not None:
+            ros.close()
+    if ros is not None:
+        say(f"drmpc agent {args.id}: ROS 2 {ros.summary()}")
     c = final["counters"]
     say(
         f"drmpc agent {args.id}: done; late plans {c['late_plans']}, lost neighbours {c['neighbours_lost']}, "
@@ -191,6 +237,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         hang[aid] = (_step(step, f"--hang {aid}", sc.steps), seconds)
         if hang[aid][0] == 0:
             raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
+    ros = _ros_flags(args)
+    if ros:
+        for aid in sc.agent_ids:
+            extra.setdefault(aid, []).extend(ros)
     forge = {aid: _step(step, f"--forge {aid}", sc.steps) for aid, step in _pairs(args.forge, "--forge").items()}
     for aid, step in forge.items():
         if step == 0:
@@ -361,6 +411,11 @@ def cmd_export(args: argparse.Namespace) -> int:
 def add_commands(sub: Any) -> None:
     """Register ``agent``, ``launch``, ``record``, ``zenoh-config`` and ``export`` on the sub-parsers."""
 
+    def ros_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--ros", action="store_true", help="ROS 2 on rmw_zenoh: poses, plans, markers; goal_pose, odom")
+        p.add_argument("--ros-domain", type=int, metavar="D", help="ROS_DOMAIN_ID of the ROS 2 side (default 0)")
+        p.add_argument("--ros-router", metavar="ENDPOINT", help="the Zenoh router (default tcp/127.0.0.1:7447)")
+
     def zenoh_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--zenoh", metavar="CONFIG", help="Zenoh configuration file (JSON5), e.g. from zenoh-config")
         p.add_argument("--listen", nargs="+", metavar="ENDPOINT", help="listen endpoints (replace the config's)")
@@ -385,6 +440,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--bad-record", type=int, metavar="STEP", help="fault injection: publish a malformed record")
     p.add_argument("--log-dir", metavar="DIR", help="keep this agent's own records in DIR/<id>.records")
     p.add_argument("--quiet", action="store_true", help="no per-step lines")
+    ros_args(p)
     p.set_defaults(func=_guard(cmd_agent))
 
     p = sub.add_parser(
@@ -410,6 +466,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--logs", metavar="DIR", help="write each agent's output to DIR/<id>.log")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no recorder messages")
+    ros_args(p)
     p.set_defaults(func=_guard(cmd_launch))
 
     p = sub.add_parser("record", help="serve the initial plan and record a distributed run (zenoh extra)")

@@ -7,7 +7,15 @@ runs (``drmpc agent|launch ... --ros``). README, "ROS 2".
 """
 
 from . import messages, wire
-from .bridge import DEFAULT_ROUTER, MAX_AGE_S, RosBridge, announced_outlines, grown_outline, mitre_directions, ros_config
+from .bridge import (
+    DEFAULT_ROUTER,
+    MAX_AGE_S,
+    RosBridge,
+    announced_outlines,
+    grown_outline,
+    mitre_directions,
+    ros_config,
+)
 from .goal import FRACTIONS, GoalSteer
 
 __all__ = [

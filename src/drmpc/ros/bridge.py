@@ -12,7 +12,8 @@ a node ``/<id>/drmpc`` and, every step (:meth:`RosBridge.publish_step`), publish
 * ``/tf``            ``tf2_msgs/TFMessage``           ``map -> <id>/base_link`` (the axle centre);
 * ``/drmpc/markers`` ``visualization_msgs/MarkerArray`` latched (transient local, depth 1): the body
   (namespace ``<id>/body``), the set announced for the next step (``<id>/announced``: the body at each stage
-  of the assumed plan, grown by the announced margin s(k); drawn mitred, a slight superset at the corners) and the obstacles (``obstacles``);
+  of the assumed plan, grown by the announced margin s(k); drawn mitred, a slight superset at the corners)
+  and the obstacles (``obstacles``);
 
 and subscribes to ``/<id>/goal_pose`` (``PoseStamped``) and ``/<id>/odom`` (``nav_msgs/Odometry``).
 Every sample has rmw_zenoh's attachment and a liveliness token announces every endpoint
