@@ -160,7 +160,8 @@ class RunLog:
     ) -> RunLog:
         """The log of ``steps`` closed-loop steps from ``records[i][t]``: what agent i did at step t.
 
-        A record holds ``u`` (applied input), ``w`` (the plant's disturbance), ``x_next`` (the state at t + 1),
+        A record holds ``u`` (applied input), ``w`` (the plant's disturbance), ``x_next`` (the state at t + 1;
+        replaced by the next record's measured ``x`` when that has one, e.g. odometry with ``--ros``),
         ``X`` (the plan applied), ``solve_ms``, ``iterations`` and ``status``; other keys are ignored. A step
         without a record holds the robot where it was last known (status ``"lost"``, zero input, no plan).
         ``initial_plan`` (an :class:`~drmpc.agents.InitialPlan` or ``None``) and the scenario fingerprint go
@@ -183,6 +184,8 @@ class RunLog:
                 if r is None:
                     states[i, t + 1] = states[i, t]  # no record: the robot is held where it was last known
                     continue
+                if "x" in r:  # what was measured: the plant's x_next of t - 1, or the robot's odometry (--ros)
+                    states[i, t] = r["x"]
                 inputs[i, t] = r["u"]
                 dist[i, t] = r["w"]
                 states[i, t + 1] = r["x_next"]

@@ -23,8 +23,9 @@ Inputs are validated; a bad one is dropped and counted by reason (``dropped``), 
 malformed attachment, CDR that is not the type, a frame other than ``map``, a non-finite number, a stamp more
 than ``max_age`` old (``goal``: 5 s, ``odom``: 1 s; a zero stamp is stale) or more than 1 s in the future, a goal
 whose terminal region fails condition 5 (:class:`~drmpc.ros.goal.GoalSteer`), an odometry state outside the
-workspace. A goal is applied by sliding the agent's goal (:mod:`drmpc.ros.goal`); the newest valid odometry
-younger than ``max_age`` replaces the simulated plant's state as the measured state (:meth:`measure`).
+workspace. A goal is applied by sliding the agent's goal (:mod:`drmpc.ros.goal`); once odometry has come,
+the newest valid one stamped after the last ``cmd_vel`` replaces the simulated plant's state as the measured
+state (:meth:`RosBridge.measure`).
 """
 
 from __future__ import annotations
@@ -144,7 +145,7 @@ class RosBridge:
             raise BusError(f"--ros-router {router!r}: cannot open the ROS 2 Zenoh session: {exc}") from None
         self.zid = str(self.session.info.zid())
         self._ids = 0
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._goal: np.ndarray | None = None
         self._odom: tuple[np.ndarray, int] | None = None
         self._pending: list[tuple[str, str, str]] = []
@@ -152,6 +153,8 @@ class RosBridge:
         self.dropped: dict[str, int] = {}
         self.publish_ms: list[float] = []
         self.odom_used = 0
+        self.odom_late = 0
+        self._cmd_ns = 0  # stamp of the last cmd_vel: odometry older than it does not show that input's motion
         self.node_token = self.session.liveliness().declare_token(
             wire.node_token(self.domain, self.zid, 0, self.namespace, self.node)
         )
@@ -251,13 +254,22 @@ class RosBridge:
                 self._goal = value
             elif self._odom is None or ns >= self._odom[1]:
                 self._odom = (value, ns)
+                self._lock.notify_all()
 
     def measure(self, t: int, x: np.ndarray) -> np.ndarray:
-        """The measured state of step t: the newest valid odometry younger than ``max_age``, else ``x``
-        (the simulated plant's)."""
+        """The measured state of step t (once odometry has come): the newest valid odometry stamped after the
+        last ``cmd_vel`` (so it shows the motion that input caused), waited for up to ``network.deadline``;
+        without one, ``x`` (the simulated plant's prediction) and an ``odom_late`` event."""
+        deadline = time.time() + float(self.scenario.network.deadline)
         with self._lock:
+            if self._odom is None:
+                return x
+            while self._odom[1] < self._cmd_ns and time.time() < deadline:
+                self._lock.wait(max(deadline - time.time(), 0.0))
             odom = self._odom
-        if odom is None or (time.time_ns() - odom[1]) / 1e9 > MAX_AGE_S["odom"]:
+        if odom[1] < self._cmd_ns or (time.time_ns() - odom[1]) / 1e9 > MAX_AGE_S["odom"]:
+            self.odom_late += 1
+            self.event(t, "odom_late", "no odometry stamped after the last cmd_vel: the plant's prediction is used")
             return x
         self.odom_used += 1
         return odom[0].copy()
@@ -296,6 +308,7 @@ class RosBridge:
         world = self.body.transform(x[:2], float(x[2])).vertices
         p["body"].put(m.polygon_stamped(world, now), now)
         p["cmd_vel"].put(m.twist_stamped(u[0], u[1], now, f"{self.id}/base_link"), now)
+        self._cmd_ns = now
         axle = x[:2] - ell * np.array([math.cos(x[2]), math.sin(x[2])])
         p["tf"].put(m.tf_message(axle[0], axle[1], x[2], now, f"{self.id}/base_link"), now)
         plan = self.agent.assumed_plan(t + 1)
@@ -317,6 +330,7 @@ class RosBridge:
             "received": dict(self.received),
             "dropped": dict(self.dropped),
             "odom_used": self.odom_used,
+            "odom_late": self.odom_late,
             "publish_ms_median": float(np.median(ms)) if ms.size else None,
             "goal": np.asarray(self.agent.p.goal, float).tolist() if self.agent is not None else None,
         }
