@@ -1,14 +1,23 @@
 """``drmpc export RUN_DIR --mcap FILE``: a run folder as MCAP with ROS 2 messages (the ``mcap`` extra).
 
-Foxglove Studio and the ROS 2 tools (``ros2 bag``'s MCAP storage) open the file. Topics, all in the frame
-``map``, stamped with the run's time t·dt:
+The file follows rosbag2's MCAP layout (profile ``ros2``, schemas ``ros2msg``, messages ``cdr``), so Foxglove
+and ``ros2 bag info|play`` (the MCAP storage plugin) take it: each channel carries rosbag2's metadata,
+``offered_qos_profiles`` (YAML, Jazzy's form: reliable, volatile, keep last 10, infinite durations) and
+``topic_type_hash`` (REP-2016 ``RIHS01_...``). Message definitions, hashes and CDR come from ``rosbags``
+(its Jazzy type store), not from copies kept here. Topics, all in the frame ``map``, the names the live
+``--ros`` interface uses:
 
-* ``/drmpc/<agent>/pose``       ``geometry_msgs/PoseStamped``  the head point and heading at every instant
-* ``/drmpc/<agent>/body``       ``geometry_msgs/PolygonStamped`` the body polygon at every instant
-* ``/drmpc/<agent>/trajectory`` ``nav_msgs/Path``              the path driven so far, at every instant
-* ``/drmpc/<agent>/plan``       ``nav_msgs/Path``              the nominal plan applied at each step (when the
-  folder has ``plans.csv``, as ``drmpc launch`` writes)
-* ``/drmpc/obstacles/<id>``     ``geometry_msgs/PolygonStamped`` every obstacle, at every instant
+* ``/<agent>/pose``       ``geometry_msgs/PoseStamped``    the head point and heading at every instant
+* ``/<agent>/body``       ``geometry_msgs/PolygonStamped`` the body polygon at every instant
+* ``/<agent>/trajectory`` ``nav_msgs/Path``                the path driven so far, at every instant
+* ``/<agent>/cmd_vel``    ``geometry_msgs/TwistStamped``   the input applied at each step
+* ``/<agent>/plan``       ``nav_msgs/Path``                the nominal plan applied at each step (when the
+  folder has ``plans.csv``, as ``drmpc run`` and ``drmpc launch`` write)
+* ``/drmpc/obstacles/<id>`` ``geometry_msgs/PolygonStamped`` every obstacle, at every instant
+
+**Time**: the run's own clock. Step t is stamped (header and MCAP log time) ``t * dt`` after the run's
+start, which is time 0: the first messages are at 0 ns. (Earlier versions started at 1 s; a player that
+treats a zero stamp as unset can shift the bag with ``ros2 bag play --start-offset``.)
 """
 
 from __future__ import annotations
@@ -23,63 +32,44 @@ import numpy as np
 
 from ..errors import MissingExtra
 
-_HEADER = """builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec"""
+POSE = "geometry_msgs/msg/PoseStamped"
+PATH = "nav_msgs/msg/Path"
+POLYGON = "geometry_msgs/msg/PolygonStamped"
+TWIST = "geometry_msgs/msg/TwistStamped"
+#: the message types of the export
+MSGTYPES = (POSE, PATH, POLYGON, TWIST)
+#: ``offered_qos_profiles`` of every channel: rosbag2's YAML (version 9, Jazzy) of a reliable, volatile,
+#: keep-last-10 publisher with infinite deadline, lifespan and lease (RMW_DURATION_INFINITE)
+OFFERED_QOS = """- history: keep_last
+  depth: 10
+  reliability: reliable
+  durability: volatile
+  deadline:
+    sec: 9223372036
+    nsec: 854775807
+  lifespan:
+    sec: 9223372036
+    nsec: 854775807
+  liveliness: automatic
+  liveliness_lease_duration:
+    sec: 9223372036
+    nsec: 854775807
+  avoid_ros_namespace_conventions: false"""
 
-_POSE = """geometry_msgs/Point position
-geometry_msgs/Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w"""
 
-#: ROS 2 message definitions (the concatenated form MCAP's ``ros2msg`` schema encoding uses)
-MSGDEFS: dict[str, str] = {
-    "geometry_msgs/msg/PoseStamped": f"""std_msgs/Header header
-geometry_msgs/Pose pose
-================================================================================
-MSG: std_msgs/Header
-{_HEADER}
-================================================================================
-MSG: geometry_msgs/Pose
-{_POSE}""",
-    "nav_msgs/msg/Path": f"""std_msgs/Header header
-geometry_msgs/PoseStamped[] poses
-================================================================================
-MSG: std_msgs/Header
-{_HEADER}
-================================================================================
-MSG: geometry_msgs/PoseStamped
-std_msgs/Header header
-geometry_msgs/Pose pose
-================================================================================
-MSG: geometry_msgs/Pose
-{_POSE}""",
-    "geometry_msgs/msg/PolygonStamped": f"""std_msgs/Header header
-geometry_msgs/Polygon polygon
-================================================================================
-MSG: std_msgs/Header
-{_HEADER}
-================================================================================
-MSG: geometry_msgs/Polygon
-geometry_msgs/Point32[] points
-================================================================================
-MSG: geometry_msgs/Point32
-float32 x
-float32 y
-float32 z""",
-}
+def _typestore() -> Any:
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise MissingExtra("mcap", "rosbags", "drmpc export --mcap") from None
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def msgdefs() -> dict[str, str]:
+    """The ``ros2msg`` definitions (concatenated, as rosbag2 writes them) of the exported types, from rosbags."""
+    ts = _typestore()
+    return {t: str(ts.generate_msgdef(t, ros_version=2)[0]) for t in MSGTYPES}
+
 
 PLAN_COLUMNS = ("step", "agent", "k", "x", "y", "theta")
 
@@ -112,41 +102,50 @@ def read_plans_csv(path: str | os.PathLike[str]) -> dict[tuple[int, str], np.nda
     return {k: np.asarray(v, float) for k, v in out.items()}
 
 
-def _stamp(t: float) -> dict[str, int]:
-    sec = int(math.floor(t))
-    return {"sec": sec, "nanosec": int(round((t - sec) * 1e9))}
+class _Messages:
+    """rosbags message objects of the exported types."""
 
+    def __init__(self, ts: Any) -> None:
+        self.ts, T = ts, ts.types
+        self.T = T
 
-def _pose(x: float, y: float, th: float, t: float) -> dict[str, Any]:
-    return {
-        "header": {"stamp": _stamp(t), "frame_id": "map"},
-        "pose": {
-            "position": {"x": float(x), "y": float(y), "z": 0.0},
-            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(th / 2.0), "w": math.cos(th / 2.0)},
-        },
-    }
+    def stamp(self, ns: int) -> Any:
+        return self.T["builtin_interfaces/msg/Time"](sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
+    def header(self, ns: int) -> Any:
+        return self.T["std_msgs/msg/Header"](stamp=self.stamp(ns), frame_id="map")
 
-def _polygon(vertices: np.ndarray, t: float) -> dict[str, Any]:
-    return {
-        "header": {"stamp": _stamp(t), "frame_id": "map"},
-        "polygon": {"points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in vertices]},
-    }
+    def pose(self, x: float, y: float, th: float, ns: int) -> Any:
+        T = self.T
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2.0), w=math.cos(th / 2.0)),
+        )
+        return T[POSE](header=self.header(ns), pose=pose)
 
+    def polygon(self, vertices: np.ndarray, ns: int) -> Any:
+        T = self.T
+        pts = [T["geometry_msgs/msg/Point32"](x=float(x), y=float(y), z=0.0) for x, y in vertices]
+        return T[POLYGON](header=self.header(ns), polygon=T["geometry_msgs/msg/Polygon"](points=pts))
 
-def _path(states: np.ndarray, times: np.ndarray, t: float) -> dict[str, Any]:
-    return {
-        "header": {"stamp": _stamp(t), "frame_id": "map"},
-        "poses": [_pose(s[0], s[1], s[2], float(tk)) for s, tk in zip(states, times, strict=True)],
-    }
+    def path(self, states: np.ndarray, stamps: list[int], ns: int) -> Any:
+        poses = [self.pose(s[0], s[1], s[2], tk) for s, tk in zip(states, stamps, strict=True)]
+        return self.T[PATH](header=self.header(ns), poses=poses)
+
+    def twist(self, v: float, w: float, ns: int) -> Any:
+        T = self.T
+        V3 = T["geometry_msgs/msg/Vector3"]
+        tw = T["geometry_msgs/msg/Twist"](linear=V3(x=float(v), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(w)))
+        return T[TWIST](header=self.header(ns), twist=tw)
 
 
 def export_mcap(run_dir: str | os.PathLike[str], mcap_file: str | os.PathLike[str]) -> dict[str, Any]:
     """Write the run folder ``run_dir`` as MCAP; returns ``{"messages": n, "topics": {topic: count}}``."""
+    ts = _typestore()
     try:
-        from mcap_ros2.writer import Writer
+        from mcap.writer import Writer
     except ImportError:
-        raise MissingExtra("mcap", "mcap-ros2-support", "drmpc export --mcap") from None
+        raise MissingExtra("mcap", "mcap", "drmpc export --mcap") from None
     from ..errors import ScenarioError
     from ..scenario import load_scenario
     from .runlog import read_trajectory_csv
@@ -158,34 +157,43 @@ def export_mcap(run_dir: str | os.PathLike[str], mcap_file: str | os.PathLike[st
     sc = load_scenario(run / "scenario.yaml")
     traj = read_trajectory_csv(run / "trajectory.csv")
     plans = read_plans_csv(run / "plans.csv") if (run / "plans.csv").is_file() else {}
-    ids, states = traj["agent_ids"], traj["states"]
+    ids, states, inputs = traj["agent_ids"], traj["states"], traj["inputs"]
     bodies = {a.id: a.body for a in sc.agents}
-    t0 = 1.0  # stamps start at 1 s (some tools treat a zero stamp as unset)
-    times = t0 + np.arange(states.shape[1]) * sc.dt
+    dt_ns = int(round(sc.dt * 1e9))
+    M = _Messages(ts)
+    defs = msgdefs()
     counts: dict[str, int] = {}
     out = Path(mcap_file)
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "wb") as fh:
         w = Writer(fh)
-        schema = {name: w.register_msgdef(name, text) for name, text in MSGDEFS.items()}
+        w.start(profile="ros2", library="drmpc")
+        schema = {t: w.register_schema(name=t, encoding="ros2msg", data=defs[t].encode()) for t in MSGTYPES}
+        channels: dict[str, int] = {}
 
-        def put(topic: str, kind: str, msg: dict[str, Any], t: float) -> None:
-            ns = int(round(t * 1e9))
-            w.write_message(topic, schema[kind], msg, log_time=ns, publish_time=ns, sequence=counts.get(topic, 0))
-            counts[topic] = counts.get(topic, 0) + 1
+        def put(topic: str, kind: str, msg: Any, ns: int) -> None:
+            if topic not in channels:
+                meta = {"offered_qos_profiles": OFFERED_QOS, "topic_type_hash": str(ts.hash_rihs01(kind))}
+                channels[topic] = w.register_channel(topic, "cdr", schema[kind], meta)
+            n = counts.get(topic, 0)
+            w.add_message(channels[topic], ns, bytes(ts.serialize_cdr(msg, kind)), ns, sequence=n)
+            counts[topic] = n + 1
 
-        for n, t in enumerate(times):
+        T1 = states.shape[1]
+        for n in range(T1):
+            ns = n * dt_ns  # the run's clock: step 0 at 0
             for o in sc.obstacles:
-                put(f"/drmpc/obstacles/{o.id}", "geometry_msgs/msg/PolygonStamped", _polygon(o.polytope.vertices, t), t)
+                put(f"/drmpc/obstacles/{o.id}", POLYGON, M.polygon(o.polytope.vertices, ns), ns)
             for i, aid in enumerate(ids):
                 x, y, th = states[i, n]
-                put(f"/drmpc/{aid}/pose", "geometry_msgs/msg/PoseStamped", _pose(x, y, th, t), t)
+                put(f"/{aid}/pose", POSE, M.pose(x, y, th, ns), ns)
                 world = bodies[aid].transform(np.array([x, y]), float(th)).vertices
-                put(f"/drmpc/{aid}/body", "geometry_msgs/msg/PolygonStamped", _polygon(world, t), t)
-                put(f"/drmpc/{aid}/trajectory", "nav_msgs/msg/Path", _path(states[i, : n + 1], times[: n + 1], t), t)
+                put(f"/{aid}/body", POLYGON, M.polygon(world, ns), ns)
+                put(f"/{aid}/trajectory", PATH, M.path(states[i, : n + 1], [k * dt_ns for k in range(n + 1)], ns), ns)
+                if n < inputs.shape[1]:
+                    put(f"/{aid}/cmd_vel", TWIST, M.twist(inputs[i, n, 0], inputs[i, n, 1], ns), ns)
                 plan = plans.get((n, aid))
                 if plan is not None:
-                    ptimes = t + np.arange(len(plan)) * sc.dt
-                    put(f"/drmpc/{aid}/plan", "nav_msgs/msg/Path", _path(plan, ptimes, t), t)
+                    put(f"/{aid}/plan", PATH, M.path(plan, [ns + k * dt_ns for k in range(len(plan))], ns), ns)
         w.finish()
     return {"messages": sum(counts.values()), "topics": counts}
