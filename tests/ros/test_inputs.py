@@ -132,7 +132,7 @@ def test_goal_pose_moves_the_goal_safely_bad_ones_are_dropped_and_odometry_is_th
     assert summary["verdict"] == "safe"
     kinds = [(e["agent"], e["kind"]) for e in log.events]
     assert ("a1", "ros_goal") in kinds and ("a1", "goal_applied") in kinds
-    assert not [k for k in kinds if k[1] == "fallback_infeasible"]
+    assert not [k for k in kinds if k[1] in ("fallback", "fallback_infeasible", "odom_late")], kinds
     # a1 went to the new goal (0.99 m from its scenario goal), the others to theirs
     final = log.states[:, -1, :2]
     assert np.linalg.norm(final[0] - new_goal) < 0.05, final[0]
