@@ -144,6 +144,9 @@ class RosBridge:
         except self.zenoh.ZError as exc:
             raise BusError(f"--ros-router {router!r}: cannot open the ROS 2 Zenoh session: {exc}") from None
         self.zid = str(self.session.info.zid())
+        self.router = router
+        #: a router was reached when the session opened (else Zenoh keeps trying; ROS sees nothing until then)
+        self.connected = bool(list(self.session.info.routers_zid()))
         self._ids = 0
         self._lock = threading.Condition()
         self._goal: np.ndarray | None = None
@@ -193,6 +196,11 @@ class RosBridge:
             self.pubs[name] = _Pub(self, topic, kind, qos)
         self._subscribe("goal", f"{ns}/goal_pose", m.POSE)
         self._subscribe("odom", f"{ns}/odom", m.ODOMETRY)
+        if not self.connected:
+            node.log(
+                f"{self.id}: no Zenoh router at {self.router} yet (is rmw_zenohd running there?): ROS 2 nodes see "
+                "this agent once one is reachable"
+            )
 
     def _subscribe(self, what: str, topic: str, msgtype: str) -> None:
         h = m.type_hash(msgtype)
@@ -329,6 +337,7 @@ class RosBridge:
         return {
             "received": dict(self.received),
             "dropped": dict(self.dropped),
+            "router_reached_at_start": self.connected,
             "odom_used": self.odom_used,
             "odom_late": self.odom_late,
             "publish_ms_median": float(np.median(ms)) if ms.size else None,
