@@ -34,6 +34,7 @@ def test_launch_paper_ros_is_seen_by_an_rmw_zenoh_subscriber(tmp_path, ros_route
             ros.subscribe(f"/{a}/pose", POSE)
             ros.subscribe(f"/{a}/plan", PATH)
             ros.subscribe(f"/{a}/cmd_vel", TWIST)
+        ros.subscribe("/drmpc/markers", MARKERS, latched=True)
         out = tmp_path / "run"
         code = main(["launch", "paper", "--ros", "--ros-router", ep, "--out", str(out), "--no-figures", "--quiet"])
         assert code == 0
@@ -81,3 +82,6 @@ def test_launch_paper_ros_is_seen_by_an_rmw_zenoh_subscriber(tmp_path, ros_route
         assert subs[f"/{a}/goal_pose"]["type"] == dds_name(POSE)
         assert subs[f"/{a}/odom"]["hash"] == TS.hash_rihs01("nav_msgs/msg/Odometry")
     assert graph["/drmpc/markers"]["durability"] == 1 and graph["/drmpc/markers"]["depth"] == 1  # latched
+    spaces = {mk.ns for s in ros.samples["/drmpc/markers"] for mk in s["msg"].markers}
+    assert spaces == {"obstacles", *(f"{a}/{k}" for a in ids for k in ("body", "announced"))}
+    assert len(ros.samples["/drmpc/markers"]) == T * len(ids)

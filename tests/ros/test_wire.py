@@ -75,3 +75,29 @@ def test_odometry_is_the_axle_and_the_state_is_the_head_point():
     msg = messages.decode(messages.encode(messages.odometry(*axle, th, 5, "a1/base_link")), messages.ODOMETRY)
     x, frame, ns = messages.state_from_odometry(msg, ell)
     assert x == pytest.approx([*head, th], abs=1e-12) and frame == "map" and ns == 5
+
+
+def test_latched_markers_reach_a_subscriber_that_joins_later(ros_router):
+    pytest.importorskip("zenoh")
+    from rmw_listener import RmwListener
+
+    from drmpc.exchange import MemoryHub
+    from drmpc.ros import RosBridge
+    from drmpc.run import AgentNode
+    from drmpc.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    node = AgentNode(sc, "a2", MemoryHub().connect("a2"), ros=RosBridge("a2", router=ros_router))
+    node.initialise(node.compute_initial())
+    x = sc.agents[1].start_array
+    node.ros.publish_step(0, x, [0.0, 0.0], node.agent.Xhat)
+    late = RmwListener(ros_router)
+    try:
+        late.subscribe("/drmpc/markers", "visualization_msgs/msg/MarkerArray", latched=True)
+        assert late.wait(lambda: len(late.samples["/drmpc/markers"]) == 1, 10.0)
+        (got,) = late.samples["/drmpc/markers"]
+        assert {mk.ns for mk in got["msg"].markers} == {"a2/body", "a2/announced", "obstacles"}
+        assert got["seq"] == 1
+    finally:
+        late.close()
+        node.close()
