@@ -83,12 +83,17 @@ def parse_token(key: str) -> dict[str, Any] | None:
 class RmwListener:
     """A ROS 2 process on rmw_zenoh: a peer connected to the router, its graph cache, subscriptions."""
 
-    def __init__(self, endpoint: str, domain: int = 0) -> None:
-        cfg = zenoh.Config()
-        cfg.insert_json5("mode", '"peer"')
-        cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        cfg.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
-        cfg.insert_json5("scouting/multicast/enabled", "false")
+    def __init__(self, endpoint: str | None, domain: int = 0, config: str | None = None) -> None:
+        """A session connected to the router at ``endpoint``, or configured by the file ``config``
+        (what ``ZENOH_SESSION_CONFIG_URI`` gives rmw_zenoh)."""
+        if config is not None:
+            cfg = zenoh.Config.from_file(str(config))
+        else:
+            cfg = zenoh.Config()
+            cfg.insert_json5("mode", '"peer"')
+            cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+            cfg.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+            cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("timestamping/enabled", "true")
         self.session = zenoh.open(cfg)
         self.zid = str(self.session.info.zid())

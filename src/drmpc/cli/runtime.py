@@ -96,8 +96,8 @@ def _ros_flags(args: argparse.Namespace) -> list[str]:
 
     domain, router = args.ros_domain, args.ros_router
     if not args.ros:
-        if domain is not None or router is not None:
-            raise UsageError("--ros-domain/--ros-router: add --ros (they configure the ROS 2 interface)")
+        if domain is not None or router is not None or getattr(args, "ros_zenoh", None) is not None:
+            raise UsageError("--ros-domain/--ros-router/--ros-zenoh: add --ros (they configure the ROS 2 interface)")
         return []
     if domain is not None and not 0 <= domain <= 232:
         raise UsageError(f"--ros-domain: a ROS domain id (ROS_DOMAIN_ID) is 0..232, found {domain}")
@@ -117,7 +117,10 @@ def _ros_bridge(args: argparse.Namespace) -> Any:
         return None
     from ..ros import DEFAULT_ROUTER, RosBridge
 
-    return RosBridge(args.id, domain=args.ros_domain or 0, router=args.ros_router or DEFAULT_ROUTER)
+    config = getattr(args, "ros_zenoh", None)
+    if config is not None and not Path(config).is_file():
+        raise UsageError(f"--ros-zenoh: {config} not found (drmpc zenoh-config --tls --ros writes ros/<id>.json5)")
+    return RosBridge(args.id, domain=args.ros_domain or 0, router=args.ros_router or DEFAULT_ROUTER, config=config)
 
 
 # ------------------------------------------------------------------------------------------------- agent
@@ -378,6 +381,11 @@ def cmd_zenoh_config(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     hosts = _pairs(args.host, "--host")
     names = ["recorder", *sc.agent_ids]
+    if args.ros and not args.tls:
+        raise UsageError("--ros: add --tls (the ROS side's files are TLS certificates and access rules)")
+    if args.ros_domain is not None and not 0 <= args.ros_domain <= 232:
+        raise UsageError(f"--ros-domain: a ROS domain id (ROS_DOMAIN_ID) is 0..232, found {args.ros_domain}")
+    ros_host = hosts.pop("ros-router", args.default_host) if args.ros else None
     for name in hosts:
         if name not in names:
             raise UsageError(f"--host {name}: not the recorder or an agent ({', '.join(names)})")
@@ -391,6 +399,13 @@ def cmd_zenoh_config(args: argparse.Namespace) -> int:
         default_host=args.default_host,
         base_port=args.base_port,
     )
+    if args.ros:
+        from ..ros import write_ros_configs
+
+        port = args.base_port + len(names)
+        folder = Path(args.out) / "ros"
+        ros = write_ros_configs(sc.agent_ids, folder, domain=args.ros_domain or 0, host=ros_host, port=port)
+        paths.update({f"ros/{k}": v for k, v in ros.items()})
     print(f"drmpc zenoh-config: {len(paths)} files in {args.out}/ for run {args.run!r}")
     for name in sorted(paths):
         print(f"  {paths[name]}")
@@ -411,10 +426,12 @@ def cmd_export(args: argparse.Namespace) -> int:
 def add_commands(sub: Any) -> None:
     """Register ``agent``, ``launch``, ``record``, ``zenoh-config`` and ``export`` on the sub-parsers."""
 
-    def ros_args(p: argparse.ArgumentParser) -> None:
+    def ros_args(p: argparse.ArgumentParser, agent: bool = False) -> None:
         p.add_argument("--ros", action="store_true", help="ROS 2 on rmw_zenoh: poses, plans, markers; goal_pose, odom")
         p.add_argument("--ros-domain", type=int, metavar="D", help="ROS_DOMAIN_ID of the ROS 2 side (default 0)")
         p.add_argument("--ros-router", metavar="ENDPOINT", help="the Zenoh router (default tcp/127.0.0.1:7447)")
+        if agent:
+            p.add_argument("--ros-zenoh", metavar="CONFIG", help="the ROS side's Zenoh config (zenoh-config --ros)")
 
     def zenoh_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--zenoh", metavar="CONFIG", help="Zenoh configuration file (JSON5), e.g. from zenoh-config")
@@ -440,7 +457,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--bad-record", type=int, metavar="STEP", help="fault injection: publish a malformed record")
     p.add_argument("--log-dir", metavar="DIR", help="keep this agent's own records in DIR/<id>.records")
     p.add_argument("--quiet", action="store_true", help="no per-step lines")
-    ros_args(p)
+    ros_args(p, agent=True)
     p.set_defaults(func=_guard(cmd_agent))
 
     p = sub.add_parser(
@@ -491,6 +508,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--host", action="append", metavar="NAME:ADDRESS", help="address of an agent's machine")
     p.add_argument("--default-host", default="127.0.0.1", help="address of every other process (loopback)")
     p.add_argument("--base-port", type=int, default=7447, help="recorder port; agent k listens on base + k")
+    p.add_argument("--ros", action="store_true", help="with --tls: also ros/ (ROS 2 router, agents, nodes; ACL)")
+    p.add_argument("--ros-domain", type=int, metavar="D", help="ROS_DOMAIN_ID the ROS access rules name (default 0)")
     p.set_defaults(func=_guard(cmd_zenoh_config))
 
     p = sub.add_parser("export", help="write a run folder as MCAP with ROS 2 messages (mcap extra)")

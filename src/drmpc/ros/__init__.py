@@ -3,10 +3,12 @@
 :mod:`~drmpc.ros.wire` is rmw_zenoh's wire format (keys, liveliness tokens, QoS chunk, attachment),
 :mod:`~drmpc.ros.messages` the ROS 2 messages through rosbags (CDR, type hashes, definitions),
 :mod:`~drmpc.ros.goal` how a goal from ROS is applied safely, :mod:`~drmpc.ros.bridge` the node one agent
-runs (``drmpc agent|launch ... --ros``). README, "ROS 2".
+runs (``drmpc agent|launch ... --ros``), :mod:`~drmpc.ros.access` the TLS and access rules of the ROS side
+(``drmpc zenoh-config --tls --ros``). README, "ROS 2".
 """
 
 from . import messages, wire
+from .access import ros_acl, write_ros_configs
 from .bridge import (
     DEFAULT_ROUTER,
     MAX_AGE_S,
@@ -28,6 +30,8 @@ __all__ = [
     "grown_outline",
     "messages",
     "mitre_directions",
+    "ros_acl",
     "ros_config",
     "wire",
+    "write_ros_configs",
 ]

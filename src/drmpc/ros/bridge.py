@@ -129,7 +129,9 @@ class RosBridge:
     """The ROS 2 side of one agent. Build, :meth:`bind` to its :class:`~drmpc.run.AgentNode`, then the node
     calls :meth:`measure`, :meth:`steer` and :meth:`publish_step` every step and :meth:`close` at the end."""
 
-    def __init__(self, agent_id: str, *, domain: int = 0, router: str = DEFAULT_ROUTER) -> None:
+    def __init__(
+        self, agent_id: str, *, domain: int = 0, router: str = DEFAULT_ROUTER, config: str | None = None
+    ) -> None:
         from ..exchange import require_zenoh
 
         if not 0 <= int(domain) <= 232:
@@ -140,9 +142,19 @@ class RosBridge:
         self.domain = int(domain)
         self.namespace, self.node = f"/{agent_id}", "drmpc"
         try:
-            self.session = self.zenoh.open(ros_config(router))
+            if config is None:
+                cfg = ros_config(router)
+            else:  # e.g. ros/<id>.json5 of drmpc zenoh-config --tls --ros: the file decides
+                from ..exchange import make_config
+
+                cfg = make_config(config)
+                cfg.insert_json5("timestamping/enabled", "true")
+                eps = json.loads(cfg.get_json("connect/endpoints")) or []
+                eps = [e for v in eps.values() for e in v] if isinstance(eps, dict) else eps
+                router = ",".join(eps) or "(none configured)"
+            self.session = self.zenoh.open(cfg)
         except self.zenoh.ZError as exc:
-            raise BusError(f"--ros-router {router!r}: cannot open the ROS 2 Zenoh session: {exc}") from None
+            raise BusError(f"the ROS 2 Zenoh session ({config or router}) cannot open: {exc}") from None
         self.zid = str(self.session.info.zid())
         self.router = router
         #: a router was reached when the session opened (else Zenoh keeps trying; ROS sees nothing until then)
