@@ -52,7 +52,8 @@ def test_mcap_round_trip(tmp_path):
             assert channel.metadata["topic_type_hash"] == TS.hash_rihs01(schema.name)
             (qos,) = yaml.safe_load(channel.metadata["offered_qos_profiles"])
             assert qos["reliability"] == "reliable" and qos["durability"] == "volatile" and qos["depth"] == 10
-            assert TS.deserialize_cdr(message.data, schema.name).header.frame_id == "map"
+            frame = TS.deserialize_cdr(message.data, schema.name).header.frame_id
+            assert frame == (channel.topic.split("/")[1] + "/base_link" if channel.topic.endswith("cmd_vel") else "map")
             if channel.topic.endswith("/pose"):
                 poses[(channel.topic, counts[channel.topic] - 1)] = (decoded, message.log_time)
     A, M = 4, 2

@@ -37,7 +37,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"seed {sc.seed})" + ("" if plant is None else f", plant {plant}")
     )
     prog = Progress(enabled=not args.quiet and (sys.stderr.isatty() or args.progress))
-    log = run(sc, workers=args.workers, force=args.force, progress=prog, plant=plant)
+    live = None
+    if args.foxglove:  # the live view (drmpc.ros.LiveView); its MCAP is a by-product in the run folder
+        from ..design import derive_params
+        from ..ros import LiveView
+
+        out.mkdir(parents=True, exist_ok=True)
+        live = LiveView(
+            sc, derive_params(sc)[0], host=args.foxglove_host, port=args.foxglove_port, mcap=out / "live.mcap"
+        )
+        print(f"  Foxglove: ws://{args.foxglove_host}:{live.port} (and {out / 'live.mcap'})")
+    try:
+        log = run(
+            sc, workers=args.workers, force=args.force, progress=prog if live is None else live.chain(prog), plant=plant
+        )
+    finally:
+        if live is not None:
+            live.close()
     if log.events and any(e.get("detail") == "injected failure" for e in log.events):
         hits = [f"{e['agent']}@{e['step']}" for e in log.events if e.get("detail") == "injected failure"]
         print(f"  injected solver failures ({len(hits)}): {', '.join(hits)}; the fallback of §9 ran each time")
@@ -149,6 +165,9 @@ def add_run(sub: Any) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.add_argument("--foxglove", action="store_true", help="live view in Foxglove (foxglove extra), plus live.mcap")
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="the Foxglove server's address (loopback)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="the Foxglove server's port (0: any free)")
     p.set_defaults(func=cmd_run)
 
 

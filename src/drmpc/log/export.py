@@ -4,13 +4,13 @@ The file follows rosbag2's MCAP layout (profile ``ros2``, schemas ``ros2msg``, m
 and ``ros2 bag info|play`` (the MCAP storage plugin) take it: each channel carries rosbag2's metadata,
 ``offered_qos_profiles`` (YAML, Jazzy's form: reliable, volatile, keep last 10, infinite durations) and
 ``topic_type_hash`` (REP-2016 ``RIHS01_...``). Message definitions, hashes and CDR come from ``rosbags``
-(its Jazzy type store), not from copies kept here. Topics, all in the frame ``map``, the names the live
-``--ros`` interface uses:
+(its Jazzy type store), not from copies kept here. Topics, in the frame ``map`` (``cmd_vel``: the robot's),
+the names the live ``--ros`` interface uses:
 
 * ``/<agent>/pose``       ``geometry_msgs/PoseStamped``    the head point and heading at every instant
 * ``/<agent>/body``       ``geometry_msgs/PolygonStamped`` the body polygon at every instant
 * ``/<agent>/trajectory`` ``nav_msgs/Path``                the path driven so far, at every instant
-* ``/<agent>/cmd_vel``    ``geometry_msgs/TwistStamped``   the input applied at each step
+* ``/<agent>/cmd_vel``    ``geometry_msgs/TwistStamped``   the input applied at each step (frame ``<agent>/base_link``)
 * ``/<agent>/plan``       ``nav_msgs/Path``                the nominal plan applied at each step (when the
   folder has ``plans.csv``, as ``drmpc run`` and ``drmpc launch`` write)
 * ``/drmpc/obstacles/<id>`` ``geometry_msgs/PolygonStamped`` every obstacle, at every instant
@@ -112,8 +112,8 @@ class _Messages:
     def stamp(self, ns: int) -> Any:
         return self.T["builtin_interfaces/msg/Time"](sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
-    def header(self, ns: int) -> Any:
-        return self.T["std_msgs/msg/Header"](stamp=self.stamp(ns), frame_id="map")
+    def header(self, ns: int, frame: str = "map") -> Any:
+        return self.T["std_msgs/msg/Header"](stamp=self.stamp(ns), frame_id=frame)
 
     def pose(self, x: float, y: float, th: float, ns: int) -> Any:
         T = self.T
@@ -132,11 +132,11 @@ class _Messages:
         poses = [self.pose(s[0], s[1], s[2], tk) for s, tk in zip(states, stamps, strict=True)]
         return self.T[PATH](header=self.header(ns), poses=poses)
 
-    def twist(self, v: float, w: float, ns: int) -> Any:
+    def twist(self, v: float, w: float, ns: int, frame: str) -> Any:
         T = self.T
         V3 = T["geometry_msgs/msg/Vector3"]
         tw = T["geometry_msgs/msg/Twist"](linear=V3(x=float(v), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(w)))
-        return T[TWIST](header=self.header(ns), twist=tw)
+        return T[TWIST](header=self.header(ns, frame), twist=tw)
 
 
 def export_mcap(run_dir: str | os.PathLike[str], mcap_file: str | os.PathLike[str]) -> dict[str, Any]:
@@ -191,7 +191,8 @@ def export_mcap(run_dir: str | os.PathLike[str], mcap_file: str | os.PathLike[st
                 put(f"/{aid}/body", POLYGON, M.polygon(world, ns), ns)
                 put(f"/{aid}/trajectory", PATH, M.path(states[i, : n + 1], [k * dt_ns for k in range(n + 1)], ns), ns)
                 if n < inputs.shape[1]:
-                    put(f"/{aid}/cmd_vel", TWIST, M.twist(inputs[i, n, 0], inputs[i, n, 1], ns), ns)
+                    cmd = M.twist(inputs[i, n, 0], inputs[i, n, 1], ns, f"{aid}/base_link")
+                    put(f"/{aid}/cmd_vel", TWIST, cmd, ns)
                 plan = plans.get((n, aid))
                 if plan is not None:
                     put(f"/{aid}/plan", PATH, M.path(plan, [ns + k * dt_ns for k in range(len(plan))], ns), ns)

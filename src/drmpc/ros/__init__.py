@@ -4,7 +4,8 @@
 :mod:`~drmpc.ros.messages` the ROS 2 messages through rosbags (CDR, type hashes, definitions),
 :mod:`~drmpc.ros.goal` how a goal from ROS is applied safely, :mod:`~drmpc.ros.bridge` the node one agent
 runs (``drmpc agent|launch ... --ros``), :mod:`~drmpc.ros.access` the TLS and access rules of the ROS side
-(``drmpc zenoh-config --tls --ros``). README, "ROS 2".
+(``drmpc zenoh-config --tls --ros``), :mod:`~drmpc.ros.foxglove` the live view (``drmpc run --foxglove``).
+README, "ROS 2".
 """
 
 from . import messages, wire
@@ -18,6 +19,7 @@ from .bridge import (
     mitre_directions,
     ros_config,
 )
+from .foxglove import LiveView, require_foxglove
 from .goal import FRACTIONS, GoalSteer
 
 __all__ = [
@@ -25,11 +27,13 @@ __all__ = [
     "FRACTIONS",
     "MAX_AGE_S",
     "GoalSteer",
+    "LiveView",
     "RosBridge",
     "announced_outlines",
     "grown_outline",
     "messages",
     "mitre_directions",
+    "require_foxglove",
     "ros_acl",
     "ros_config",
     "wire",
