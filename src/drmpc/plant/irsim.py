@@ -165,7 +165,7 @@ class IrsimPlant:
     streams are :class:`Plant`'s (:attr:`rngs`), so both plants draw the same w for the same scenario.
     """
 
-    def __init__(self, scenario: Scenario, substeps: int | None = None) -> None:
+    def __init__(self, scenario: Scenario, substeps: int | None = None, draw_every: int = 1) -> None:
         if substeps is None:
             substeps = auto_substeps(scenario)
         if int(substeps) != substeps or substeps < 1:
@@ -174,7 +174,7 @@ class IrsimPlant:
         self.scenario = scenario
         self.substeps = int(substeps)
         self.step_time = scenario.dt / self.substeps
-        self.reference = Plant(scenario)
+        self.reference = Plant(scenario, draw_every=draw_every)  # draw_every: see Plant
         self.rngs = self.reference.rngs
         self.ells = self.reference.ells
         self.bodies = self.reference.bodies

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,19 +24,45 @@ class Plant:
     ``uniform`` and ``bound`` draws use one stream per agent (:func:`agent_rng`), so :meth:`step` gives a
     robot in its own process exactly what :meth:`step_all` gives it here. The ``adversarial`` draw depends
     on every robot's pose and is only available through :meth:`step_all`.
+
+    ``draw_every = k > 1`` is the plant of a controller that runs k times faster than the disturbance
+    period (``scenario.dt`` is then the control period, the period of W is ``k * scenario.dt``): each draw
+    from W is made at the first of k consecutive steps, from the same stream as with k = 1, and ``w / k`` is
+    added at each of the k steps, so every rate sees the same w(0), w(1), ... per period, spread evenly over
+    it. The adversarial draw is made at the first step's nominal next poses and held for the period.
+    :attr:`draws` keeps the draws per agent (each of them once).
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, draw_every: int = 1) -> None:
+        if int(draw_every) != draw_every or draw_every < 1:
+            raise ValueError(f"draw_every must be a positive integer, got {draw_every!r}")
         self.scenario = scenario
+        self.draw_every = int(draw_every)
         self.rngs = [agent_rng(scenario, a.id) for a in scenario.agents]
         self.ells = [a.robot.offset for a in scenario.agents]
         self.bodies = [a.body for a in scenario.agents]
         self.obstacles = [o.polytope for o in scenario.obstacles]
+        A = len(self.rngs)
+        #: every agent's draws from W, one per disturbance period
+        self.draws: list[list[np.ndarray]] = [[] for _ in range(A)]
+        self._calls = [0] * A
+
+    def _held(self, i: int, draw: Callable[[], np.ndarray]) -> np.ndarray:
+        """Agent i's disturbance for this step: a new draw at the first step of a period, ``draw / k`` always."""
+        if self._calls[i] % self.draw_every == 0:
+            self.draws[i].append(draw())
+        self._calls[i] += 1
+        w = self.draws[i][-1]
+        return w if self.draw_every == 1 else w / self.draw_every
 
     def disturbance(self, i: int) -> np.ndarray:
         sc = self.scenario
-        w = sample_disturbance(self.rngs[i], sc.disturbance.position, sc.disturbance.heading, sc.plant.draw)
-        return w * sc.plant.scale
+
+        def draw() -> np.ndarray:
+            w = sample_disturbance(self.rngs[i], sc.disturbance.position, sc.disturbance.heading, sc.plant.draw)
+            return w * sc.plant.scale
+
+        return self._held(i, draw)
 
     def nominal(self, i: int, xi: np.ndarray, u: np.ndarray) -> np.ndarray:
         sc = self.scenario
@@ -70,6 +97,14 @@ class Plant:
         A = len(self.rngs)
         if sc.plant.draw != "adversarial":
             return np.array([self.disturbance(i) for i in range(A)])
+        if self._calls[0] % self.draw_every == 0:
+            fresh = self._adversarial(nominal)
+            return np.array([self._held(i, lambda i=i: fresh[i]) for i in range(A)])
+        return np.array([self._held(i, lambda: np.zeros(3)) for i in range(A)])
+
+    def _adversarial(self, nominal: np.ndarray) -> np.ndarray:
+        sc = self.scenario
+        A = len(self.rngs)
         w = np.zeros((A, 3))
         for i in range(A):
             w[i], _ = adversarial_disturbance(

@@ -16,6 +16,7 @@ import platform
 import signal
 import threading
 import time
+import zlib
 from collections.abc import Callable
 from typing import Any
 
@@ -28,8 +29,9 @@ from ..design import require_guarantees
 from ..log import RunLog
 from ..plant import IrsimPlant, Plant
 from ..scenario import Scenario
+from .baselines.common import at_rate
 from .faults import failure_steps
-from .methods import prepare
+from .methods import prepare, substeps_of
 from .team import DistributedTeam, TeamController
 
 
@@ -60,9 +62,13 @@ def run(
     ``step_all``, or a callable that builds one from the scenario (called once, before the first step).
     """
     t_start = time.perf_counter()
-    plant = _make_plant(plant, scenario)  # first: a missing extra fails before anything is compiled
+    # a method with its own control rate (orca, cbf) runs k steps of dt / k per sampling period of the
+    # scenario, on a plant that spreads each period's draw from W over them (Plant(draw_every=k))
+    k = int(getattr(controller, "substeps", 1)) if controller is not None else substeps_of(scenario, method)
+    base, scenario = scenario, at_rate(scenario, k)
+    plant = _make_plant(plant, scenario, k)  # first: a missing extra fails before anything is compiled
     A = scenario.n_agents
-    T = int(steps if steps is not None else scenario.steps)
+    T = int(steps if steps is not None else base.steps) * k
     records: list[dict[int, dict[str, Any]]] = [{} for _ in range(A)]
     events: list[dict[str, Any]] = []
     x = np.array([a.start_array for a in scenario.agents], dtype=float).reshape(A, 3)
@@ -72,7 +78,7 @@ def run(
     stop.install()  # from here on a Ctrl-C stops the next solve, the initial plan's too
     ctrl = None
     try:
-        ctrl = controller or prepare(scenario, method, workers=workers)
+        ctrl = controller or prepare(base, method, workers=workers)
         method = ctrl.method
         require_guarantees(scenario, method, ctrl.report, force=force)
         failures = failure_steps(scenario, T, failures)
@@ -155,17 +161,19 @@ def run(
         meta_tail={
             "slots": [[records[i][t]["slots"] for t in range(done)] for i in range(A)],
             "plant": _plant_meta(plant, scenario, done),
+            **({"controller": ctrl.meta()} if hasattr(ctrl, "meta") else {}),
         },
         interrupted=interrupted,
     )
 
 
-def _make_plant(plant: Any, scenario: Scenario) -> Any:
-    """The plant :func:`run` drives: the scenario's own, the object given, or what the factory builds."""
+def _make_plant(plant: Any, scenario: Scenario, draw_every: int = 1) -> Any:
+    """The plant :func:`run` drives: the scenario's own, the object given, or what the factory builds
+    (``draw_every``: control steps per disturbance period, :class:`~drmpc.plant.Plant`)."""
     if plant is None or plant == "default":
-        return Plant(scenario)
+        return Plant(scenario, draw_every=draw_every)
     if plant == "irsim":
-        return IrsimPlant(scenario)
+        return IrsimPlant(scenario, draw_every=draw_every)
     if isinstance(plant, str):
         raise ValueError(f"unknown plant {plant!r}; expected 'default' (the scenario's own) or 'irsim'")
     if hasattr(plant, "step_all") and not isinstance(plant, type):  # a class is a factory
@@ -182,10 +190,14 @@ def _plant_meta(plant: Any, scenario: Scenario, steps: int) -> dict[str, Any]:
     """What the run's ``meta["plant"]`` says about the plant: its name, and for a plant that flags collisions
     itself (ir-sim) those flags per step and agent (the ``steps`` steps recorded), the objects hit and the
     inputs it clipped."""
+    source = plant if hasattr(plant, "draws") else getattr(plant, "reference", None)  # ir-sim draws with a Plant
+    common: dict[str, Any] = {}
+    if hasattr(source, "draws"):  # one draw from W per agent and disturbance period, the same for every method
+        common = {"draw_every": int(source.draw_every), "disturbance_crc32": disturbance_crc32(source.draws)}
     if type(plant) is Plant:
-        return {"name": "drmpc", "integrator": scenario.plant.integrator}
+        return {"name": "drmpc", "integrator": scenario.plant.integrator, **common}
     name = "irsim" if isinstance(plant, IrsimPlant) else getattr(plant, "name", type(plant).__name__)
-    out: dict[str, Any] = {"name": name}
+    out: dict[str, Any] = {"name": name, **common}
     if hasattr(plant, "substeps"):
         out["substeps"] = int(plant.substeps)
     flags = getattr(plant, "collisions", None)
@@ -203,6 +215,13 @@ def _plant_meta(plant: Any, scenario: Scenario, steps: int) -> dict[str, Any]:
             if int(c.get("step", 0)) < steps
         ]
     return out
+
+
+def disturbance_crc32(draws: Any) -> str:
+    """CRC-32 (8 hex digits) of the draws from W, ``(agents, periods, 3)`` float64: equal for two runs iff
+    they drew the same sequence (for one draw per step it is the CRC of the log's ``disturbance``)."""
+    arr = np.ascontiguousarray(np.asarray(draws, dtype=np.float64))
+    return f"{zlib.crc32(arr.tobytes()):08x}"
 
 
 class _StopFlag:

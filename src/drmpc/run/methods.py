@@ -11,7 +11,10 @@ from collections.abc import Callable
 from ..errors import ScenarioError
 from ..scenario import Scenario
 from .baselines.capf import CapfTeam
+from .baselines.cbf import CbfSettings, CbfTeam
 from .baselines.centralized import CentralizedTeam
+from .baselines.common import substeps_for
+from .baselines.orca import OrcaSettings, OrcaTeam
 from .team import DistributedTeam, TeamController
 
 #: ``factory(scenario, method, workers)``: a team controller, not started yet
@@ -30,13 +33,34 @@ def _centralized(scenario: Scenario, method: str, workers: int) -> TeamControlle
     return CentralizedTeam(scenario)
 
 
+def _orca(scenario: Scenario, method: str, workers: int) -> TeamController:
+    return OrcaTeam(scenario)
+
+
+def _cbf(scenario: Scenario, method: str, workers: int) -> TeamController:
+    return CbfTeam(scenario)
+
+
 #: every method, in the schema's order (:data:`drmpc.scenario.METHODS`)
 CONTROLLERS: dict[str, ControllerFactory] = {
     "robust": _distributed,
     "nominal": _distributed,
     "capf": _capf,
     "centralized": _centralized,
+    "orca": _orca,
+    "cbf": _cbf,
 }
+
+#: the control period [s] of the methods with their own rate (the others run at the scenario's dt)
+PERIODS: dict[str, float] = {"orca": OrcaSettings().period, "cbf": CbfSettings().period}
+
+
+def substeps_of(scenario: Scenario, method: str | None = None) -> int:
+    """Control steps of ``method`` (default: the scenario's) per sampling period of the scenario: 1 for the
+    MPCs and CAPF, ``dt / period`` rounded for the peers (:func:`~drmpc.run.baselines.common.substeps_for`)."""
+    method = method or scenario.controller.method
+    period = PERIODS.get(method)
+    return 1 if period is None else substeps_for(scenario.dt, period)
 
 
 def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) -> TeamController:

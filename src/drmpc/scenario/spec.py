@@ -16,8 +16,8 @@ import numpy as np
 
 from ..core import Polytope, from_vertices
 
-#: controller methods a scenario may name (``controller.method``); the last two are the baselines of §10
-METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
+#: controller methods a scenario may name (``controller.method``); the others are the baselines and peers of §10
+METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized", "orca", "cbf")
 #: error tubes (``controller.tube``): §3 componentwise bound (default) or the generic Lipschitz bound
 TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 #: how the t = 0 plan is found (``controller.initial_plan``), §9

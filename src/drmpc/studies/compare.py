@@ -54,6 +54,14 @@ METRICS: dict[str, tuple[str, str]] = {
     "solve_ms_median": ("solve ms/agent-step median", "mean"),
     "solve_ms_p95": ("solve ms/agent-step p95", "mean"),
     "fallbacks": ("fallbacks", "count"),
+    # rate-independent columns (the peers run at their own control period, docs/formulation.md §10)
+    "control_period": ("control period [s]", "mean"),
+    "success": ("successes", "count"),
+    "deadlocked_agents": ("deadlocked agents", "count"),
+    "time_to_goal": ("time to goal [s]", "mean"),
+    "path_length": ("path length per agent [m]", "mean"),
+    "cost_integral": ("cost ∫ dt", "mean"),
+    "max_input_violation_before_clipping": ("max input-bound violation before clipping", "mean"),
 }
 
 #: minimum distances whose worst run the table reports too
@@ -63,6 +71,14 @@ _WORST = (
     "min_agent_distance_continuous",
     "min_obstacle_distance_continuous",
 )
+
+#: columns whose worst run is the largest value
+_WORST_MAX = ("time_to_goal", "max_input_violation_before_clipping")
+
+#: an agent is deadlocked when it ends outside its goal radius having moved less than DEADLOCK_DISTANCE [m]
+#: over the last DEADLOCK_WINDOW [s] of the run (the whole run when shorter)
+DEADLOCK_DISTANCE = 0.1
+DEADLOCK_WINDOW = 5.0
 
 #: columns of ``runs.csv``
 RUN_COLUMNS: tuple[str, ...] = (
@@ -84,7 +100,7 @@ def _table_columns() -> tuple[str, ...]:
             cols.append(f"{key}_total")
         else:
             cols += [f"{key}_mean", f"{key}_std"]
-        if key in _WORST:
+        if key in _WORST or key in _WORST_MAX:
             cols.append(f"{key}_worst")
         if key == "steps_to_goal":
             cols.append("goal_reached_runs")
@@ -159,6 +175,35 @@ def steps_within(states: np.ndarray, goals: np.ndarray, radii: Sequence[float]) 
     return int(outside[-1] + 1) if outside.size else 0
 
 
+def deadlocked_agents(
+    states: np.ndarray,
+    goals: np.ndarray,
+    radii: Sequence[float],
+    dt: float,
+    *,
+    distance: float = DEADLOCK_DISTANCE,
+    window: float = DEADLOCK_WINDOW,
+) -> int:
+    """How many agents end outside their goal radius having moved less than ``distance`` [m] (head point,
+    straight line) over the last ``window`` seconds of ``states (A, T+1, 3)`` sampled every ``dt``."""
+    P = np.asarray(states, float)[..., :2]
+    if P.shape[1] < 2:
+        return 0
+    back = min(P.shape[1] - 1, max(1, int(round(window / dt))))
+    moved = np.linalg.norm(P[:, -1] - P[:, -1 - back], axis=-1)
+    away = np.linalg.norm(P[:, -1] - np.asarray(goals, float), axis=-1) > np.asarray(radii, float)
+    return int(np.sum(away & (moved < distance)))
+
+
+def path_lengths(log: Any) -> np.ndarray:
+    """``(A,)``: each head point's path length along the arcs of the applied inputs, ``sum dt |(v, ell omega)|``
+    (the exact unicycle's head point moves at the constant speed |B(theta) u| within a step, so this does not
+    depend on the rate; the disturbance's jumps are not counted)."""
+    U = np.asarray(log.inputs, float)
+    ell = np.array([a.robot.offset for a in log.scenario.agents], float)[:, None]
+    return np.sum(np.hypot(U[..., 0], ell * U[..., 1]), axis=1) * float(log.dt)
+
+
 def _save_capf_figures(log: Any, out: Path) -> None:
     from ..report.plots import plot_input_set, plot_inputs, plot_trajectories, save_figure
 
@@ -204,6 +249,14 @@ def run_case(
     m = metrics.summarize(log)
     robust_params, _ = derive_params(sc, "robust")
     goals = np.array([a.goal for a in sc.agents], float).reshape(-1, 2)
+    radii = [p.alpha for p in robust_params]
+    steps = steps_within(log.states, goals, radii)
+    collisions = m["collisions"] + m["safety_events"]["continuous"]["collisions"]
+    ctrl_meta = log.meta.get("controller", {}) if isinstance(log.meta, dict) else {}
+    plant_meta = log.meta.get("plant", {}) if isinstance(log.meta, dict) else {}
+    crc = plant_meta.get("disturbance_crc32") if isinstance(plant_meta, dict) else None
+    if crc is None:
+        crc = f"{zlib.crc32(np.ascontiguousarray(log.disturbance, dtype=np.float64).tobytes()):08x}"
     row.update(
         status="interrupted" if log.interrupted else "ok",
         total_cost=m["total_cost"],
@@ -217,13 +270,22 @@ def run_case(
         safe_distance_continuous=m["safety_events"]["continuous"]["d_min_violations"],
         max_state_violation=m["max_state_violation"],
         max_input_violation=m["max_input_violation"],
-        steps_to_goal=steps_within(log.states, goals, [p.alpha for p in robust_params]),
+        steps_to_goal=steps,
         solve_ms_median=(m["solve_ms"] or {}).get("median"),
         solve_ms_p95=(m["solve_ms"] or {}).get("p95"),
         fallbacks=m["fallbacks"],
         verdict=m["verdict"],
         guarantees_hold=m["guarantees_hold"],
-        disturbance_crc32=f"{zlib.crc32(np.ascontiguousarray(log.disturbance, dtype=np.float64).tobytes()):08x}",
+        disturbance_crc32=crc,
+        control_period=float(log.dt),
+        success=int(steps is not None and collisions == 0 and not log.interrupted),
+        deadlocked_agents=deadlocked_agents(log.states, goals, radii, log.dt),
+        time_to_goal=None if steps is None else steps * float(log.dt),
+        path_length=float(np.mean(path_lengths(log))) if sc.n_agents else None,
+        cost_integral=float(metrics.stage_costs(log).sum() * log.dt),
+        max_input_violation_before_clipping=float(
+            ctrl_meta.get("max_input_violation_before_clipping", m["max_input_violation"])
+        ),
     )
     if out_dir is not None:
         out = Path(out_dir)
@@ -331,6 +393,8 @@ def aggregate(rows: list[dict[str, Any]], methods: Sequence[str]) -> list[dict[s
                 t[f"{key}_std"] = float(v.std()) if v.size else None
             if key in _WORST:
                 t[f"{key}_worst"] = float(v.min()) if v.size else None
+            if key in _WORST_MAX:
+                t[f"{key}_worst"] = float(v.max()) if v.size else None
             if key == "steps_to_goal":
                 t["goal_reached_runs"] = int(v.size)
         table.append(t)
@@ -359,7 +423,9 @@ def _cell(t: dict[str, Any], key: str, kind: str, k: int) -> str:
     text = _num(mean) if k == 1 or mean is None else f"{_num(mean)} ± {_num(std, 2)}"
     if key in _WORST and k > 1 and t[f"{key}_worst"] is not None:
         text += f" (min {_num(t[f'{key}_worst'])})"
-    if key == "steps_to_goal" and t["goal_reached_runs"] < t["runs_ok"]:
+    if key in _WORST_MAX and k > 1 and t[f"{key}_worst"] is not None:
+        text += f" (max {_num(t[f'{key}_worst'])})"
+    if key in ("steps_to_goal", "time_to_goal") and t["goal_reached_runs"] < t["runs_ok"]:
         text += f" ({t['runs_ok'] - t['goal_reached_runs']} of {t['runs_ok']} not reached)"
     return text
 
@@ -402,6 +468,16 @@ def table_markdown(res: CompareResult) -> str:
         "field evaluation (capf), the whole joint solve (centralized, recorded for every agent), wall time with "
         f"{res.workers} run(s) in parallel on the machine that produced this table. Every method ran on the same "
         "disturbance sequence per seed.",
+        "",
+        "Methods with their own control rate (orca, cbf) run k steps of dt / k per sampling period (control "
+        "period column), each period's draw from W spread evenly over its k steps; their steps are their own, "
+        "so compare them in the rate-independent columns: successes (every agent within its radius α_i by the "
+        "end, no collision at or between samples), deadlocked agents (outside α_i at the end, moved less than "
+        f"{DEADLOCK_DISTANCE:g} m in the last {DEADLOCK_WINDOW:g} s), time to goal (steps to goal × control "
+        "period), path length (head point, Σ dt |(v, ℓω)| per agent, mean over agents), cost ∫ dt (the stage "
+        "costs × control period), input-bound violation before clipping (orca and cbf saturate their commands; "
+        "the other methods apply theirs as computed). Solve time per agent-step: orca's do_step divided by the "
+        "agents, cbf's whole QP recorded for every agent.",
     ]
     failed = [r for r in res.rows if r["status"] != "ok"]
     if failed:

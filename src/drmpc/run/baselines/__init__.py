@@ -1,1 +1,1 @@
-"""Baselines of the comparison: CAPF and the centralised MPC."""
+"""Baselines and peers of the comparison: CAPF, the centralised MPC, ORCA (pyrvo) and a CBF safety filter."""
