@@ -18,7 +18,7 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
-from ..errors import ScenarioError, UsageError
+from ..errors import MissingExtra, ScenarioError, UsageError
 from .common import error
 from .runtime import add_commands
 from .sim import add_check, add_run, add_scenarios
@@ -85,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args))
-    except (UsageError, ScenarioError) as exc:
+    except (UsageError, ScenarioError, MissingExtra) as exc:  # MissingExtra: the pip line to run
         error(str(exc))
         return 2
     except KeyboardInterrupt:

@@ -323,6 +323,14 @@ def compare(
         raise ScenarioError("--seeds", f"expected a positive integer, found {seeds}")
     if workers < 1:
         raise ScenarioError("--workers", f"expected a positive integer, found {workers}")
+    if "orca" in methods:  # a missing extra is an error before any run, not a failed run per seed
+        from ..errors import MissingExtra
+        from ..run import import_pyrvo
+
+        try:
+            import_pyrvo()
+        except MissingExtra as exc:
+            raise ScenarioError("--methods", str(exc)) from None
     sc = scaled_scenario(scenario, float(disturbance_scale))
     doc = sc.to_dict()
     seed_list = tuple(int(sc.seed) + k for k in range(int(seeds)))

@@ -201,6 +201,7 @@ class CbfTeam:
 
     def filter(self, states: np.ndarray) -> tuple[np.ndarray, bool, dict[str, Any]]:
         """The filtered head-point velocities ``(A, 2)``, whether the hard QP was feasible, and its data."""
+        self.start()
         states = np.asarray(states, float)
         st = self.settings
         A = len(states)
