@@ -50,9 +50,14 @@ class CbfSettings:
     wall rows [1/(s m^2)] (the Robotarium's boundary certificate uses 0.4 x its barrier gain);
     ``position_gain``: k_p [1/s] of the nominal controller (the Robotarium's 1); ``slack_weight``: weight of
     the squared slack of the relaxed QP; ``solver``: CasADi's conic plugin (DAQP, a dual active-set solver:
-    exact, quiet, 0.2 ms on an 8-agent QP here; qpOASES prints a banner and took 0.7 ms)."""
+    exact, quiet, 0.2 ms on an 8-agent QP here; qpOASES prints a banner and took 0.7 ms).
 
-    period: float = 0.05
+    Tried on paper, crossing and swap (seeds 0-1): gains 10, 100 and 1000 (walls 0.4 x) all keep every
+    body clear; none resolves paper's head-on diagonal pair in the 1.14 m gap between the obstacles (the
+    minimum-norm filter removes exactly the component of the nominal velocity along the pair's axis: a
+    deadlock, as known for CBF filters without a tie-breaking term); 100 is the Robotarium's default."""
+
+    period: float = 0.05  # the Robotarium runs at 0.033 s
     barrier_gain: float = 100.0
     boundary_gain: float = 40.0
     position_gain: float = 1.0

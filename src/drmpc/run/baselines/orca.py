@@ -13,8 +13,8 @@ The peer a user would pick instead of a DMPC (docs/formulation.md §10). At each
   the workspace;
 * the preferred velocity points at the goal, ``g - p`` capped at the preferred speed (RVO2's examples: the
   unit vector toward the goal, shorter within 1 m), plus RVO2's perturbation against the deadlocks of
-  perfect symmetry (its examples add a uniform random angle and a length uniform in [0, 1e-4] m/s;
-  ``perturbation`` here, seeded from the scenario);
+  perfect symmetry (its examples add a vector of uniform random angle and length uniform in [0, 1e-4] m/s;
+  here the length is uniform in [0, ``perturbation``], seeded from the scenario);
 * one ``do_step`` gives every agent's new ORCA velocity v_i; the unicycle executes it through the exact
   inverse of the head-point model with saturation, ``u_i = sat(B(theta_i)^-1 v_i)``
   (:class:`~drmpc.run.baselines.common.Saturation` records the commands before clipping).
@@ -56,7 +56,14 @@ class OrcaSettings:
     sampling period, :func:`~drmpc.run.baselines.common.substeps_for`); ``neighbor_dist`` [m],
     ``max_neighbors``, ``time_horizon`` and ``time_horizon_obst`` [s] as in ``RVOSimulator``;
     ``pref_speed``: the preferred speed [m/s] (None: the robot's v_max); ``perturbation``: the largest length
-    [m/s] of the random vector added to the preferred velocity (RVO2's examples: 1e-4)."""
+    [m/s] of the random vector added to the preferred velocity.
+
+    Tuned on paper, crossing, swap and an 8-robot antipodal circle (seeds 0-2, README): RVO2's examples'
+    time horizons (5 s, 10 s) made the robots crawl and deadlock the four-way crossing; 1 s deadlocked
+    paper's diagonal pair in the gap between the obstacles; 2 s / 2 s reached every goal on paper, crossing
+    and swap. RVO2's perturbation (1e-4 m/s) and 0.05 m/s left the symmetric crossings deadlocked on some
+    seeds; 0.2 m/s resolved paper, crossing and swap on every seed (and the circle on one of three).
+    Periods 0.05 s and 0.1 s behaved alike; 0.1 s is the cheaper."""
 
     period: float = 0.1
     neighbor_dist: float = 15.0
@@ -64,7 +71,7 @@ class OrcaSettings:
     time_horizon: float = 2.0
     time_horizon_obst: float = 2.0
     pref_speed: float | None = None
-    perturbation: float = 0.05
+    perturbation: float = 0.2
 
 
 def workspace_boundary(workspace: tuple[float, float, float, float], grow: float) -> list[tuple[float, float]]:
