@@ -10,8 +10,16 @@ import yaml
 
 from drmpc.cli import main
 from drmpc.errors import ScenarioError
-from drmpc.scenario import METHODS, load_scenario
-from drmpc.studies import METRICS, RUN_COLUMNS, TABLE_COLUMNS, parse_methods, scaled_scenario, steps_within
+from drmpc.scenario import load_scenario
+from drmpc.studies import (
+    DEFAULT_METHODS,
+    METRICS,
+    RUN_COLUMNS,
+    TABLE_COLUMNS,
+    parse_methods,
+    scaled_scenario,
+    steps_within,
+)
 
 # two robots on parallel lanes past one obstacle: every method reaches its goal within a few steps. The lanes
 # are 3 m apart (obstacle between them, workspace 0.5 m wider): at dt = 0.6 s the inter-sample margin
@@ -48,7 +56,7 @@ def test_compare_two_seeds_writes_both_tables_with_every_column(tmp_path, capsys
     # Table 1 in CSV: every column, one row per method, mean/std over the two seeds
     header, table = read_csv(out / "table1.csv")
     assert tuple(header) == TABLE_COLUMNS
-    assert [r["method"] for r in table] == list(METHODS)
+    assert [r["method"] for r in table] == list(DEFAULT_METHODS)
     for r in table:
         assert r["seeds"] == "2" and r["runs_ok"] == "2"
         for col in header:
@@ -62,18 +70,18 @@ def test_compare_two_seeds_writes_both_tables_with_every_column(tmp_path, capsys
     md = (out / "table1.md").read_text(encoding="utf-8")
     for head, _ in METRICS.values():
         assert head in md
-    for m in METHODS:
+    for m in DEFAULT_METHODS:
         assert f"| {m} |" in md
     assert " ± " in md and "2 seeds" in md
     assert md.strip().splitlines()[0] in text and "| robust |" in text
     # per-seed rows: the same disturbance sequence for every method on a seed, a different one per seed
     header, runs = read_csv(out / "runs.csv")
-    assert tuple(header) == RUN_COLUMNS and len(runs) == 2 * len(METHODS)
+    assert tuple(header) == RUN_COLUMNS and len(runs) == 2 * len(DEFAULT_METHODS)
     assert all(r["status"] == "ok" for r in runs)
     crc = {s: {r["disturbance_crc32"] for r in runs if r["seed"] == s} for s in ("0", "1")}
     assert all(len(v) == 1 for v in crc.values()) and crc["0"] != crc["1"]
     # the first seed's run folder per method; CAPF's with Figs. 8-10
-    for m in METHODS:
+    for m in DEFAULT_METHODS:
         assert (out / m / "summary.json").is_file() and (out / m / "fig3_trajectories.png").is_file()
     for f in ("fig8_trajectories.png", "fig9_inputs.png", "fig10_input_index.png"):
         assert (out / "capf" / f).is_file()
