@@ -28,12 +28,17 @@ def substeps_for(dt: float, period: float) -> int:
 
 
 def at_rate(scenario: Scenario, k: int) -> Scenario:
-    """The scenario at ``k`` control steps per sampling period: ``dt / k`` and ``k * steps`` (k = 1: itself)."""
+    """The scenario at ``k`` control steps per sampling period: ``dt / k`` and ``k * steps`` (k = 1: itself).
+
+    This is the scenario a peer's log (and its run folder's ``scenario.yaml``) holds. It does not say that
+    W is a per-period bound: run that file again and the plant draws from W at every control step. A peer is
+    re-run from the original scenario with ``--method``."""
     if int(k) != k or k < 1:
         raise ValueError(f"the number of control steps per sampling period must be a positive integer, got {k!r}")
     if k == 1:
         return scenario
-    return replace(scenario, dt=float(scenario.dt) / int(k), steps=int(scenario.steps) * int(k))
+    dt = float(f"{float(scenario.dt) / int(k):.12g}")  # 0.05, not 0.049999999999999996, in scenario.yaml
+    return replace(scenario, dt=dt, steps=int(scenario.steps) * int(k))
 
 
 def saturate(u: np.ndarray, v_max: float, omega_max: float) -> np.ndarray:
