@@ -57,6 +57,13 @@ def run(
     (:func:`failure_steps`); the agents then apply their fallback (docs/formulation.md §9) and the events say
     ``"injected failure"``.
 
+    ``steps`` (default: the scenario's) counts sampling periods of the scenario. A method with its own
+    control rate (``orca``, ``cbf``: :data:`~drmpc.run.methods.PERIODS`, or a ``controller`` with a
+    ``substeps`` attribute k) runs k steps of ``dt / k`` per period, on a plant that draws from W once per
+    period and adds ``w / k`` at each step (``Plant(draw_every=k)``); its log is at its own rate
+    (:func:`~drmpc.run.baselines.common.at_rate`) and a controller's ``meta()`` goes into
+    ``meta["controller"]``.
+
     ``plant``: ``None`` or ``"default"`` (the scenario's own :class:`~drmpc.plant.Plant`), ``"irsim"``
     (:class:`~drmpc.plant.IrsimPlant`; :class:`~drmpc.errors.MissingExtra` without the extra), an object with
     ``step_all``, or a callable that builds one from the scenario (called once, before the first step).
