@@ -14,7 +14,7 @@ from drmpc.cli import main
 from drmpc.plant import IrsimPlant, Plant
 from drmpc.plant.irsim import auto_substeps
 from drmpc.report import metrics
-from drmpc.run import run
+from drmpc.run import disturbance_crc32, run
 from drmpc.scenario import load_scenario
 
 HAVE_IRSIM = importlib.util.find_spec("irsim") is not None
@@ -58,7 +58,13 @@ def scenario():
 
 def test_an_object_or_a_factory_is_the_plant_and_the_default_is_the_scenarios(scenario):
     ref = run(scenario, method="capf", steps=3)
-    assert ref.meta["plant"] == {"name": "drmpc", "integrator": scenario.plant.integrator}
+    crc = disturbance_crc32(ref.disturbance)  # one draw per step: the draws are the log's disturbances
+    assert ref.meta["plant"] == {
+        "name": "drmpc",
+        "integrator": scenario.plant.integrator,
+        "draw_every": 1,
+        "disturbance_crc32": crc,
+    }
     given = CountingPlant(scenario)
     log = run(scenario, method="capf", steps=3, plant=given)
     assert given.calls == 3
@@ -68,7 +74,11 @@ def test_an_object_or_a_factory_is_the_plant_and_the_default_is_the_scenarios(sc
     log = run(scenario, method="capf", steps=2, plant=lambda sc: built.append(CountingPlant(sc)) or built[-1])
     assert len(built) == 1 and built[0].calls == 2
     np.testing.assert_array_equal(log.states, ref.states[:, :3])
-    assert log.meta["plant"] == {"name": "CountingPlant"}
+    assert log.meta["plant"] == {
+        "name": "CountingPlant",
+        "draw_every": 1,
+        "disturbance_crc32": disturbance_crc32(ref.disturbance[:, :2]),
+    }
 
 
 def test_a_bad_plant_is_refused_before_the_run(scenario):
