@@ -28,7 +28,7 @@ import numpy as np
 from ..core import stagewise, step_np
 from ..design import AgentParams, kappa_np
 from ..exchange import AssumedPlan
-from ..scenario import Scenario, SolverSpec, neighbour_graph
+from ..scenario import Scenario, SolverSpec, neighbour_graph, solve_budget_seconds
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
 from .check import PlanCheck, check_plan
 from .guess import dual_guess
@@ -103,6 +103,8 @@ class Agent:
         self.id = p.id
         self.pool = pool
         self.cull = cull
+        #: wall-clock budget of one closed-loop solve [s] (None: none); the initial plan's solves have none
+        self.budget = solve_budget_seconds(scenario)
         self.neighbours = neighbour_graph(scenario)[index]
         self.N = N = scenario.horizon
         self.obstacles = [o.polytope for o in scenario.obstacles]
@@ -377,9 +379,11 @@ class Agent:
             res = None
             detail = "injected failure"
         else:
-            res = inp["solver"].solve(**inp["args"])
+            res = inp["solver"].solve(**inp["args"], budget=self.budget)
             detail = "" if res.ok else res.status
         extra: dict[str, Any] = {}
+        if res is not None and res.over_budget:
+            extra["events"] = [{"kind": "solve_budget", "detail": res.status}]
         if res is not None and res.ok:
             X, U = prob.unpack(res.w)
             self.remember(prob, table, res)
@@ -393,7 +397,7 @@ class Agent:
             if not chk.ok:
                 # applied all the same (nothing better exists), but said
                 detail = f"{detail}; fallback_infeasible: {chk.describe()}"
-                extra["events"] = [{"kind": "fallback_infeasible", "detail": chk.describe()}]
+                extra.setdefault("events", []).append({"kind": "fallback_infeasible", "detail": chk.describe()})
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])

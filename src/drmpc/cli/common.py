@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError, UsageError
+from ..report import solve_time_line
 from ..scenario import DRAWS, FaultSpec, Scenario, load_scenario, parse_failure
 
 
@@ -263,6 +264,8 @@ def print_verdict(summary: dict[str, Any], out: Path | None) -> None:
     print(f"  max input-bound violation:   {fmt(m.get('max_input_violation'))}")
     print(f"  total cost:                  {fmt(m.get('total_cost'))}")
     print(f"  solve time [ms]: median {fmt(sm.get('median'))}, p95 {fmt(sm.get('p95'))}, max {fmt(sm.get('max'))}")
+    if m.get("solve_time"):
+        print(solve_time_line(m["solve_time"]))
     inj = m.get("injected_failures")
     print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({plural(int(inj), 'injected failure')})"))
     fg = m.get("final_goal_distance") or {}

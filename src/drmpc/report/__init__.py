@@ -55,8 +55,15 @@ from .metrics import (
     vertex_distances,
 )
 from .safety import SAFETY, FirstBreaks, check_safety, earliest_break
+from .timing import PERCENTILES, TEAM_CORES, percentiles, solve_time_line, solve_time_stats, team_step_ms
 
 __all__ = [
+    "PERCENTILES",
+    "TEAM_CORES",
+    "percentiles",
+    "solve_time_line",
+    "solve_time_stats",
+    "team_step_ms",
     "BREAK_ORDER",
     "COST_ATOL",
     "COST_RTOL",

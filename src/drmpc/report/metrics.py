@@ -24,6 +24,7 @@ import numpy as np
 from ..core import Polytope, plain, signed_distance, stats_of
 from .batch import batch_signed_distance, pad_polygons, place_polygons
 from .intersample import continuous_distances, continuous_minima, event_counts, intersample_info
+from .timing import solve_time_stats
 
 if TYPE_CHECKING:
     from ..log import RunLog
@@ -419,6 +420,7 @@ def summarize(
         "within_terminal_radius": within,
         "steps_to_goal": steps_to_goal,
         "solve_ms": solve,
+        "solve_time": solve_time_stats(log),  # p50/p95/p99/max per agent, the team step, the budget (timing)
         "iterations": iterations,
         "fallbacks": int(np.sum(status == "fallback")),
         "interrupted": bool(log.interrupted),

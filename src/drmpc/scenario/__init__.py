@@ -2,11 +2,13 @@
 
 ``spec`` holds the frozen dataclasses and constants, ``fields`` the field readers and the table machinery,
 ``sections`` one table per spec class, ``placement`` the placement checks, ``load`` the sources and the
-built-ins (``builtin/*.yaml``), ``graph`` the neighbour lists.
+built-ins (``builtin/*.yaml``), ``graph`` the neighbour lists,
+``budget`` the solve budget of an agent-step.
 """
 
 from __future__ import annotations
 
+from .budget import SOLVE_BUDGET_FRACTION, solve_budget_seconds
 from .graph import neighbour_graph
 from .load import builtin_scenarios, load_scenario
 from .sections import parse_failure
@@ -57,6 +59,7 @@ __all__ = [
     "ObstacleSpec",
     "PlantSpec",
     "RobotSpec",
+    "SOLVE_BUDGET_FRACTION",
     "Scenario",
     "SolverSpec",
     "TerminalSpec",
@@ -66,4 +69,5 @@ __all__ = [
     "load_scenario",
     "neighbour_graph",
     "parse_failure",
+    "solve_budget_seconds",
 ]

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .budget import read_solve_budget
 from .fields import (
     Field,
     Section,
@@ -367,6 +368,7 @@ _CONTROLLER = Section(
         Field.choice("tube", TUBES, "tube"),
         Field.choice("initial_plan", INITIAL_PLANS, "initial plan"),
         Field.boolean("require_guarantees"),
+        Field("solve_budget", read_solve_budget),
         Field.choice("model", MODELS, "prediction model"),
         Field.boolean("intersample"),
         Field.section("solver", _SOLVER),

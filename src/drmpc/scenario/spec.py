@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..core import Polytope, from_vertices
+from .budget import budget_doc
 
 #: controller methods a scenario may name (``controller.method``); the last two are the baselines of §10
 METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized")
@@ -213,6 +214,7 @@ class ControllerSpec:
     tube: str = "componentwise"  # or "lipschitz"
     initial_plan: str = "joint"  # or "sequential", "stationary"
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
+    solve_budget: float | str | None = "auto"  # seconds per agent-step solve; "auto" = 0.5 dt, None = no budget
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
     solver: SolverSpec = field(default_factory=SolverSpec)
@@ -341,6 +343,7 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
         "tube": c.tube,
         "initial_plan": c.initial_plan,
         "require_guarantees": bool(c.require_guarantees),
+        "solve_budget": budget_doc(c.solve_budget),
         "model": c.model,
         "intersample": bool(c.intersample),
         "solver": {

@@ -7,6 +7,12 @@ independent evaluation of the constraints at the returned point is within ``feas
 scaled rows (compatibility, terminal; :class:`~drmpc.solve.problem.ScaledRows`) are within
 :data:`SCALED_TOL` of their radii in METRES (or radians): IPOPT's tolerances act on the scaled row, the
 guarantees on the radius.
+
+A solve can be given a wall-clock **budget** (``controller.solve_budget``, docs/formulation.md §9): IPOPT is then
+run with ``max_wall_time`` set to it (a second ``nlpsol`` of the same problem, built once per budget value, so
+the unbudgeted one the initial plan uses is unchanged), and a solve that took longer than the budget by the
+caller's clock is not ``ok`` either, whatever IPOPT says (``over_budget``): its input would not have been ready
+in time. The caller applies its fallback.
 """
 
 from __future__ import annotations
@@ -54,6 +60,9 @@ SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 #: culling (drmpc.agents.slots) adds this to the compatibility radius
 SCALED_TOL = 1e-9
 
+#: IPOPT return statuses of a solve stopped by its time limit
+TIME_LIMIT_STATUSES = {"Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"}
+
 
 @dataclass
 class SolveResult:
@@ -68,6 +77,7 @@ class SolveResult:
     max_violation: float
     worst_constraint: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    over_budget: bool = False  # stopped by, or finished after, the solve budget (then never ok)
 
 
 def solver_options(spec: SolverSpec, *, warm: bool) -> dict[str, Any]:
@@ -127,7 +137,20 @@ class CompiledSolver:
         opts = solver_options(spec, warm=self.warm)
         self.solver = ca.nlpsol(name, spec.name, nlp, opts)
         self.g_fun = ca.Function("g_eval", [nlp["x"], nlp["p"]], [nlp["g"]])
+        self._nlp, self._name, self._opts = nlp, name, opts
+        self._budgeted: dict[float, Any] = {}
         self.build_s = time.perf_counter() - t0
+
+    def _with_budget(self, budget: float | None) -> Any:
+        """The ``nlpsol`` to call: the plain one, or (IPOPT) one built once per budget with ``max_wall_time``."""
+        if budget is None or self.spec.name != "ipopt":
+            return self.solver
+        if budget not in self._budgeted:
+            t0 = time.perf_counter()
+            opts = {**self._opts, "ipopt.max_wall_time": float(budget)}
+            self._budgeted[budget] = ca.nlpsol(f"{self._name}_budget", self.spec.name, self._nlp, opts)
+            self.build_s += time.perf_counter() - t0
+        return self._budgeted[budget]
 
     def solve(
         self,
@@ -141,25 +164,31 @@ class CompiledSolver:
         lam_g0: np.ndarray | None = None,
         lam_x0: np.ndarray | None = None,
         scaled: ScaledRows | None = None,
+        budget: float | None = None,
     ) -> SolveResult:
         """Solve from ``x0``; ``scaled`` rows are checked in metres (:data:`SCALED_TOL`), the rest against
-        ``feas_tol`` in their own units."""
+        ``feas_tol`` in their own units. ``budget`` [s]: stop IPOPT at that wall time, and count a solve that
+        took longer as failed (``over_budget``)."""
         check_stop()  # an interrupt requested while earlier solves ran stops here, not inside IPOPT
         args: dict[str, Any] = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if self.warm and lam_g0 is not None:
             args["lam_g0"] = lam_g0
         if self.warm and lam_x0 is not None:
             args["lam_x0"] = lam_x0
+        solver = self._with_budget(budget)
         t0 = time.perf_counter()
         try:
-            sol = self.solver(**args)
+            sol = solver(**args)
             err = ""
         except RuntimeError as exc:  # CasADi raises on NaN evaluations etc.
             sol, err = None, str(exc).splitlines()[0] if str(exc) else "solver error"
         ms = (time.perf_counter() - t0) * 1e3
-        stats = self.solver.stats()
+        stats = solver.stats()
         status = str(stats.get("return_status", "unknown")) if sol is not None else f"error: {err}"
         iters = int(stats.get("iter_count", 0) or 0)
+        over = budget is not None and (status in TIME_LIMIT_STATUSES or ms > budget * 1e3)
+        if over:
+            status = f"solve_budget: {ms:.3g} ms against a budget of {budget * 1e3:.3g} ms ({status})"
         if sol is None:
             n = len(x0)
             return SolveResult(
@@ -172,6 +201,7 @@ class CompiledSolver:
                 iters,
                 ms,
                 np.inf,
+                over_budget=over,
             )
         w = np.asarray(sol["x"], float).ravel()
         gval = np.asarray(self.g_fun(w, p), float).ravel()
@@ -191,7 +221,7 @@ class CompiledSolver:
         within = (not viol_g.size or float(np.max(rel)) <= 1.0) and vx <= self.feas_tol
         finite = bool(np.all(np.isfinite(w)))
         success = status in SUCCESS_STATUSES if self.spec.name == "ipopt" else bool(stats.get("success", False))
-        ok = success and finite and within
+        ok = success and finite and within and not over
         if success and not ok:
             if viol_g.size and float(np.max(rel)) * self.feas_tol >= vx:
                 r = int(np.argmax(rel))
@@ -212,4 +242,5 @@ class CompiledSolver:
             time_ms=ms,
             max_violation=maxv,
             worst_constraint=worst,
+            over_budget=over,
         )
