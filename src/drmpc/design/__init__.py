@@ -2,11 +2,12 @@
 
 Tube and disc margins (:mod:`.tube`), terminal ingredients and cost (:mod:`.terminal`), the derived numbers
 with the auto gain scan (:mod:`.params`), the §8 conditions and their report (:mod:`.conditions`), the ISS
-region (:mod:`.iss`).
+region (:mod:`.iss`), the communication radius: who is coupled at a step and condition 7 (:mod:`.comm`).
 """
 
 from __future__ import annotations
 
+from .comm import RADIUS_CONDITION, PairNeed, RadiusCheck, coupled, in_range, pair_need, plan_reach, radius_check
 from .conditions import (
     CONDITION_ORDER,
     Condition,
@@ -74,6 +75,14 @@ from .tube import (
 )
 
 __all__ = [
+    "RADIUS_CONDITION",
+    "PairNeed",
+    "RadiusCheck",
+    "coupled",
+    "in_range",
+    "pair_need",
+    "plan_reach",
+    "radius_check",
     "AgentParams",
     "AgentTube",
     "CONDITION_ORDER",

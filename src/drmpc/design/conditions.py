@@ -17,6 +17,7 @@ import numpy as np
 from ..core import Polytope, polygon_distance
 from ..errors import GuaranteeError
 from ..scenario import AgentSpec, Scenario, neighbour_graph
+from .comm import RADIUS_CONDITION, radius_check
 from .params import Derived, derive_numbers, model_mismatch
 from .terminal import AgentParams
 
@@ -255,6 +256,9 @@ def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> l
     """7: every pair of agents is linked (nothing else keeps two agents apart)."""
     if scenario.communication.mode == "complete":
         return []
+    if scenario.communication.mode == "radius":  # drmpc.design.comm: the radius must cover an uncoupled pair
+        c = radius_check(scenario, params)
+        return [Condition("7", RADIUS_CONDITION, c.passed, c.detail, values=c.values)]
     neighbours = neighbour_graph(scenario)
     return [
         Condition(
@@ -301,12 +305,6 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     if not scenario.controller.intersample:
         report.notes.append(
             "controller.intersample = false: the margins hold at the sampling instants only, not between them"
-        )
-    if scenario.communication.mode == "radius":
-        report.notes.append(
-            "communication radius: neighbours are the agents whose announced sets can come within "
-            f"{scenario.communication.radius:g} m during the horizon; the guarantee needs the radius to "
-            "exceed the distance any pair can close within one horizon"
         )
     return report
 

@@ -155,9 +155,22 @@ def run(
         meta_tail={
             "slots": [[records[i][t]["slots"] for t in range(done)] for i in range(A)],
             "plant": _plant_meta(plant, scenario, done),
+            **_communication_meta(ctrl, scenario),
         },
         interrupted=interrupted,
     )
+
+
+def _communication_meta(ctrl: Any, scenario: Scenario) -> dict[str, Any]:
+    """Radius mode: ``meta["communication"]``, the radius and the number of coupled pairs at every step (the
+    pairs whose announced positions were within it: :meth:`DistributedTeam.neighbour_plans`)."""
+    pairs = getattr(ctrl, "coupled_pairs", None)
+    if scenario.communication.mode != "radius" or not isinstance(pairs, list):
+        return {}
+    A = scenario.n_agents
+    return {
+        "communication": {"radius": scenario.communication.radius, "pairs": A * (A - 1) // 2, "coupled": pairs}
+    }
 
 
 def _make_plant(plant: Any, scenario: Scenario) -> Any:

@@ -6,7 +6,8 @@ sampling instant (:class:`TeamController`). The closed loop (:mod:`drmpc.run.loo
 log, so every method drops into the same metrics and figures; :mod:`drmpc.run.methods` names them.
 
 The distributed controller is synchronous: at step t every agent announces its assumed trajectory
-xi_hat(.|t), receives its neighbours', solves, and applies the first input. With ``workers > 1`` the agents'
+xi_hat(.|t), receives its neighbours', solves, and applies the first input. With ``communication: {radius:
+r}`` an agent uses only the plans of the agents within r this step (:meth:`DistributedTeam.neighbour_plans`). With ``workers > 1`` the agents'
 solves run in that many processes, each owning the solvers of its agents; every agent computes exactly what
 it would compute in one process, so the trajectories are identical.
 """
@@ -20,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..agents import Agent, AgentStep, InitialPlan, SolverPool, plan_and_report
-from ..design import AgentParams, Report, derive_params
+from ..design import AgentParams, Report, coupled, derive_params
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
 
@@ -61,8 +62,8 @@ def _worker_main(
                     if i in agents:
                         agents[i].force_failure(steps)
                 continue
-            _, t, states, plans = msg
-            out = [agents[i].step(t, states[i], plans) for i in indices]
+            _, t, states, plans = msg  # plans: agent index -> the plans it uses this step
+            out = [agents[i].step(t, states[i], plans[i]) for i in indices]
             conn.send(("ok", out))
     except (EOFError, KeyboardInterrupt):  # parent went away or Ctrl-C: leave quietly
         pass
@@ -99,6 +100,8 @@ class DistributedTeam:
         self._conns: list[Any] = []
         self._assign: list[list[int]] = []
         self._failures: dict[int, set[int]] = {}
+        #: radius mode: the number of coupled pairs at every step handled so far (empty otherwise)
+        self.coupled_pairs: list[int] = []
 
     def plan_initial(self) -> InitialPlan:
         self.init = plan_and_report(self.agents, self.scenario, self.report)
@@ -139,12 +142,24 @@ class DistributedTeam:
     def announced(self, t: int) -> dict[str, AssumedPlan]:
         return {a.id: a.assumed_plan(t) for a in self.agents}
 
+    def neighbour_plans(self, plans: dict[str, AssumedPlan]) -> list[dict[str, AssumedPlan]]:
+        """Per agent, the plans it uses this step: every plan (complete or edges graph: the static neighbour
+        lists decide), or with ``communication: {radius: r}`` its own and those of the agents it is coupled
+        to, the pairs whose announced positions p_hat(0|t) are within r (:func:`drmpc.design.coupled`)."""
+        comm = self.scenario.communication
+        if comm.mode != "radius":
+            return [plans] * len(self.agents)
+        ids = [a.id for a in self.agents]
+        C = coupled(np.array([plans[k].states[0, :2] for k in ids]), float(comm.radius))
+        self.coupled_pairs.append(int(np.triu(C, 1).sum()))
+        return [{k: plans[k] for j, k in enumerate(ids) if j == i or C[i, j]} for i in range(len(ids))]
+
     def step(self, t: int, states: np.ndarray) -> list[AgentStep]:
-        plans = self.announced(t)
+        per = self.neighbour_plans(self.announced(t))
         if not self._conns:
-            return [ag.step(t, states[i], plans) for i, ag in enumerate(self.agents)]
+            return [ag.step(t, states[i], per[i]) for i, ag in enumerate(self.agents)]
         for c, idx in zip(self._conns, self._assign, strict=True):
-            c.send(("step", t, {i: states[i] for i in idx}, plans))
+            c.send(("step", t, {i: states[i] for i in idx}, {i: per[i] for i in idx}))
         out: list[AgentStep | None] = [None] * len(self.agents)
         for c, idx in zip(self._conns, self._assign, strict=True):
             kind, res = c.recv()

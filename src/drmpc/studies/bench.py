@@ -2,7 +2,9 @@
 
 Measured for a scenario, in one process (``workers=1``) or with worker processes:
 
-* per-agent solve time (median, p95, max) and iterations, slots used;
+* per-agent solve time (median, p95, p99, max) and iterations, slots used; the team step (per step the sum
+  over the agents of their solve times, and that sum / 2 for 2 cores) and how often the solve budget
+  (``controller.solve_budget``) stopped a solve;
 * per-step wall time of the whole team (all agents' solves and the exchange) and the real-time factor
   dt / wall time of one closed-loop step;
 * time to build the solvers and the initial plan; peak memory (this process and its children);
@@ -31,8 +33,9 @@ from ..core import model_step, stats_of
 from ..design import require_guarantees
 from ..exchange import AssumedPlan
 from ..plant import Plant
+from ..report import TEAM_CORES, percentiles
 from ..run import DistributedTeam
-from ..scenario import Scenario
+from ..scenario import Scenario, solve_budget_seconds
 from ..solve import dual_avoidance
 
 
@@ -153,16 +156,22 @@ def bench(
     ours_for_naive: list[float] = []
     cost_diffs: list[float] = []
     fallbacks = 0
+    budget_hits = 0
+    team_sum_ms: list[float] = []  # per step: the sum over the agents of their solve times
     team.start()
     try:
         for t in range(T):
             if t < naive_steps and workers == 1:
-                plans = team.announced(t)
+                per = team.neighbour_plans(team.announced(t))  # what each agent uses (the radius)
                 for i, ag in enumerate(team.agents):
-                    naive.append(naive_solve(ag, states[i], plans))
+                    naive.append(naive_solve(ag, states[i], per[i]))
             w0 = time.perf_counter()
             res = team.step(t, states)
             walls.append(time.perf_counter() - w0)
+            team_sum_ms.append(float(sum(r.solve_ms for r in res)))
+            budget_hits += sum(
+                1 for r in res for ev in (r.extra or {}).get("events", ()) if ev.get("kind") == "solve_budget"
+            )
             for i, r in enumerate(res):
                 solve_ms.append(r.solve_ms)
                 iters.append(r.iterations)
@@ -192,6 +201,13 @@ def bench(
         "steps": T,
         "workers": workers,
         "solve_ms": _bench_stats(solve_ms),
+        # p50/p95/p99/max per agent-step (the budget's view) and of the team step: per step the sum over the
+        # agents of their solve times, and that sum / TEAM_CORES (perfectly spread over 2 cores, no overhead)
+        "solve_percentiles_ms": percentiles([x for x in solve_ms if x > 0.0]),
+        "team_step_ms": percentiles(team_sum_ms),
+        f"team_step_{TEAM_CORES}_cores_ms": percentiles(np.asarray(team_sum_ms) / TEAM_CORES),
+        "solve_budget_ms": None if solve_budget_seconds(sc) is None else solve_budget_seconds(sc) * 1e3,
+        "budget_hits": budget_hits,
         "iterations": {"median": float(np.median(iters)) if iters else float("nan"), "max": max(iters, default=0)},
         "slots": {"mean": float(np.mean(slots)) if slots else 0.0, "max": max(slots, default=0)},
         "solve_ms_by_slots": {str(k): _bench_stats(v) | {"count": len(v)} for k, v in sorted(by_slots.items())},
@@ -223,6 +239,23 @@ def bench(
     return out
 
 
+def _percentile_line(r: dict[str, Any]) -> str:
+    """p99 and max per agent-step and of the team step (sum, and sum / cores), with the budget's hits."""
+    p, t = r["solve_percentiles_ms"], r["team_step_ms"]
+    c = r[f"team_step_{TEAM_CORES}_cores_ms"]
+
+    def f(x: Any) -> str:
+        return "n/a" if x is None else f"{x:.3g}"
+
+    budget = "none" if r["solve_budget_ms"] is None else f"{r['solve_budget_ms']:.3g} ms"
+    return (
+        f"  per-agent solve [ms]: p99 {f(p['p99'])}, max {f(p['max'])}; team step = sum of the agents' solves "
+        f"[ms]: p50 {f(t['p50'])}, p99 {f(t['p99'])}, max {f(t['max'])}; / {TEAM_CORES} cores: p50 {f(c['p50'])}, "
+        f"p99 {f(c['p99'])}, max {f(c['max'])} (dt {r['dt'] * 1e3:.3g} ms); budget {budget}, "
+        f"stopped {r['budget_hits']}"
+    )
+
+
 def format_bench(r: dict[str, Any]) -> str:
     s, w = r["solve_ms"], r["step_wall_ms"]
     lines = [
@@ -231,6 +264,7 @@ def format_bench(r: dict[str, Any]) -> str:
         f"  per-agent solve [ms]: median {s['median']:.2f}, p95 {s['p95']:.2f}, max {s['max']:.2f}  "
         f"(iterations median {r['iterations']['median']:.0f}, max {r['iterations']['max']}; "
         f"slots mean {r['slots']['mean']:.1f}, max {r['slots']['max']})",
+        _percentile_line(r),
         f"  team step wall [ms]: median {w['median']:.1f}, p95 {w['p95']:.1f}, max {w['max']:.1f}  -> real-time "
         f"factor dt/wall: median {r['real_time_factor']['median']:.1f}, worst {r['real_time_factor']['worst']:.1f}",
         f"  build {r['build_s']:.2f} s ({r['solvers_built']} solvers), initial plan {r['initial_plan_s']:.2f} s, "

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ...agents import Agent, SolverPool, warm_from_tree
-from ...design import derive_params
+from ...design import derive_params, in_range
 from ...errors import RuntimeFailure, ScenarioError
 from ...exchange import (
     INITIAL,
@@ -207,8 +207,25 @@ class AgentNode:
 
     # ---------------------------------------------------------------------------------------- loop
     def assumed_neighbours(self, t: int) -> dict[str, AssumedPlan]:
-        """The neighbours' announced sets for step t: fresh, shifted (late) or reachable (lost)."""
-        return self.inbox.assumed(t, self.agent.assumed_plan(t))
+        """The neighbours' announced sets for step t: fresh, shifted (late) or reachable (lost).
+
+        With ``communication: {radius: r}`` a neighbour whose plan of step t (or, at t = 0, its initial plan)
+        starts farther than r from this agent's own announced position is left out, the simulator's rule
+        (:func:`drmpc.design.coupled`); a late neighbour's shifted plan and a lost one's reachable set are
+        kept whatever the distance (docs/formulation.md §4.5)."""
+        own = self.agent.assumed_plan(t)
+        plans = self.inbox.assumed(t, own)
+        comm = self.scenario.communication
+        if comm.mode != "radius":
+            return plans
+        out: dict[str, AssumedPlan] = {}
+        for k, plan in plans.items():
+            nb = self.inbox.nb.get(k)
+            fresh = nb is not None and nb.lost_at is None and (t in nb.plans or t == 0)
+            if fresh and not in_range(own.states[0], plan.states[0], float(comm.radius)):
+                continue
+            out[k] = plan
+        return out
 
     def run(self) -> dict[str, Any]:
         """Run every step; returns the final record's content."""
