@@ -12,13 +12,13 @@ import numpy as np
 from drmpc.exchange import MemoryHub, decode_header
 from drmpc.report import summarize
 from drmpc.run import AgentNode, Recorder, prepare_initial, run
-from drmpc.scenario import NetworkSpec, load_scenario
+from drmpc.scenario import CommunicationSpec, NetworkSpec, load_scenario
 
 
-def team(sc, tap=None, adjust=None, log_dir=None):
+def team(sc, tap=None, adjust=None, log_dir=None, force=False):
     hub = MemoryHub()
     hub.tap = tap
-    rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc), run_id="mem")
+    rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc, force=force), run_id="mem")
     rec.start()
     nodes = [AgentNode(sc, a, hub.connect(a), log_dir=log_dir) for a in sc.agent_ids]
     for node in nodes:
@@ -52,6 +52,16 @@ def test_memory_bus_team_reproduces_the_simulator_bit_for_bit():
     log, ref = team(sc), run(sc)
     assert np.array_equal(log.states, ref.states) and np.array_equal(log.inputs, ref.inputs)
     assert log.events == [] and log.meta["network"]["lost_agents"] == []
+
+
+def test_a_communication_radius_is_applied_by_every_node_as_in_the_simulator():
+    """Each node leaves out the neighbours whose announced position is beyond the radius: with r = 0.01 no pair
+    of crossing is coupled, the nodes reproduce the simulator's radius run and differ from the complete graph."""
+    base = replace(load_scenario("crossing"), steps=4)
+    sc = replace(base, communication=CommunicationSpec(mode="radius", radius=0.01))
+    log, ref, full = team(sc, force=True), run(sc, force=True), run(base)
+    assert np.array_equal(log.states, ref.states) and np.array_equal(log.inputs, ref.inputs)
+    assert np.max(np.abs(log.states - full.states)) > 1e-3
 
 
 def test_a_lost_plan_is_replaced_by_the_shifted_grown_one_and_the_run_stays_safe():

@@ -133,12 +133,7 @@ def radius_check(scenario: Any, params: list[Any]) -> RadiusCheck:
     r = float(scenario.communication.radius)
     N, dt = int(scenario.horizon), float(scenario.dt)
     gamma_p, d_min = float(scenario.disturbance.position), float(scenario.controller.d_min)
-    needs = [
-        pair_need(a, b, N=N, dt=dt, gamma_p=gamma_p, d_min=d_min)
-        for a in params
-        for b in params
-        if a is not b
-    ]
+    needs = [pair_need(a, b, N=N, dt=dt, gamma_p=gamma_p, d_min=d_min) for a in params for b in params if a is not b]
     worst = max(needs, key=lambda n: n.need, default=None)
     failing = sum(1 for n in needs if n.need > r)
     values = {"radius": r}

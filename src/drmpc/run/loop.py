@@ -168,9 +168,7 @@ def _communication_meta(ctrl: Any, scenario: Scenario) -> dict[str, Any]:
     if scenario.communication.mode != "radius" or not isinstance(pairs, list):
         return {}
     A = scenario.n_agents
-    return {
-        "communication": {"radius": scenario.communication.radius, "pairs": A * (A - 1) // 2, "coupled": pairs}
-    }
+    return {"communication": {"radius": scenario.communication.radius, "pairs": A * (A - 1) // 2, "coupled": pairs}}
 
 
 def _make_plant(plant: Any, scenario: Scenario) -> Any:

@@ -7,9 +7,9 @@ log, so every method drops into the same metrics and figures; :mod:`drmpc.run.me
 
 The distributed controller is synchronous: at step t every agent announces its assumed trajectory
 xi_hat(.|t), receives its neighbours', solves, and applies the first input. With ``communication: {radius:
-r}`` an agent uses only the plans of the agents within r this step (:meth:`DistributedTeam.neighbour_plans`). With ``workers > 1`` the agents'
-solves run in that many processes, each owning the solvers of its agents; every agent computes exactly what
-it would compute in one process, so the trajectories are identical.
+r}`` an agent uses only the plans of the agents within r this step (:meth:`DistributedTeam.neighbour_plans`).
+With ``workers > 1`` the agents' solves run in that many processes, each owning the solvers of its agents;
+every agent computes exactly what it would compute in one process, so the trajectories are identical.
 """
 
 from __future__ import annotations
