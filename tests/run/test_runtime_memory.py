@@ -64,6 +64,19 @@ def test_a_communication_radius_is_applied_by_every_node_as_in_the_simulator():
     assert np.max(np.abs(log.states - full.states)) > 1e-3
 
 
+def test_a_solve_past_its_budget_falls_back_on_every_node_with_an_event():
+    """A tiny budget (1e-6 s: every solve is stopped, whatever the machine) on the runtime: each node applies its
+    fallback and records a solve_budget event, and the nodes still reproduce the simulator."""
+    doc = load_scenario("paper").to_dict()
+    doc["steps"] = 3
+    doc["controller"]["solve_budget"] = 1e-6
+    sc = load_scenario(doc)
+    log, ref = team(sc), run(sc)
+    assert np.array_equal(log.states, ref.states)
+    hits = {(e["agent"], e["step"]) for e in log.events if e["kind"] == "solve_budget"}
+    assert hits == {(a, t) for a in sc.agent_ids for t in range(3)}
+
+
 def test_a_lost_plan_is_replaced_by_the_shifted_grown_one_and_the_run_stays_safe():
     sc = replace(load_scenario("paper"), steps=6, network=NetworkSpec(deadline=0.3))
 
