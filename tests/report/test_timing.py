@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drmpc.report import solve_time_line, solve_time_stats, summarize, team_step_ms
+from drmpc.scenario import SOLVE_BUDGET_FRACTION
 from synthetic_logs import make_log, stationary
 
 
@@ -31,8 +32,9 @@ def test_percentiles_and_the_team_step_are_what_they_say():
     np.testing.assert_array_equal(team_step_ms(log), sums)
     assert st["team_step_ms"]["max"] == 49.0 and st["team_step_2_cores_ms"]["max"] == 24.5
     assert st["team_step_2_cores_ms"]["p50"] == pytest.approx(np.percentile(sums, 50) / 2)
-    assert st["budget_ms"] == pytest.approx(250.0) and st["budget_hits"] == 0 and st["dt_ms"] == 500.0
-    assert "p99" in solve_time_line(st) and "budget 250 ms" in solve_time_line(st)
+    assert st["budget_ms"] == pytest.approx(SOLVE_BUDGET_FRACTION * 500.0) and st["dt_ms"] == 500.0
+    assert st["budget_hits"] == 0
+    assert "p99" in solve_time_line(st) and f"budget {SOLVE_BUDGET_FRACTION * 500:.3g} ms" in solve_time_line(st)
     assert summarize(log)["solve_time"] == st
 
 

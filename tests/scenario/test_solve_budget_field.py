@@ -1,4 +1,4 @@
-"""``controller.solve_budget``: auto (0.5 dt), none, seconds; a budget above dt is refused with the numbers."""
+"""``controller.solve_budget``: auto (0.8 dt), none, seconds; a budget above dt is refused with the numbers."""
 
 from __future__ import annotations
 
@@ -21,10 +21,10 @@ def doc_with(budget, **top):
 def test_default_is_half_the_sample_time_and_round_trips():
     sc = load_scenario("paper")
     assert sc.controller.solve_budget == "auto"
-    assert solve_budget_seconds(sc) == pytest.approx(SOLVE_BUDGET_FRACTION * sc.dt) == pytest.approx(0.3)
+    assert solve_budget_seconds(sc) == pytest.approx(SOLVE_BUDGET_FRACTION * sc.dt) == pytest.approx(0.48)
     assert sc.to_dict()["controller"]["solve_budget"] == "auto"
     swap = load_scenario("swap")
-    assert solve_budget_seconds(swap) == pytest.approx(0.5 * 0.2)
+    assert solve_budget_seconds(swap) == pytest.approx(0.8 * 0.2)
 
 
 @pytest.mark.parametrize("value, seconds", [("none", None), (0.25, 0.25), (0.6, 0.6), (1e-6, 1e-6)])

@@ -16,8 +16,10 @@ from typing import Any
 from ..errors import ScenarioError
 from .fields import fail, found
 
-#: the default budget, as a fraction of the sample time dt
-SOLVE_BUDGET_FRACTION = 0.5
+#: the default budget, as a fraction of the sample time dt: the rest of the step is left for the exchange; at 0.5
+#: the default stopped solves of the built-ins on a loaded 2-core machine (swap, grid16), at 0.8 none
+#: (docs/formulation.md §9, "Solve budget")
+SOLVE_BUDGET_FRACTION = 0.8
 
 #: the sample time of a document that gives none (Scenario.dt's default; tests/scenario pins the two together)
 DEFAULT_DT = 0.6
@@ -25,7 +27,7 @@ DEFAULT_DT = 0.6
 #: where the budget lives in a scenario document
 BUDGET_FIELD = "controller.solve_budget"
 
-_WHAT = "'auto' (0.5 dt), 'none' or seconds > 0 and at most dt"
+_WHAT = f"'auto' ({SOLVE_BUDGET_FRACTION:g} dt), 'none' or seconds > 0 and at most dt"
 
 
 def _too_large(path: str, budget: float, dt: float) -> str:

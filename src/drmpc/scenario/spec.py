@@ -214,7 +214,7 @@ class ControllerSpec:
     tube: str = "componentwise"  # or "lipschitz"
     initial_plan: str = "joint"  # or "sequential", "stationary"
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
-    solve_budget: float | str | None = "auto"  # seconds per agent-step solve; "auto" = 0.5 dt, None = no budget
+    solve_budget: float | str | None = "auto"  # seconds per agent-step solve; "auto" = 0.8 dt, None: none
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
     solver: SolverSpec = field(default_factory=SolverSpec)
