@@ -14,7 +14,9 @@ from drmpc.scenario import load_scenario
 @pytest.mark.parametrize("name", ["paper", "crossing", "swap"])
 def test_fast_and_reference_agree(name):
     sc = load_scenario(name)
-    sc = replace(sc, steps=25)
+    # no solve budget: the reference set-up (cold start, no culling) is slower by design, and this test is about
+    # what the solves return, not how fast (a wall-clock budget would stop its slow solves on a loaded machine)
+    sc = replace(sc, steps=25, controller=replace(sc.controller, solve_budget=None))
     fast = run(sc)
     ref_sc = replace(sc, controller=replace(sc.controller, solver=replace(sc.controller.solver, warm_start=False)))
     ref = run(ref_sc, controller=DistributedTeam(ref_sc, cull=False))

@@ -99,11 +99,16 @@ def test_problem_is_built_once_per_shape(monkeypatch):
     monkeypatch.setattr(ca, "nlpsol", counting)
     log = run(make_scenario(), steps=20)
     assert log.n_steps == 20
-    # the joint initial solve once, and each slot count's solver once, shared by all four agents
+    # the joint initial solve once, and each slot count's solver once, shared by all four agents; the closed
+    # loop's solves use a second nlpsol of the same problem with the solve budget (max_wall_time), also once
     assert calls.count("joint") == 1
     local = [c for c in calls if c != "joint"]
     assert len(local) == len(set(local)) and all(c.startswith("agent_s") for c in local)
-    assert len(local) <= 6  # slot counts 0..5 at most (2 obstacles + 3 neighbours)
+    plain = [c for c in local if not c.endswith("_budget")]
+    assert len(plain) <= 6  # slot counts 0..5 at most (2 obstacles + 3 neighbours)
+    assert {c.removesuffix("_budget") for c in local if c.endswith("_budget")} <= set(plain) | {
+        f"agent_s{s}" for s in range(6)
+    }
 
 
 def test_closed_loop_collision_free_with_inputs_in_bounds():
