@@ -1,4 +1,4 @@
-"""GoalSteer (docs/formulation.md §4.5): a goal from ROS moves only as far as this step's problem stays feasible.
+"""GoalSteer (docs/formulation.md §4.6): a goal from ROS moves only as far as this step's problem stays feasible.
 
 Properties: condition 5 at the scenario goals passes (as the §8 report says) and fails for a goal in an
 obstacle, naming it; a goal jumped straight to a far target leaves the shifted candidate outside the problem

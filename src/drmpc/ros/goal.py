@@ -1,4 +1,4 @@
-"""A new goal from ROS, applied without giving up recursive feasibility (docs/formulation.md §4.5).
+"""A new goal from ROS, applied without giving up recursive feasibility (docs/formulation.md §4.6).
 
 The goal enters an agent's problem twice: as the cost reference and as the centre of the terminal set
 (strict mode). Jumping to a far goal would leave the shifted candidate outside the new terminal set, so the

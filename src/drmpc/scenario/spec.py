@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..core import Polytope, box, from_vertices
+from .budget import budget_doc
 
 #: controller methods a scenario may name (``controller.method``); the others are the baselines and peers of §10
 METHODS: tuple[str, ...] = ("robust", "nominal", "capf", "centralized", "orca", "cbf")
@@ -215,6 +216,7 @@ class ControllerSpec:
     tube: str = "componentwise"  # or "lipschitz"
     initial_plan: str = "auto"  # "joint" (strict), "sequential", "stationary" (hold); auto: by the terminal mode
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
+    solve_budget: float | str | None = "auto"  # seconds per agent-step solve; "auto" = 0.8 dt, None: none
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
     solver: SolverSpec = field(default_factory=SolverSpec)
@@ -363,6 +365,7 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
         "tube": c.tube,
         "initial_plan": c.initial_plan,
         "require_guarantees": bool(c.require_guarantees),
+        "solve_budget": budget_doc(c.solve_budget),
         "model": c.model,
         "intersample": bool(c.intersample),
         "solver": {
