@@ -5,6 +5,22 @@ from __future__ import annotations
 from .agent import Agent, AgentStep, SolverPool
 from .guess import candidate_guesses, dual_guess, ranked_guesses, track_path, visibility_path
 from .initial import ORDERS, PAIR_MARGIN, ROUNDS, TRIES, InitialPlan, JointProblem, initial_plan, plan_and_report
+from .roadmap import (
+    MAX_TURN,
+    Route,
+    RouteIssue,
+    blocked,
+    disc_polygon,
+    grow_inner,
+    grow_outer,
+    grown_set,
+    necessary_radius,
+    plan_route,
+    route_issues,
+    route_levels,
+    shortest_path,
+)
+from .route import ProgressMonitor, Router, RouteSettings, route_settings, routing_on
 from .slots import SLOT_SIZES, Key, SlotPlanner, SlotTable, assign, slot_count, slot_geometry, slot_sizes
 from .warm import SlotMemory, WarmStart, warm_from_tree, warm_to_tree
 
@@ -14,9 +30,15 @@ __all__ = [
     "InitialPlan",
     "JointProblem",
     "Key",
+    "MAX_TURN",
     "ORDERS",
     "PAIR_MARGIN",
+    "ProgressMonitor",
     "ROUNDS",
+    "Route",
+    "RouteIssue",
+    "RouteSettings",
+    "Router",
     "SLOT_SIZES",
     "SlotMemory",
     "SlotPlanner",
@@ -25,11 +47,23 @@ __all__ = [
     "TRIES",
     "WarmStart",
     "assign",
+    "blocked",
     "candidate_guesses",
+    "disc_polygon",
     "dual_guess",
+    "grow_inner",
+    "grow_outer",
+    "grown_set",
     "initial_plan",
+    "necessary_radius",
     "plan_and_report",
+    "plan_route",
     "ranked_guesses",
+    "route_issues",
+    "route_levels",
+    "route_settings",
+    "routing_on",
+    "shortest_path",
     "slot_count",
     "slot_geometry",
     "slot_sizes",

@@ -32,6 +32,7 @@ from ..scenario import Scenario, SolverSpec, neighbour_graph
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
 from .check import PlanCheck, check_plan
 from .guess import dual_guess
+from .route import Router, routing_on
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
 from .warm import SlotMemory, WarmStart
 
@@ -137,6 +138,13 @@ class Agent:
         self.Xhat = np.zeros((N + 1, 3))
         self.Uhat = np.zeros((N, 2))
         self.warm = WarmStart()
+        #: the point the cost tracks (:meth:`reference`); a route's carrot when routing is on (agents/route.py)
+        self.router = Router(scenario, params, index) if routing_on(scenario, p) else None
+        self.ref = p.goal
+
+    def reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
+        """The reference point of the cost at step t: the route's carrot when routing is on, else the goal."""
+        return self.p.goal if self.router is None else self.router.reference(t, measured, plans)
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int) -> ProblemShape:
@@ -237,6 +245,7 @@ class Agent:
         pv = prob.param_vector(
             x0=measured,
             goal=p.goal,
+            ref=self.ref,
             xhat=self.Xhat,
             ell=p.ell,
             dt=self.scenario.dt,
@@ -370,6 +379,7 @@ class Agent:
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
         measured = self.unwrap(measured)
+        self.ref = self.reference(t, measured, plans)
         inp = self.build_inputs(measured, plans)
         Xc, Uc = inp["candidate"]
         prob, table = inp["problem"], inp["table"]
@@ -394,6 +404,8 @@ class Agent:
                 # applied all the same (nothing better exists), but said
                 detail = f"{detail}; fallback_infeasible: {chk.describe()}"
                 extra["events"] = [{"kind": "fallback_infeasible", "detail": chk.describe()}]
+        if self.router is not None:
+            extra.setdefault("events", []).extend(self.router.pop_events())
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])

@@ -22,6 +22,7 @@ from .fields import (
     fail,
     found,
     join,
+    read_choice,
     read_fields,
     read_footprint,
     read_identifier,
@@ -40,6 +41,7 @@ from .spec import (
     INTEGRATORS,
     METHODS,
     MODELS,
+    ROUTES,
     TERMINAL_MODES,
     TUBES,
     AgentSpec,
@@ -356,6 +358,15 @@ _CAPF = Section(
     ),
     keys=("k_a", "k_c", "k_r", "influence", "swirl"),
 )
+
+
+def _route(value: object, path: str, context: object) -> str:
+    """``controller.route``: auto, on or off (YAML 1.1 reads a bare on/off as a boolean: taken as meant)."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return read_choice(value, path, ROUTES, "route mode")
+
+
 _CONTROLLER = Section(
     ControllerSpec,
     (
@@ -369,6 +380,7 @@ _CONTROLLER = Section(
         Field.boolean("require_guarantees"),
         Field.choice("model", MODELS, "prediction model"),
         Field.boolean("intersample"),
+        Field("route", _route),
         Field.section("solver", _SOLVER),
         Field.section("capf", _CAPF),
     ),

@@ -24,6 +24,9 @@ TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 INITIAL_PLANS: tuple[str, ...] = ("joint", "sequential", "stationary")
 #: terminal modes (``controller.terminal.mode``), §7 and §9
 TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
+#: route guidance (``controller.route``), §9.1: auto = on for an agent whose straight line to its goal an
+#: obstacle blocks or whose goal is beyond the horizon's reach
+ROUTES: tuple[str, ...] = ("auto", "on", "off")
 #: plant integrators (``plant.integrator``): the closed-form arc (default), the paper's Euler step, RK4
 INTEGRATORS: tuple[str, ...] = ("exact", "euler", "rk4")
 #: prediction models (``controller.model``): the closed-form arc (default) or the paper's Euler step, §1
@@ -215,6 +218,7 @@ class ControllerSpec:
     require_guarantees: bool = True  # refuse to run when a §8 condition fails
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
+    route: str = "auto"  # route guidance of the cost's reference (§9.1): "auto", "on" or "off"
     solver: SolverSpec = field(default_factory=SolverSpec)
     capf: CapfSpec = field(default_factory=CapfSpec)
 
@@ -343,6 +347,7 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
         "require_guarantees": bool(c.require_guarantees),
         "model": c.model,
         "intersample": bool(c.intersample),
+        "route": c.route,
         "solver": {
             "name": s.name,
             "tol": float(s.tol),

@@ -171,6 +171,7 @@ class LocalProblem:
         P = Layout()
         P.add("x0", (3,))
         P.add("goal", (2,))
+        P.add("ref", (2,))  # the cost's reference point (the goal, or a route's carrot)
         P.add("xhat", (N + 1, 3))
         P.add("ell", ())
         P.add("dt", ())
@@ -188,6 +189,7 @@ class LocalProblem:
 
         x0 = P.get(p, "x0")
         goal = P.get(p, "goal")
+        ref = P.get(p, "ref")
         xhat = ca.reshape(P.get(p, "xhat"), 3, N + 1)  # column k = xhat(k)
         ell, dt = P.get(p, "ell"), P.get(p, "dt")
         wts = P.get(p, "weights")
@@ -255,8 +257,8 @@ class LocalProblem:
         q, rv, rw, pf = wts[0], wts[1], wts[2], wts[3]
         J = 0
         for k in range(N):
-            J += q * ca.sumsqr(Xs[k][:2] - goal) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
-        J += pf * ca.sumsqr(Xs[N][:2] - goal)
+            J += q * ca.sumsqr(Xs[k][:2] - ref) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
+        J += pf * ca.sumsqr(Xs[N][:2] - ref)
         self.f = J
 
     # ----------------------------------------------------------------------------------- index helpers
@@ -400,6 +402,7 @@ class LocalProblem:
         eps_p: Any = INF,
         eps_theta: Any = INF,
         beta: float | None = None,
+        ref: np.ndarray | None = None,
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
@@ -410,6 +413,7 @@ class LocalProblem:
         v = np.zeros(P.size)
         P.put(v, "x0", x0)
         P.put(v, "goal", goal)
+        P.put(v, "ref", goal if ref is None else ref)
         P.put(v, "xhat", xhat)
         P.put(v, "ell", ell)
         P.put(v, "dt", dt)

@@ -1,0 +1,335 @@
+"""Route guidance: the reference point the cost tracks, along a route to the goal (docs/formulation.md §9.1).
+
+:class:`Router` gives an agent, every step, its reference p_ref(t) (:meth:`Router.reference`):
+
+* **route**: a shortest path for the head point around the obstacles grown by rho_i + m_i(N) + d_min (or
+  rho_i + m_i(1) + d_min when that leaves none) inside the workspace (:mod:`drmpc.agents.roadmap`);
+* **carrot**: the route's point at arc length sigma_c(t) = max(sigma_c(t-1), min(L, the visible part))
+  ahead of the robot's projection, L = ``LOOKAHEAD`` x N delta s_bar (the horizon's reach); the goal itself
+  once the rest of the route is within L. The projection and the carrot never move back along a route;
+* **re-planning**: from the robot's head point, when it is more than ``OFF_ROUTE`` x the growth radius off
+  the route, or when a neighbour that is not moving (its announced plan stays within ``STILL`` x L) has sat
+  on the route ahead for ``BLOCK_SECONDS``: that neighbour then counts as a disc obstacle;
+* **right-hand rule** (symmetric encounters): when a neighbour is ahead of the robot, within ``BIAS_RANGE``
+  pair clearances along the direction to the carrot and within one pair clearance of that line, the
+  reference turns toward the point one pair clearance to the right of the neighbour, at the carrot's
+  distance (everyone keeps right, so two robots meeting head on pass left side to left side and a circle of
+  them turns like a roundabout); half and a quarter of the clearance when that point is not free;
+* **progress monitor**: the route distance to go (the rest of the route plus the distance to it) must drop
+  by ``PROGRESS`` x s_bar x the window over every window of ``STALL_SECONDS`` while the robot is farther than
+  its goal zone (max(beta, ``GOAL_ZONE``)) from the goal; when it does not (a stall), the reference becomes a
+  side waypoint for one window: one clearance to the right of the direction to the carrot, turned by a seeded
+  angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides when that one is
+  not free; then the route is planned again from where the robot is.
+
+Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
+and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core import Polytope
+from ..design import AgentParams
+from ..exchange import AssumedPlan
+from ..scenario import Scenario
+from .roadmap import Route, blocked, grown_set, plan_route, route_levels
+
+#: lookahead L as a fraction of the horizon's reach N delta s_bar
+LOOKAHEAD = 1.0
+#: a robot farther than this many growth radii from its route plans a new one
+OFF_ROUTE = 2.0
+#: a neighbour is "not moving" when its announced head points stay within this fraction of L of its first one
+STILL = 0.1
+#: seconds a still neighbour must sit on the route ahead before the route is planned around it
+BLOCK_SECONDS = 2.0
+#: the right-hand rule acts on a neighbour within this many pair clearances ahead
+BIAS_RANGE = 3.0
+#: the progress monitor's window (seconds; at least ``STALL_MIN_STEPS`` steps)
+STALL_SECONDS = 3.0
+STALL_MIN_STEPS = 5
+#: the least progress per window, as a fraction of s_bar x the window's duration
+PROGRESS = 0.05
+#: the smallest goal zone (m) inside which the monitor is quiet
+GOAL_ZONE = 0.3
+#: the side waypoint's seeded turn, +- degrees
+JITTER = 30.0
+#: the carrot's line-of-sight test samples the route this many times over L
+SIGHT_SAMPLES = 48
+
+
+@dataclass(frozen=True)
+class RouteSettings:
+    """The numbers of one agent's router (derived by :func:`route_settings`)."""
+
+    lookahead: float  # L (m)
+    levels: tuple[float, ...]  # growth radii of the route, in order
+    sight: float  # growth radius of the line-of-sight tests (the smaller level)
+    clearance: float  # own pair clearance 2 rho + m(N) + s(N) + d_min (side waypoint distance)
+    block_steps: int
+    window: int  # stall window (steps)
+    min_progress: float  # m per window
+    goal_zone: float
+    still: float  # m
+
+
+def route_settings(scenario: Scenario, p: AgentParams) -> RouteSettings:
+    """The router's numbers for agent p (see the module docstring)."""
+    dt, N, d_min = scenario.dt, scenario.horizon, scenario.controller.d_min
+    L = LOOKAHEAD * N * dt * p.s_bar
+    levels = route_levels(p, d_min)
+    window = max(STALL_MIN_STEPS, int(np.ceil(STALL_SECONDS / dt - 1e-9)))
+    return RouteSettings(
+        lookahead=float(L),
+        levels=levels,
+        sight=levels[-1],
+        clearance=float(2 * p.rho + p.m[-1] + p.s[-1] + d_min),
+        block_steps=max(2, int(np.ceil(BLOCK_SECONDS / dt - 1e-9))),
+        window=window,
+        min_progress=float(PROGRESS * p.s_bar * window * dt),
+        goal_zone=float(max(p.beta if p.beta > 0 else 0.0, GOAL_ZONE)),
+        still=float(STILL * L),
+    )
+
+
+def routing_on(scenario: Scenario, p: AgentParams) -> bool:
+    """``controller.route``: ``on``, ``off``, or ``auto`` = on when an obstacle comes within the route's
+    smaller growth radius of the straight segment from start to goal, or the goal is beyond the horizon's
+    reach N delta s_bar."""
+    mode = scenario.controller.route
+    if mode in ("on", "off"):
+        return mode == "on"
+    start, goal = np.asarray(p.start[:2], float), np.asarray(p.goal, float)
+    if float(np.linalg.norm(goal - start)) > scenario.horizon * scenario.dt * p.s_bar:
+        return True
+    polys, _, _ = grown_set(
+        [o.polytope for o in scenario.obstacles],
+        route_levels(p, scenario.controller.d_min)[-1],
+        (start, goal),
+        scenario.workspace,
+    )
+    return bool(blocked(start, goal, polys)[0])
+
+
+@dataclass
+class _Neighbour:
+    position: np.ndarray
+    radius: float  # rho_j + s_j(1): its body and next announced margin about its head point
+    still: bool
+
+
+class ProgressMonitor:
+    """Stall detection: over every ``window`` steps the distance to go must drop by ``min_progress``."""
+
+    def __init__(self, window: int, min_progress: float) -> None:
+        self.window = int(window)
+        self.min_progress = float(min_progress)
+        self.history: deque[float] = deque(maxlen=self.window + 1)
+
+    def record(self, to_go: float) -> None:
+        self.history.append(float(to_go))
+
+    @property
+    def progress(self) -> float:
+        """The drop of the distance to go over the window (inf before a whole window is recorded)."""
+        if len(self.history) <= self.window:
+            return np.inf
+        return self.history[0] - min(list(self.history)[1:])
+
+    def stalled(self) -> bool:
+        return self.progress < self.min_progress
+
+    def reset(self) -> None:
+        self.history.clear()
+
+
+class Router:
+    """One agent's route, carrot, re-planning, right-hand rule and progress monitor."""
+
+    def __init__(self, scenario: Scenario, params: list[AgentParams], index: int) -> None:
+        self.p = p = params[index]
+        self.id = p.id
+        self.obstacles: list[Polytope] = [o.polytope for o in scenario.obstacles]
+        self.workspace = scenario.workspace
+        self.d_min = scenario.controller.d_min
+        self.cfg = route_settings(scenario, p)
+        self.goal = np.asarray(p.goal, float)
+        self.rng = np.random.default_rng([int(scenario.seed), int(index), 0x5EED])
+        self.monitor = ProgressMonitor(self.cfg.window, self.cfg.min_progress)
+        self.events: list[dict[str, Any]] = []
+        self.route: Route | None = None
+        self.s_proj = 0.0
+        self.s_carrot = 0.0
+        self.blocked_for = 0
+        self.side: tuple[np.ndarray, int] | None = None  # (waypoint, last step it is used)
+        self.stalls = 0
+        self.replans = 0
+        self.last: dict[str, Any] = {}
+        self.plan(np.asarray(p.start[:2], float), reason="start")
+
+    # ---------------------------------------------------------------------------------------------- route
+    def plan(self, x: np.ndarray, reason: str, discs: tuple[tuple[np.ndarray, float], ...] = ()) -> bool:
+        """Plan the route from x (around ``discs`` too); keep the old one when none exists. True if planned."""
+        route = plan_route(x, self.goal, self.obstacles, self.cfg.levels, self.workspace, discs)
+        if route is None:
+            self._event("route_none", f"{reason}: no route from {np.round(x, 3).tolist()}")
+            return False
+        if self.route is not None:
+            self.replans += 1
+            self._event("route_replan", f"{reason}: {route.length:.2f} m at growth {route.inflation:.3f} m")
+        self.route = route
+        self.s_proj = self.s_carrot = 0.0
+        return True
+
+    def _event(self, kind: str, detail: str) -> None:
+        self.events.append({"kind": kind, "detail": detail})
+
+    def pop_events(self) -> list[dict[str, Any]]:
+        """The events since the last call (``route_replan``, ``route_none``, ``stall``)."""
+        out, self.events = self.events, []
+        return out
+
+    def neighbours(self, plans: dict[str, AssumedPlan]) -> list[_Neighbour]:
+        out = []
+        for jid, plan in plans.items():
+            if jid == self.id:
+                continue
+            P = np.asarray(plan.states, float)[:, :2]
+            spread = float(np.max(np.linalg.norm(P - P[0], axis=1)))
+            s1 = float(plan.margins[min(1, len(plan.margins) - 1)])
+            out.append(_Neighbour(P[0].copy(), float(plan.body.radius()) + s1, spread <= self.cfg.still))
+        return out
+
+    def sight_polys(self, x: np.ndarray) -> list[Polytope]:
+        """Obstacles grown by the smaller growth radius (one closer to x or the goal grown only up to it)."""
+        return grown_set(self.obstacles, self.cfg.sight, (x, self.goal), self.workspace)[0]
+
+    # ------------------------------------------------------------------------------------------- carrot
+    def carrot(self, x: np.ndarray, polys: list[Polytope]) -> np.ndarray:
+        """Advance the carrot's arc length (never backwards) and return the carrot (the goal when the rest
+        of the route is within L and in sight)."""
+        R, L = self.route, self.cfg.lookahead
+        assert R is not None
+        target = min(R.length, self.s_proj + L)
+        s = np.linspace(self.s_proj, target, SIGHT_SAMPLES + 1)
+        seen = ~blocked(np.repeat(x[None, :], len(s), axis=0), R.points_at(s), polys)
+        last = len(s) - 1 if seen.all() else max(int(np.argmin(seen)) - 1, 0)
+        self.s_carrot = float(min(max(self.s_carrot, s[last]), target))
+        if self.s_carrot >= R.length - 1e-9:
+            return self.goal.copy()
+        return R.at(self.s_carrot)
+
+    def to_go(self, x: np.ndarray) -> float:
+        assert self.route is not None
+        return (
+            self.route.length - self.s_proj + self.route.distance_to(x, self.s_proj, self.s_proj + self.cfg.lookahead)
+        )
+
+    # ---------------------------------------------------------------------------------------- the rules
+    def bias(self, x: np.ndarray, ref: np.ndarray, nbrs: list[_Neighbour], polys: list[Polytope]) -> np.ndarray:
+        """The right-hand rule: toward the point one pair clearance to the right of the nearest neighbour ahead."""
+        d = ref - x
+        if float(np.linalg.norm(d)) < 1e-9:
+            return ref
+        t = d / np.linalg.norm(d)
+        n_left = np.array([-t[1], t[0]])
+        best = None
+        for nb in nbrs:
+            C = self.p.rho + nb.radius + float(self.p.m[-1]) + self.d_min
+            r = nb.position - x
+            along, lat = float(r @ t), float(r @ n_left)
+            if 0.0 < along <= BIAS_RANGE * C and abs(lat) < C and (best is None or along < best[0]):
+                best = (along, nb, C)
+        if best is None:
+            return ref
+        _, nb, C = best
+        reach = float(np.linalg.norm(d))
+        for frac in (1.0, 0.5, 0.25):
+            q = nb.position - frac * C * n_left
+            u = (q - x) / max(float(np.linalg.norm(q - x)), 1e-9)
+            for point in (x + max(reach, float(np.linalg.norm(q - x))) * u, q):
+                if self._free(x, point, polys):
+                    self.last["bias"] = float(frac * C)
+                    return point
+        return ref
+
+    def _free(self, x: np.ndarray, q: np.ndarray, polys: list[Polytope]) -> bool:
+        x0, x1, y0, y1 = self.workspace
+        inside = x0 <= q[0] <= x1 and y0 <= q[1] <= y1
+        return bool(inside and not blocked(x, q, polys)[0] and not any(P.contains(q, -1e-9) for P in polys))
+
+    def side_waypoint(self, x: np.ndarray, ref: np.ndarray, polys: list[Polytope]) -> np.ndarray | None:
+        """A free point one clearance away: to the right of the direction to ``ref`` turned by a seeded angle,
+        else the other directions in 45 degree steps (right side first)."""
+        d = ref - x
+        heading = float(np.arctan2(d[1], d[0])) if float(np.linalg.norm(d)) > 1e-9 else 0.0
+        jitter = np.deg2rad(float(self.rng.uniform(-JITTER, JITTER)))
+        for turn in (0, 45, -45, 90, -90, 135, -135, 180):
+            a = heading - np.pi / 2 + jitter + np.deg2rad(turn)
+            q = x + self.cfg.clearance * np.array([np.cos(a), np.sin(a)])
+            if self._free(x, q, polys):
+                return q
+        return None
+
+    # ---------------------------------------------------------------------------------------- each step
+    def reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
+        """The reference point p_ref(t) for the cost (the module docstring says how it is chosen)."""
+        x = np.asarray(measured, float)[:2]
+        self.last = {"t": int(t)}
+        if self.route is None and not self.plan(x, reason="retry"):
+            self.last["mode"] = "goal"
+            return self.goal.copy()
+        polys = self.sight_polys(x)
+        if self.side is not None:
+            q, until = self.side
+            if t <= until and float(np.linalg.norm(q - x)) > GOAL_ZONE:
+                self.last.update(mode="side", ref=q.copy())
+                return q.copy()
+            self.side = None
+            self.plan(x, reason="after side waypoint")
+            self.monitor.reset()
+        R = self.route
+        assert R is not None
+        s, dist = R.project(x, self.s_proj, self.s_proj + self.cfg.lookahead)
+        if dist > OFF_ROUTE * R.inflation and self.plan(x, reason=f"off route by {dist:.2f} m"):
+            R = self.route
+            assert R is not None
+            s, dist = R.project(x)
+        self.s_proj = max(self.s_proj, s)
+        nbrs = self.neighbours(plans)
+        ahead_hi = self.s_proj + self.cfg.lookahead
+        sitting = [
+            nb
+            for nb in nbrs
+            if nb.still and R.distance_to(nb.position, self.s_proj, ahead_hi) < nb.radius + R.inflation
+        ]
+        self.blocked_for = self.blocked_for + 1 if sitting else 0
+        if self.blocked_for >= self.cfg.block_steps:
+            self.blocked_for = 0
+            self.plan(x, "blocked by a neighbour", tuple((nb.position, nb.radius) for nb in sitting))
+            R = self.route
+            assert R is not None
+        ref = self.carrot(x, polys)
+        self.last.update(s_proj=self.s_proj, s_carrot=self.s_carrot, carrot=ref.copy())
+        ref = self.bias(x, ref, nbrs, polys)
+        self.monitor.record(self.to_go(x))
+        if float(np.linalg.norm(x - self.goal)) > self.cfg.goal_zone and self.monitor.stalled():
+            self.stalls += 1
+            q = self.side_waypoint(x, ref, polys)
+            self._event(
+                "stall",
+                f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
+                + (f"side waypoint {np.round(q, 3).tolist()}" if q is not None else "no free side"),
+            )
+            self.monitor.reset()
+            if q is not None:
+                self.side = (q, t + self.cfg.window - 1)
+                self.last.update(mode="side", ref=q.copy())
+                return q
+        self.last.update(mode="route", ref=ref.copy())
+        return ref
