@@ -4,9 +4,11 @@
 
 * **route**: a shortest path for the head point around the obstacles grown by rho_i + m_i(N) + d_min (or
   rho_i + m_i(1) + d_min when that leaves none) inside the workspace (:mod:`drmpc.agents.roadmap`);
-* **carrot**: the route's point at arc length sigma_c(t) = max(sigma_c(t-1), min(L, the visible part))
-  ahead of the robot's projection, L = ``LOOKAHEAD`` x N delta s_bar (the horizon's reach); the goal itself
-  once the rest of the route is within L. The projection and the carrot never move back along a route;
+* **carrot**: the route's point at arc length sigma_c(t) = max(sigma_c(t-1), the end of the part of
+  [sigma_p, sigma_p + L] in sight), sigma_p the robot's projection on the route (in sight: the segment from
+  the head point misses the obstacles grown by rho_i + d_min), L = ``LOOKAHEAD`` x N delta s_bar (the
+  horizon's reach); the goal itself once the rest of the route is within L. The projection and the carrot
+  never move back along a route;
 * **re-planning**: from the robot's head point, when it is more than ``OFF_ROUTE`` x the growth radius off
   the route, or when a neighbour that is not moving (its announced plan stays within ``STILL`` x L) has sat
   on the route ahead for ``BLOCK_SECONDS``: that neighbour then counts as a disc obstacle;
@@ -19,8 +21,9 @@
   by ``PROGRESS`` x s_bar x the window over every window of ``STALL_SECONDS`` while the robot is farther than
   its goal zone (max(beta, ``GOAL_ZONE``)) from the goal; when it does not (a stall), the reference becomes a
   side waypoint for one window: one clearance to the right of the direction to the carrot, turned by a seeded
-  angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides when that one is
-  not free; then the route is planned again from where the robot is.
+  angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides in 45 degree
+  steps, then at half the distance, when that one is not free; then the route is planned again from where
+  the robot is.
 
 Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
 and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
@@ -49,7 +52,7 @@ STILL = 0.1
 #: seconds a still neighbour must sit on the route ahead before the route is planned around it
 BLOCK_SECONDS = 2.0
 #: the right-hand rule acts on a neighbour within this many pair clearances ahead
-BIAS_RANGE = 3.0
+BIAS_RANGE = 2.0
 #: the progress monitor's window (seconds; at least ``STALL_MIN_STEPS`` steps)
 STALL_SECONDS = 3.0
 STALL_MIN_STEPS = 5
@@ -69,7 +72,7 @@ class RouteSettings:
 
     lookahead: float  # L (m)
     levels: tuple[float, ...]  # growth radii of the route, in order
-    sight: float  # growth radius of the line-of-sight tests (the smaller level)
+    sight: float  # growth radius of the line-of-sight tests: rho + d_min
     clearance: float  # own pair clearance 2 rho + m(N) + s(N) + d_min (side waypoint distance)
     block_steps: int
     window: int  # stall window (steps)
@@ -87,7 +90,7 @@ def route_settings(scenario: Scenario, p: AgentParams) -> RouteSettings:
     return RouteSettings(
         lookahead=float(L),
         levels=levels,
-        sight=levels[-1],
+        sight=float(p.rho + d_min),
         clearance=float(2 * p.rho + p.m[-1] + p.s[-1] + d_min),
         block_steps=max(2, int(np.ceil(BLOCK_SECONDS / dt - 1e-9))),
         window=window,
@@ -206,7 +209,8 @@ class Router:
         return out
 
     def sight_polys(self, x: np.ndarray) -> list[Polytope]:
-        """Obstacles grown by the smaller growth radius (one closer to x or the goal grown only up to it)."""
+        """Obstacles grown by rho + d_min, the least clearance of the body's disc (one closer to x or the goal
+        grown only up to it): a reference in sight never pulls the body's disc through an obstacle."""
         return grown_set(self.obstacles, self.cfg.sight, (x, self.goal), self.workspace)[0]
 
     # ------------------------------------------------------------------------------------------- carrot
@@ -269,11 +273,12 @@ class Router:
         d = ref - x
         heading = float(np.arctan2(d[1], d[0])) if float(np.linalg.norm(d)) > 1e-9 else 0.0
         jitter = np.deg2rad(float(self.rng.uniform(-JITTER, JITTER)))
-        for turn in (0, 45, -45, 90, -90, 135, -135, 180):
-            a = heading - np.pi / 2 + jitter + np.deg2rad(turn)
-            q = x + self.cfg.clearance * np.array([np.cos(a), np.sin(a)])
-            if self._free(x, q, polys):
-                return q
+        for reach in (self.cfg.clearance, self.cfg.clearance / 2):
+            for turn in (0, 45, -45, 90, -90, 135, -135, 180):
+                a = heading - np.pi / 2 + jitter + np.deg2rad(turn)
+                q = x + reach * np.array([np.cos(a), np.sin(a)])
+                if self._free(x, q, polys):
+                    return q
         return None
 
     # ---------------------------------------------------------------------------------------- each step

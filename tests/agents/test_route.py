@@ -1,0 +1,205 @@
+"""Route guidance: the carrot moves forward along the route, blocked routes are planned again, the right-hand
+rule turns right, the stall monitor fires on a stalled trajectory and not on a progressing one."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from builders import make_scenario
+from drmpc.agents import Agent, ProgressMonitor, Router, SolverPool, blocked, disc_polygon, routing_on
+from drmpc.design import derive_params
+from drmpc.errors import ScenarioError
+from drmpc.exchange import AssumedPlan
+from drmpc.scenario import ControllerSpec, load_scenario
+
+
+@pytest.fixture(scope="module")
+def mini():
+    sc = make_scenario(controller=ControllerSpec(route="on"))
+    return sc, derive_params(sc)[0]
+
+
+def _still_plan(aid: str, xy: np.ndarray, like: AssumedPlan | None = None, N: int = 12) -> AssumedPlan:
+    from drmpc.core import box
+
+    states = np.tile(np.array([xy[0], xy[1], 0.0]), (N + 1, 1))
+    return AssumedPlan(aid, 0, states, np.full(N + 1, 0.3), box(0.4, 0.3, (-0.15, 0.0)))
+
+
+def test_auto_is_on_when_an_obstacle_blocks_the_line_or_the_goal_is_far():
+    sc = make_scenario()
+    params = derive_params(sc)[0]
+    assert sc.controller.route == "auto"
+    # a1 drives the diagonal between O1 and O2: closer to them than its growth radius
+    assert routing_on(sc, params[0])
+    open_sc = make_scenario(obstacles=())
+    open_params = derive_params(open_sc)[0]
+    assert not any(routing_on(open_sc, p) for p in open_params)
+    far = dataclasses.replace(open_params[0], goal=np.array([40.0, 0.0]))
+    assert routing_on(dataclasses.replace(open_sc, workspace=(-1.0, 50.0, -1.0, 6.0)), far)
+    off = make_scenario(controller=ControllerSpec(route="off"))
+    assert not routing_on(off, derive_params(off)[0][0])
+
+
+def test_the_scenario_field_reads_auto_on_off_and_yaml_booleans():
+    base = {"name": "r", "agents": [{"id": "a", "start": [0, 0, 0], "goal": [1, 1]}]}
+    for value, want in (("auto", "auto"), ("on", "on"), ("off", "off"), (True, "on"), (False, "off")):
+        sc = load_scenario({**base, "controller": {"route": value}})
+        assert sc.controller.route == want
+        assert load_scenario(sc.to_dict()).controller.route == want
+    with pytest.raises(ScenarioError) as err:
+        load_scenario({**base, "controller": {"route": "sometimes"}})
+    assert "controller.route" in str(err.value) and "'auto'" in str(err.value)
+
+
+def test_the_carrot_moves_forward_along_the_route_and_stays_in_sight(mini):
+    sc, params = mini
+    r = Router(sc, params, 0)
+    R = r.route
+    assert R is not None and R.length > np.linalg.norm(params[0].goal - params[0].start[:2])
+    rng = np.random.default_rng(3)
+    last_proj = last_carrot = -1.0
+    advanced = 0
+    for t, s in enumerate(np.linspace(0.0, R.length, 40)):
+        # the robot near the route (up to 0.2 m off it), never at the route point itself
+        x = R.at(s) + rng.uniform(-0.2, 0.2, 2)
+        ref = r.reference(t, np.array([x[0], x[1], 0.0]), {})
+        assert r.last["mode"] == "route"
+        assert r.s_proj >= last_proj and r.s_carrot >= last_carrot
+        assert r.s_carrot <= r.s_proj + r.cfg.lookahead + 1e-9
+        assert np.allclose(ref, params[0].goal) or R.distance_to(ref) < 1e-9
+        if r.s_carrot > last_carrot and not np.allclose(ref, params[0].goal):
+            # a carrot that moved is in sight (one that did not move may leave the sight: it never moves back)
+            assert not blocked(x, ref, r.sight_polys(x))[0]
+            advanced += 1
+        last_proj, last_carrot = r.s_proj, r.s_carrot
+    assert np.allclose(ref, params[0].goal)
+    assert r.replans == 0 and advanced >= 3
+
+
+def test_the_goal_is_the_carrot_once_the_rest_of_the_route_is_within_reach():
+    sc = make_scenario(obstacles=(), controller=ControllerSpec(route="on"))
+    params = derive_params(sc)[0]
+    r = Router(sc, params, 0)
+    assert np.allclose(r.reference(0, params[0].start, {}), params[0].goal)
+
+
+def test_a_robot_far_off_its_route_plans_a_new_one_from_where_it_is(mini):
+    sc, params = mini
+    r = Router(sc, params, 0)
+    R = r.route
+    d = (R.points[1] - R.points[0]) / np.linalg.norm(R.points[1] - R.points[0])
+    x = R.at(1.0) + 2.5 * R.inflation * np.array([d[1], -d[0]])  # 2.5 growth radii to the right of the route
+    r.reference(0, np.array([x[0], x[1], 0.0]), {})
+    ev = r.pop_events()
+    assert [e["kind"] for e in ev] == ["route_replan"] and "off route" in ev[0]["detail"]
+    assert np.allclose(r.route.points[0], x)
+
+
+def test_a_neighbour_sitting_on_the_route_makes_a_new_route_around_it_after_the_block_time(mini):
+    sc, params = mini
+    r = Router(sc, params, 0)
+    R0 = r.route
+    x = R0.at(0.2)
+    spot = R0.at(2.5)
+    plans = {"a2": _still_plan("a2", spot)}
+    kinds = []
+    for t in range(r.cfg.block_steps):
+        r.reference(t, np.array([x[0], x[1], 0.0]), plans)
+        kinds.append([e["kind"] for e in r.pop_events()])
+    assert kinds[:-1] == [[]] * (r.cfg.block_steps - 1)
+    assert kinds[-1] == ["route_replan"]
+    R1 = r.route
+    assert R1 is not R0
+    # the new route clears the neighbour's disc (rho_j + s_j(1)) grown by the route's radius, exactly
+    disc = disc_polygon(spot, 0.381 + 0.3 + R1.inflation)
+    assert not any(blocked(R1.points[:-1], R1.points[1:], [disc]))
+    # a moving neighbour on the route is not a blockage
+    r2 = Router(sc, params, 0)
+    moving = _still_plan("a2", spot)
+    moving.states[:, 0] += np.linspace(0.0, 3.0, moving.states.shape[0])
+    for t in range(2 * r2.cfg.block_steps):
+        r2.reference(t, np.array([x[0], x[1], 0.0]), {"a2": moving})
+    assert r2.replans == 0
+
+
+def test_the_right_hand_rule_turns_the_reference_to_the_right_of_a_neighbour_ahead():
+    sc = make_scenario(obstacles=(), workspace=(-10.0, 15.0, -10.0, 15.0), controller=ControllerSpec(route="on"))
+    params = derive_params(sc)[0]
+    r = Router(sc, params, 0)
+    x = params[0].start[:2]
+    to_goal = params[0].goal - x
+    ahead = x + 1.5 * to_goal / np.linalg.norm(to_goal)
+    ref = r.reference(0, params[0].start, {"a3": _still_plan("a3", ahead)})
+    d = ref - x
+    cross = to_goal[0] * d[1] - to_goal[1] * d[0]
+    assert cross < 0  # to the right of the line to the goal
+    assert np.linalg.norm(d) == pytest.approx(np.linalg.norm(to_goal), rel=1e-9)  # at the carrot's distance
+    # nobody ahead: the goal
+    r2 = Router(sc, params, 0)
+    behind = x - 1.5 * to_goal / np.linalg.norm(to_goal)
+    assert np.allclose(r2.reference(0, params[0].start, {"a3": _still_plan("a3", behind)}), params[0].goal)
+
+
+def test_progress_monitor_fires_on_a_stall_and_not_on_progress():
+    m = ProgressMonitor(window=5, min_progress=0.1)
+    for v in (5.0, 4.99, 4.98, 4.97, 4.96):
+        m.record(v)
+        assert not m.stalled()  # no whole window yet
+    m.record(4.95)
+    assert m.stalled() and m.progress == pytest.approx(0.05)
+    m.reset()
+    for v in 5.0 - 0.03 * np.arange(20):
+        m.record(v)
+        assert not m.stalled() or len(m.history) <= m.window
+
+
+def test_a_stalled_robot_gets_a_free_side_waypoint_and_a_progressing_one_does_not(mini):
+    sc, params = mini
+    r = Router(sc, params, 0)
+    x = r.route.at(0.5)
+    state = np.array([x[0], x[1], 0.0])
+    modes = [r.reference(t, state, {}) is not None and r.last["mode"] for t in range(r.cfg.window + 1)]
+    assert modes[:-1] == ["route"] * r.cfg.window and modes[-1] == "side"
+    assert r.stalls == 1
+    q = r.last["ref"]
+    assert np.linalg.norm(q - x) == pytest.approx(r.cfg.clearance)
+    assert not blocked(x, q, r.sight_polys(x))[0]
+    assert [e["kind"] for e in r.pop_events()] == ["stall"]
+    # the waypoint is kept for one window (the stall's step included), then the route is planned again from
+    # where the robot is
+    for t in range(r.cfg.window + 1, 2 * r.cfg.window):
+        r.reference(t, state, {})
+        assert r.last["mode"] == "side"
+    r.reference(2 * r.cfg.window, state, {})
+    assert r.last["mode"] == "route" and np.allclose(r.route.points[0], x)
+    # seeded: the same scenario seed gives the same waypoint, another seed (very likely) another one
+    twin = Router(sc, params, 0)
+    other = Router(dataclasses.replace(sc, seed=sc.seed + 1), params, 0)
+    for t in range(r.cfg.window + 1):
+        twin.reference(t, state, {})
+        other.reference(t, state, {})
+    assert np.array_equal(twin.last["ref"], q) and not np.array_equal(other.last["ref"], q)
+    # a robot moving along the route at a third of its top speed never stalls
+    go = Router(sc, params, 0)
+    step = params[0].s_bar * sc.dt / 3
+    for t in range(40):
+        y = go.route.at(min(t * step, go.route.length))
+        go.reference(t, np.array([y[0], y[1], 0.0]), {})
+        if np.linalg.norm(y - params[0].goal) > go.cfg.goal_zone:
+            assert go.last["mode"] == "route"
+    assert go.stalls == 0
+
+
+def test_the_agent_hook_returns_the_goal_without_routing_and_the_carrot_with_it(mini):
+    sc, params = mini
+    ag = Agent(sc, params, 0, SolverPool(sc.controller.solver))
+    assert ag.router is not None
+    ref = ag.reference(0, params[0].start, {})
+    assert np.allclose(ref, ag.router.last["ref"])
+    off = make_scenario(controller=ControllerSpec(route="off"))
+    ag_off = Agent(off, derive_params(off)[0], 0, SolverPool(off.controller.solver))
+    assert ag_off.router is None and np.array_equal(ag_off.reference(0, params[0].start, {}), ag_off.p.goal)
