@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from builders import make_scenario
-from drmpc.agents import Agent, ProgressMonitor, Router, SolverPool, blocked, disc_polygon, routing_on
+from drmpc.agents import BIAS_MAX, Agent, ProgressMonitor, Router, SolverPool, blocked, disc_polygon, routing_on
 from drmpc.design import derive_params
 from drmpc.errors import ScenarioError
 from drmpc.exchange import AssumedPlan
@@ -138,6 +138,13 @@ def test_the_right_hand_rule_turns_the_reference_to_the_right_of_a_neighbour_ahe
     cross = to_goal[0] * d[1] - to_goal[1] * d[0]
     assert cross < 0  # to the right of the line to the goal
     assert np.linalg.norm(d) == pytest.approx(np.linalg.norm(to_goal), rel=1e-9)  # at the carrot's distance
+    turn = np.degrees(np.arccos(d @ to_goal / np.linalg.norm(d) / np.linalg.norm(to_goal)))
+    assert 0.0 < turn <= BIAS_MAX + 1e-9 and r.last["bias"] == pytest.approx(turn)
+    # a neighbour ahead that drives away along the same direction is left alone
+    away = _still_plan("a3", ahead)
+    away.states[:, :2] += np.outer(np.arange(away.states.shape[0]), to_goal / np.linalg.norm(to_goal)) * 0.5
+    r_away = Router(sc, params, 0)
+    assert np.allclose(r_away.reference(0, params[0].start, {"a3": away}), params[0].goal)
     # nobody ahead: the goal
     r2 = Router(sc, params, 0)
     behind = x - 1.5 * to_goal / np.linalg.norm(to_goal)

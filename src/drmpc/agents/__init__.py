@@ -20,11 +20,12 @@ from .roadmap import (
     route_levels,
     shortest_path,
 )
-from .route import ProgressMonitor, Router, RouteSettings, route_settings, routing_on
+from .route import BIAS_MAX, ProgressMonitor, Router, RouteSettings, route_settings, routing_on
 from .slots import SLOT_SIZES, Key, SlotPlanner, SlotTable, assign, slot_count, slot_geometry, slot_sizes
 from .warm import SlotMemory, WarmStart, warm_from_tree, warm_to_tree
 
 __all__ = [
+    "BIAS_MAX",
     "Agent",
     "AgentStep",
     "InitialPlan",

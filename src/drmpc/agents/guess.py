@@ -9,19 +9,11 @@ bounding discs). Guesses only need to be good, not feasible: the NLP does the re
 
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 
-from ..core import Polytope, closest_points, point_polygon_distance, sat_penetration, stagewise, step_np
+from ..core import Polytope, closest_points, point_polygon_distance, stagewise, step_np
 from ..design import AgentParams
-
-
-def _segment_blocked(a: np.ndarray, b: np.ndarray, polys: list[np.ndarray]) -> bool:
-    seg = np.vstack([a, b])
-    if np.linalg.norm(b - a) < 1e-12:
-        return False
-    return any(sat_penetration(seg, V) < -1e-9 for V in polys)
+from .roadmap import shortest_path
 
 
 def visibility_path(
@@ -31,7 +23,8 @@ def visibility_path(
     inflate: float,
     workspace: tuple[float, float, float, float] | None = None,
 ) -> np.ndarray:
-    """Shortest path from start to goal around the obstacles grown by ``inflate`` (waypoints ``(n, 2)``).
+    """Shortest path from start to goal around the obstacles grown by ``inflate`` (waypoints ``(n, 2)``), on
+    the roadmap of :func:`drmpc.agents.roadmap.shortest_path` (face-wise growth here: a guess, not a route).
 
     Obstacles whose grown polygon contains the start or the goal are grown less for that reason (so a robot
     parked close to an obstacle still gets a path). Falls back to the straight segment when no path exists.
@@ -47,43 +40,9 @@ def visibility_path(
             r *= 0.5
         else:
             G = O
-        polys.append(G.vertices)
-    nodes = [start, goal]
-    for V in polys:
-        for v in V:
-            if workspace is not None:
-                x0, x1, y0, y1 = workspace
-                if not (x0 <= v[0] <= x1 and y0 <= v[1] <= y1):
-                    continue
-            # nudge outward so vertex-to-vertex edges along a face are not counted as blocked
-            c = V.mean(axis=0)
-            nodes.append(v + 1e-6 * (v - c) / max(np.linalg.norm(v - c), 1e-12))
-    n = len(nodes)
-    P = np.array(nodes)
-    dist = np.full(n, np.inf)
-    prev = np.full(n, -1)
-    dist[0] = 0.0
-    heap = [(0.0, 0)]
-    while heap:
-        d, u = heapq.heappop(heap)
-        if d > dist[u]:
-            continue
-        if u == 1:
-            break
-        for v in range(n):
-            if v == u:
-                continue
-            w = float(np.linalg.norm(P[v] - P[u]))
-            if d + w < dist[v] and not _segment_blocked(P[u], P[v], polys):
-                dist[v] = d + w
-                prev[v] = u
-                heapq.heappush(heap, (d + w, v))
-    if not np.isfinite(dist[1]):
-        return np.vstack([start, goal])
-    path = [1]
-    while path[-1] != 0:
-        path.append(int(prev[path[-1]]))
-    return P[path[::-1]]
+        polys.append(G)
+    path, _ = shortest_path(start, goal, polys, workspace)
+    return np.vstack([start, goal]) if path is None else path
 
 
 def _resample(path: np.ndarray, n: int) -> np.ndarray:

@@ -12,11 +12,12 @@
 * **re-planning**: from the robot's head point, when it is more than ``OFF_ROUTE`` x the growth radius off
   the route, or when a neighbour that is not moving (its announced plan stays within ``STILL`` x L) has sat
   on the route ahead for ``BLOCK_SECONDS``: that neighbour then counts as a disc obstacle;
-* **right-hand rule** (symmetric encounters): when a neighbour is ahead of the robot, within ``BIAS_RANGE``
-  pair clearances along the direction to the carrot and within one pair clearance of that line, the
-  reference turns toward the point one pair clearance to the right of the neighbour, at the carrot's
-  distance (everyone keeps right, so two robots meeting head on pass left side to left side and a circle of
-  them turns like a roundabout); half and a quarter of the clearance when that point is not free;
+* **right-hand rule** (symmetric encounters): when a neighbour that is not moving away is ahead of the
+  robot, within ``BIAS_RANGE`` pair clearances along the direction to the carrot and within one pair
+  clearance of that line, the reference turns right about the head point, by the angle that would put the
+  neighbour one clearance to the left of the line, at most ``BIAS_MAX`` (half and a quarter of it, or at
+  half the distance, when that point is not free). Everyone keeps right, so two robots meeting head on pass
+  left side to left side and a circle of them turns like a roundabout;
 * **progress monitor**: the route distance to go (the rest of the route plus the distance to it) must drop
   by ``PROGRESS`` x s_bar x the window over every window of ``STALL_SECONDS`` while the robot is farther than
   its goal zone (max(beta, ``GOAL_ZONE``)) from the goal; when it does not (a stall), the reference becomes a
@@ -51,8 +52,11 @@ OFF_ROUTE = 2.0
 STILL = 0.1
 #: seconds a still neighbour must sit on the route ahead before the route is planned around it
 BLOCK_SECONDS = 2.0
-#: the right-hand rule acts on a neighbour within this many pair clearances ahead
+#: the right-hand rule acts on a neighbour within this many pair clearances ahead, turns by at most BIAS_MAX
+#: degrees, and ignores a neighbour moving away along the robot's direction faster than AWAY x s_bar
 BIAS_RANGE = 2.0
+BIAS_MAX = 30.0
+AWAY = 0.25
 #: the progress monitor's window (seconds; at least ``STALL_MIN_STEPS`` steps)
 STALL_SECONDS = 3.0
 STALL_MIN_STEPS = 5
@@ -124,6 +128,7 @@ class _Neighbour:
     position: np.ndarray
     radius: float  # rho_j + s_j(1): its body and next announced margin about its head point
     still: bool
+    velocity: np.ndarray  # of its announced head point over the first step
 
 
 class ProgressMonitor:
@@ -160,6 +165,7 @@ class Router:
         self.obstacles: list[Polytope] = [o.polytope for o in scenario.obstacles]
         self.workspace = scenario.workspace
         self.d_min = scenario.controller.d_min
+        self.dt = scenario.dt
         self.cfg = route_settings(scenario, p)
         self.goal = np.asarray(p.goal, float)
         self.rng = np.random.default_rng([int(scenario.seed), int(index), 0x5EED])
@@ -205,7 +211,8 @@ class Router:
             P = np.asarray(plan.states, float)[:, :2]
             spread = float(np.max(np.linalg.norm(P - P[0], axis=1)))
             s1 = float(plan.margins[min(1, len(plan.margins) - 1)])
-            out.append(_Neighbour(P[0].copy(), float(plan.body.radius()) + s1, spread <= self.cfg.still))
+            vel = (P[1] - P[0]) / self.dt if len(P) > 1 else np.zeros(2)
+            out.append(_Neighbour(P[0].copy(), float(plan.body.radius()) + s1, spread <= self.cfg.still, vel))
         return out
 
     def sight_polys(self, x: np.ndarray) -> list[Polytope]:
@@ -236,29 +243,36 @@ class Router:
 
     # ---------------------------------------------------------------------------------------- the rules
     def bias(self, x: np.ndarray, ref: np.ndarray, nbrs: list[_Neighbour], polys: list[Polytope]) -> np.ndarray:
-        """The right-hand rule: toward the point one pair clearance to the right of the nearest neighbour ahead."""
+        """The right-hand rule: the direction to the reference turned right, away from the nearest neighbour
+        ahead that is not moving away (module docstring)."""
         d = ref - x
-        if float(np.linalg.norm(d)) < 1e-9:
+        reach = float(np.linalg.norm(d))
+        if reach < 1e-9:
             return ref
-        t = d / np.linalg.norm(d)
+        t = d / reach
         n_left = np.array([-t[1], t[0]])
         best = None
         for nb in nbrs:
             C = self.p.rho + nb.radius + float(self.p.m[-1]) + self.d_min
             r = nb.position - x
             along, lat = float(r @ t), float(r @ n_left)
-            if 0.0 < along <= BIAS_RANGE * C and abs(lat) < C and (best is None or along < best[0]):
-                best = (along, nb, C)
+            away = float(nb.velocity @ t) > AWAY * self.p.s_bar
+            if not away and 0.0 < along <= BIAS_RANGE * C and abs(lat) < C and (best is None or along < best[0]):
+                best = (along, lat, C)
         if best is None:
             return ref
-        _, nb, C = best
-        reach = float(np.linalg.norm(d))
+        along, lat, C = best
+        # the angle that puts the neighbour one clearance to the left of the line, at most BIAS_MAX
+        phi = min(float(np.arctan2(C, along)) + float(np.arctan2(lat, along)), np.deg2rad(BIAS_MAX))
+        if phi <= 0.0:
+            return ref
         for frac in (1.0, 0.5, 0.25):
-            q = nb.position - frac * C * n_left
-            u = (q - x) / max(float(np.linalg.norm(q - x)), 1e-9)
-            for point in (x + max(reach, float(np.linalg.norm(q - x))) * u, q):
+            a = -frac * phi
+            u = np.array([np.cos(a) * t[0] - np.sin(a) * t[1], np.sin(a) * t[0] + np.cos(a) * t[1]])
+            for dist in (reach, reach / 2):
+                point = x + dist * u
                 if self._free(x, point, polys):
-                    self.last["bias"] = float(frac * C)
+                    self.last["bias"] = float(np.rad2deg(frac * phi))
                     return point
         return ref
 
