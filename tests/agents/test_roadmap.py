@@ -16,6 +16,7 @@ from drmpc.agents import (
     necessary_radius,
     plan_route,
     route_issues,
+    route_levels,
     shortest_path,
 )
 from drmpc.core import Polytope, point_polygon_distance, segment_distance
@@ -194,3 +195,18 @@ def test_a_door_the_head_point_fits_is_not_enclosed_and_a_narrower_one_is():
     assert "enclosed" not in [i.kind for i in route_issues(wide_enough, derive_params(wide_enough)[0])]
     too_narrow = load_scenario(_room(2 * r_nec - 0.02))
     assert [i.kind for i in route_issues(too_narrow, derive_params(too_narrow)[0])] == ["enclosed"]
+
+
+def test_a_door_only_a_body_heading_through_fits_is_a_narrow_note_with_the_radius_used():
+    sc = load_scenario(_room(2.6))
+    levels = route_levels(derive_params(sc)[0][0], sc.controller.d_min)
+    assert levels[0] > levels[1] > levels[2]
+    gap = levels[2] + levels[1]  # between 2 levels[2] and 2 levels[1]
+    door = load_scenario(_room(gap))
+    params = derive_params(door)[0]
+    (issue,) = route_issues(door, params)
+    assert issue.kind == "narrow" and issue.numbers["used"] == pytest.approx(levels[2])
+    route = plan_route(
+        params[0].start[:2], params[0].goal, [o.polytope for o in door.obstacles], levels, door.workspace
+    )
+    assert route is not None and route.level == 2

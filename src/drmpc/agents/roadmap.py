@@ -247,10 +247,17 @@ class Route:
         return self.project(x, lo, hi)[1]
 
 
-def route_levels(p: AgentParams, d_min: float) -> tuple[float, float]:
+def half_width(p: AgentParams) -> float:
+    """max |y| over the body in its own frame: how far it reaches sideways of its heading line."""
+    return float(np.max(np.abs(p.body.vertices[:, 1])))
+
+
+def route_levels(p: AgentParams, d_min: float) -> tuple[float, float, float]:
     """Growth radii tried in order: rho_i + m_i(N) + d_min (room for the last stage's margin), then
-    rho_i + m_i(1) + d_min (the next step's)."""
-    return (float(p.rho + p.m[-1] + d_min), float(p.rho + p.m[1] + d_min))
+    rho_i + m_i(1) + d_min (the next step's, any heading), then w_i + m_i(1) + d_min with w_i the body's half
+    width (:func:`half_width`: the next step's, for a body heading along the route, as through a door)."""
+    m1 = float(p.m[1])
+    return (float(p.rho + p.m[-1] + d_min), float(p.rho + m1 + d_min), float(half_width(p) + m1 + d_min))
 
 
 def necessary_radius(p: AgentParams, d_min: float) -> float:
@@ -362,17 +369,28 @@ def route_issues(scenario: Scenario, params: list[AgentParams]) -> list[RouteIss
             )
             continue
         levels = route_levels(p, d_min)
-        polys, _, box = grown_set(obstacles, levels[0], (start, goal), scenario.workspace)
-        if shortest_path(start, goal, polys, box)[0] is None:
+        route = plan_route(start, goal, obstacles, levels, scenario.workspace)
+        if route is None or route.level > 0:
+            used = (
+                "no growth radius admits a route: the goal is the reference"
+                if route is None
+                else (
+                    f"it is planned at {route.inflation:.3f} m"
+                    + (
+                        " (rho + m(1) + d_min)"
+                        if route.level == 1
+                        else " (half width + m(1) + d_min: heading along it)"
+                    )
+                )
+            )
             out.append(
                 RouteIssue(
                     p.id,
                     where,
                     "narrow",
                     f"{p.id}'s route needs a gap narrower than the growth {levels[0]:.3f} m (rho + m(N) + d_min); "
-                    f"it is planned at {levels[1]:.3f} m (rho + m(1) + d_min) or, if that fails too, the goal is "
-                    "used as the reference",
-                    {"radius": levels[0], "fallback": levels[1]},
+                    + used,
+                    {"radius": levels[0], "levels": list(levels), "used": None if route is None else route.inflation},
                 )
             )
     return out

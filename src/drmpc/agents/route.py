@@ -3,7 +3,8 @@
 :class:`Router` gives an agent, every step, its reference p_ref(t) (:meth:`Router.reference`):
 
 * **route**: a shortest path for the head point around the obstacles grown by rho_i + m_i(N) + d_min (or
-  rho_i + m_i(1) + d_min when that leaves none) inside the workspace (:mod:`drmpc.agents.roadmap`);
+  the smaller radii of :func:`~drmpc.agents.roadmap.route_levels` when that leaves none) inside the
+  workspace (:mod:`drmpc.agents.roadmap`);
 * **carrot**: the route's point at arc length sigma_c(t) = max(sigma_c(t-1), the end of the part of
   [sigma_p, sigma_p + L] in sight), sigma_p the robot's projection on the route (in sight: the segment from
   the head point misses the obstacles grown by rho_i + d_min), L = ``LOOKAHEAD`` x N delta s_bar (the
@@ -116,7 +117,7 @@ def routing_on(scenario: Scenario, p: AgentParams) -> bool:
         return True
     polys, _, _ = grown_set(
         [o.polytope for o in scenario.obstacles],
-        route_levels(p, scenario.controller.d_min)[-1],
+        route_levels(p, scenario.controller.d_min)[1],
         (start, goal),
         scenario.workspace,
     )
