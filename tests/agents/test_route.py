@@ -210,3 +210,21 @@ def test_the_agent_hook_returns_the_goal_without_routing_and_the_carrot_with_it(
     off = make_scenario(controller=ControllerSpec(route="off"))
     ag_off = Agent(off, derive_params(off)[0], 0, SolverPool(off.controller.solver))
     assert ag_off.router is None and np.array_equal(ag_off.reference(0, params[0].start, {}), ag_off.p.goal)
+
+
+def test_a_stall_with_a_neighbour_ahead_is_yielded_by_the_later_agent_only():
+    """Priority with yielding: a1 (first in the list) keeps its way when stalled facing a2; a2 facing a1 steps
+    aside."""
+    sc = make_scenario(obstacles=(), workspace=(-10.0, 15.0, -10.0, 15.0), controller=ControllerSpec(route="on"))
+    params = derive_params(sc)[0]
+    modes = {}
+    for me, other in ((0, 1), (1, 0)):
+        r = Router(sc, params, me)
+        x = params[me].start[:2]
+        to_goal = (params[me].goal - x) / np.linalg.norm(params[me].goal - x)
+        plans = {params[other].id: _still_plan(params[other].id, x + 1.0 * to_goal)}
+        for t in range(r.cfg.window + 1):
+            r.reference(t, params[me].start, plans)
+        modes[me] = (r.last["mode"], [e["detail"] for e in r.pop_events() if e["kind"] == "stall"])
+    assert modes[0][0] == "route" and "keeps its way" in modes[0][1][0]
+    assert modes[1][0] == "side" and "side waypoint" in modes[1][1][0]

@@ -25,7 +25,8 @@
   side waypoint for one window: one clearance to the right of the direction to the carrot, turned by a seeded
   angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides in 45 degree
   steps, then at half the distance, when that one is not free; then the route is planned again from where
-  the robot is.
+  the robot is. Priority with yielding: a stalled robot with neighbours ahead (within ``BIAS_RANGE``
+  clearances) that all come later in the scenario's agent list keeps its way instead (they yield).
 
 Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
 and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
@@ -126,6 +127,7 @@ def routing_on(scenario: Scenario, p: AgentParams) -> bool:
 
 @dataclass
 class _Neighbour:
+    id: str
     position: np.ndarray
     radius: float  # rho_j + s_j(1): its body and next announced margin about its head point
     still: bool
@@ -169,6 +171,8 @@ class Router:
         self.dt = scenario.dt
         self.cfg = route_settings(scenario, p)
         self.goal = np.asarray(p.goal, float)
+        self.index = index
+        self.rank = {q.id: k for k, q in enumerate(params)}
         self.rng = np.random.default_rng([int(scenario.seed), int(index), 0x5EED])
         self.monitor = ProgressMonitor(self.cfg.window, self.cfg.min_progress)
         self.events: list[dict[str, Any]] = []
@@ -213,7 +217,7 @@ class Router:
             spread = float(np.max(np.linalg.norm(P - P[0], axis=1)))
             s1 = float(plan.margins[min(1, len(plan.margins) - 1)])
             vel = (P[1] - P[0]) / self.dt if len(P) > 1 else np.zeros(2)
-            out.append(_Neighbour(P[0].copy(), float(plan.body.radius()) + s1, spread <= self.cfg.still, vel))
+            out.append(_Neighbour(jid, P[0].copy(), float(plan.body.radius()) + s1, spread <= self.cfg.still, vel))
         return out
 
     def sight_polys(self, x: np.ndarray) -> list[Polytope]:
@@ -282,6 +286,21 @@ class Router:
         inside = x0 <= q[0] <= x1 and y0 <= q[1] <= y1
         return bool(inside and not blocked(x, q, polys)[0] and not any(P.contains(q, -1e-9) for P in polys))
 
+    def priority_ahead(self, x: np.ndarray, ref: np.ndarray, nbrs: list[_Neighbour]) -> bool:
+        """True when a neighbour is within ``BIAS_RANGE`` clearances ahead (toward ``ref``) and every such one
+        comes later in the scenario's agent list: then this robot keeps its way and they yield."""
+        d = ref - x
+        if float(np.linalg.norm(d)) < 1e-9:
+            return False
+        t = d / np.linalg.norm(d)
+        ahead = []
+        for nb in nbrs:
+            C = self.p.rho + nb.radius + float(self.p.m[-1]) + self.d_min
+            r = nb.position - x
+            if 0.0 < float(r @ t) <= BIAS_RANGE * C and float(np.linalg.norm(r)) <= BIAS_RANGE * C:
+                ahead.append(self.rank.get(nb.id, -1))
+        return bool(ahead) and all(j > self.index for j in ahead)
+
     def side_waypoint(self, x: np.ndarray, ref: np.ndarray, polys: list[Polytope]) -> np.ndarray | None:
         """A free point one clearance away: to the right of the direction to ``ref`` turned by a seeded angle,
         else the other directions in 45 degree steps (right side first)."""
@@ -340,13 +359,17 @@ class Router:
         self.monitor.record(self.to_go(x))
         if float(np.linalg.norm(x - self.goal)) > self.cfg.goal_zone and self.monitor.stalled():
             self.stalls += 1
+            progress = f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
+            self.monitor.reset()
+            first = self.priority_ahead(x, ref, nbrs)
+            if first:
+                self._event("stall", progress + "keeps its way (priority over the neighbours ahead)")
+                self.last.update(mode="route", ref=ref.copy())
+                return ref
             q = self.side_waypoint(x, ref, polys)
             self._event(
-                "stall",
-                f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
-                + (f"side waypoint {np.round(q, 3).tolist()}" if q is not None else "no free side"),
+                "stall", progress + (f"side waypoint {np.round(q, 3).tolist()}" if q is not None else "no free side")
             )
-            self.monitor.reset()
             if q is not None:
                 self.side = (q, t + self.cfg.window - 1)
                 self.last.update(mode="side", ref=q.copy())
