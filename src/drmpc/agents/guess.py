@@ -41,7 +41,7 @@ def visibility_path(
         else:
             G = O
         polys.append(G)
-    path, _ = shortest_path(start, goal, polys, workspace)
+    path, _ = shortest_path(start, goal, polys, workspace, clip=False, nudge=1e-6)
     return np.vstack([start, goal]) if path is None else path
 
 

@@ -18,12 +18,11 @@ path whenever the start and goal are connected, so "no path" means no path at al
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ..core import Polytope, point_polygon_distance
 from ..design import AgentParams
@@ -131,20 +130,59 @@ def blocked(a: np.ndarray, b: np.ndarray, polys: list[Polytope], tol: float = TO
     return out
 
 
+def _dijkstra(X: np.ndarray, free: np.ndarray, source: int, target: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and predecessors from ``source`` over the edges ``free[u, v]`` of length ||X[v] - X[u]||
+    (heap order (distance, index), strict improvements only: ties go to the node found first)."""
+    n = len(X)
+    dist = np.full(n, np.inf)
+    prev = np.full(n, -1)
+    dist[source] = 0.0
+    heap = [(0.0, source)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if d > dist[u]:
+            continue
+        if u == target:
+            break
+        for v in np.flatnonzero(free[u]):
+            w = float(np.linalg.norm(X[v] - X[u]))
+            if d + w < dist[v]:
+                dist[v] = d + w
+                prev[v] = u
+                heapq.heappush(heap, (d + w, int(v)))
+    return dist, prev
+
+
 def shortest_path(
-    start: np.ndarray, goal: np.ndarray, polys: list[Polytope], box: Box | None = None
+    start: np.ndarray,
+    goal: np.ndarray,
+    polys: list[Polytope],
+    box: Box | None = None,
+    *,
+    clip: bool = True,
+    nudge: float = 0.0,
 ) -> tuple[np.ndarray | None, dict[str, Any]]:
     """The shortest path from start to goal that never enters the interior of a polygon, inside ``box``
     (waypoints ``(n, 2)``), or None with the diagnostics: ``goal_side`` = the indices of the polygons whose
-    vertices the goal can reach (the ones that enclose it)."""
+    vertices the goal can reach or that rays from the goal meet first (the ones that enclose it).
+
+    ``clip = False`` (the initial guesses' older graph): vertices outside the box are dropped instead of the
+    polygons being clipped to it, and the box corners are no nodes. ``nudge`` moves every vertex node that far
+    outward from its polygon's vertex mean."""
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     nodes = [start, goal]
     owner = [-1, -1]
     for i, P in enumerate(polys):
-        V = P.vertices if box is None else _clip_to_box(P.vertices, box)
+        V = P.vertices if (box is None or not clip) else _clip_to_box(P.vertices, box)
+        if nudge > 0 and len(V):
+            c = P.vertices.mean(axis=0)
+            V = V + nudge * (V - c) / np.maximum(np.linalg.norm(V - c, axis=1), 1e-12)[:, None]
+        if box is not None and not clip:
+            x0, x1, y0, y1 = box
+            V = V[(V[:, 0] >= x0) & (V[:, 0] <= x1) & (V[:, 1] >= y0) & (V[:, 1] <= y1)]
         nodes.extend(V)
         owner.extend([i] * len(V))
-    if box is not None:
+    if box is not None and clip:
         x0, x1, y0, y1 = box
         nodes.extend(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float))
         owner.extend([-2] * 4)
@@ -158,12 +196,13 @@ def shortest_path(
     X, own = X[keep], own[keep]
     n = len(X)
     iu, ju = np.triu_indices(n, 1)
-    length = np.linalg.norm(X[ju] - X[iu], axis=1)
-    ok = ~blocked(X[iu], X[ju], polys) & (length > 0)
-    W = csr_matrix((length[ok], (iu[ok], ju[ok])), shape=(n, n))
-    dist, prev = dijkstra(W, directed=False, indices=0, return_predecessors=True)
+    free = np.zeros((n, n), bool)
+    ok = ~blocked(X[iu], X[ju], polys) & np.any(X[ju] != X[iu], axis=1)
+    free[iu[ok], ju[ok]] = True
+    free |= free.T
+    dist, prev = _dijkstra(X, free, 0, 1)
     if not np.isfinite(dist[1]):
-        reach = np.isfinite(dijkstra(W, directed=False, indices=1))
+        reach = np.isfinite(_dijkstra(X, free, 1, None)[0])
         hits = _first_hits(goal, polys, box)
         near = sorted({int(o) for o in own[reach] if o >= 0} | {h for h in hits if h >= 0})
         return None, {"goal_side": near, "box_reached": bool(np.any(own[reach] == -2) or -2 in hits)}
