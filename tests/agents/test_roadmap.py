@@ -88,6 +88,15 @@ def test_routes_clear_every_grown_obstacle_in_exact_geometry(seed):
     assert route.length >= np.linalg.norm(goal - start) - 1e-9
 
 
+def _distances(Y: np.ndarray, O: Polytope) -> np.ndarray:
+    """Exact distances of the points Y to the convex polygon O (0 inside), vectorised over its edges."""
+    V, W = O.vertices, np.roll(O.vertices, -1, axis=0)
+    e = W - V
+    t = np.clip(np.einsum("pej,ej->pe", Y[:, None, :] - V[None], e) / np.einsum("ej,ej->e", e, e), 0.0, 1.0)
+    d = np.linalg.norm(Y[:, None, :] - (V[None] + t[..., None] * e[None]), axis=2).min(axis=1)
+    return np.where(np.all(Y @ O.A.T <= O.b, axis=1), 0.0, d)
+
+
 def test_no_path_agrees_with_a_grid_search_of_the_free_space():
     """Seed 101 at r = 0.552 disconnects the start from the goal: the roadmap (inner growth, so a "no path" is
     a statement about O + B(r) itself) and a flood fill of the free grid cells of O + B(r) agree."""
@@ -99,8 +108,10 @@ def test_no_path_agrees_with_a_grid_search_of_the_free_space():
     r = 0.552
     polys, radii, box = grown_set(obstacles, r, (start, goal), ws, inner=True)
     assert shortest_path(start, goal, polys, box)[0] is None
-    xs, ys = np.linspace(box[0], box[1], 120), np.linspace(box[2], box[3], 120)
-    free = np.array([[all(point_polygon_distance((x, y), O) > r for O in obstacles) for x in xs] for y in ys])
+    xs, ys = np.linspace(box[0], box[1], 160), np.linspace(box[2], box[3], 160)
+    gx, gy = np.meshgrid(xs, ys)
+    Y = np.column_stack([gx.ravel(), gy.ravel()])
+    free = np.all([_distances(Y, O) > r for O in obstacles], axis=0).reshape(gx.shape)
     lab, _ = label(free)
     cell = lambda p: (int(np.argmin(abs(ys - p[1]))), int(np.argmin(abs(xs - p[0]))))  # noqa: E731
     assert lab[cell(start)] != lab[cell(goal)]
