@@ -29,19 +29,24 @@ def _still_plan(aid: str, xy: np.ndarray, like: AssumedPlan | None = None, N: in
     return AssumedPlan(aid, 0, states, np.full(N + 1, 0.3), box(0.4, 0.3, (-0.15, 0.0)))
 
 
-def test_auto_is_on_when_an_obstacle_blocks_the_line_or_the_goal_is_far():
-    sc = make_scenario()
+def test_auto_is_on_for_a_far_goal_or_a_blocked_line_without_the_strict_set():
+    sc = load_scenario("paper")
     params = derive_params(sc)[0]
     assert sc.controller.route == "auto"
-    # a1 drives the diagonal between O1 and O2: closer to them than its growth radius
-    assert routing_on(sc, params[0])
+    start, goal = params[1].start[:2], params[1].goal
+    # a2's straight line crosses O1, but the strict terminal set keeps its goal within reach: off
+    assert blocked(start, goal, [o.polytope for o in sc.obstacles])[0] and params[1].strict
+    assert not any(routing_on(sc, p) for p in params)
+    relaxed = [dataclasses.replace(p, strict=False) for p in params]
+    assert [routing_on(sc, p) for p in relaxed] == [False, True, False, True]  # a1, a3 drive between them
     open_sc = make_scenario(obstacles=())
     open_params = derive_params(open_sc)[0]
     assert not any(routing_on(open_sc, p) for p in open_params)
     far = dataclasses.replace(open_params[0], goal=np.array([40.0, 0.0]))
     assert routing_on(dataclasses.replace(open_sc, workspace=(-1.0, 50.0, -1.0, 6.0)), far)
     off = make_scenario(controller=ControllerSpec(route="off"))
-    assert not routing_on(off, derive_params(off)[0][0])
+    assert not routing_on(off, dataclasses.replace(far, strict=False))
+    assert routing_on(make_scenario(controller=ControllerSpec(route="on")), open_params[0])
 
 
 def test_the_scenario_field_reads_auto_on_off_and_yaml_booleans():

@@ -107,22 +107,17 @@ def route_settings(scenario: Scenario, p: AgentParams) -> RouteSettings:
 
 
 def routing_on(scenario: Scenario, p: AgentParams) -> bool:
-    """``controller.route``: ``on``, ``off``, or ``auto`` = on when an obstacle comes within the route's
-    smaller growth radius of the straight segment from start to goal, or the goal is beyond the horizon's
-    reach N delta s_bar."""
+    """``controller.route``: ``on``, ``off``, or ``auto`` = on when the goal is beyond the horizon's reach
+    N delta s_bar, or, without the strict terminal set (``p.strict`` false), when the straight segment from
+    start to goal meets an obstacle. With the strict set the goal is within reach (condition 6a) and the
+    horizon's plan already goes around the obstacles, so auto leaves the goal as the reference there."""
     mode = scenario.controller.route
     if mode in ("on", "off"):
         return mode == "on"
     start, goal = np.asarray(p.start[:2], float), np.asarray(p.goal, float)
     if float(np.linalg.norm(goal - start)) > scenario.horizon * scenario.dt * p.s_bar:
         return True
-    polys, _, _ = grown_set(
-        [o.polytope for o in scenario.obstacles],
-        route_levels(p, scenario.controller.d_min)[1],
-        (start, goal),
-        scenario.workspace,
-    )
-    return bool(blocked(start, goal, polys)[0])
+    return not p.strict and bool(blocked(start, goal, [o.polytope for o in scenario.obstacles])[0])
 
 
 @dataclass

@@ -24,8 +24,8 @@ TUBES: tuple[str, ...] = ("componentwise", "lipschitz")
 INITIAL_PLANS: tuple[str, ...] = ("joint", "sequential", "stationary")
 #: terminal modes (``controller.terminal.mode``), §7 and §9
 TERMINAL_MODES: tuple[str, ...] = ("strict", "relaxed")
-#: route guidance (``controller.route``), §9.1: auto = on for an agent whose straight line to its goal an
-#: obstacle blocks or whose goal is beyond the horizon's reach
+#: route guidance (``controller.route``), §9.1: auto = on for an agent whose goal is beyond the horizon's
+#: reach, or whose straight line to its goal an obstacle blocks when the terminal set is not the strict one
 ROUTES: tuple[str, ...] = ("auto", "on", "off")
 #: plant integrators (``plant.integrator``): the closed-form arc (default), the paper's Euler step, RK4
 INTEGRATORS: tuple[str, ...] = ("exact", "euler", "rk4")
