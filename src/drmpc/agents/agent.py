@@ -48,6 +48,7 @@ from ..scenario import Scenario, SolverSpec, neighbour_graph, solve_budget_secon
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
 from .check import PlanCheck, check_plan
 from .guess import dual_guess
+from .route import Router, routing_on
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
 from .warm import SlotMemory, WarmStart
 
@@ -163,6 +164,13 @@ class Agent:
         self.R_obs = obstacle_clearance(p, scenario.controller.d_min)
         self.D = {j: hold_distance(p, params[j], scenario.controller.d_min) for j in self.neighbours}
         self.warm = WarmStart()
+        #: the point the cost tracks (:meth:`reference`); a route's carrot when routing is on (agents/route.py)
+        self.router = Router(scenario, params, index) if routing_on(scenario, p) else None
+        self.ref = p.goal
+
+    def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
+        """The reference point of the cost at step t: the route's carrot when routing is on, else the goal."""
+        return self.p.goal if self.router is None else self.router.reference(t, measured, plans)
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int, holds: int = 0) -> ProblemShape:
@@ -205,9 +213,10 @@ class Agent:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.h.copy())
 
     def reference(self) -> np.ndarray:
-        """The point the stage and terminal costs track (the ``ref`` parameter): the goal. The one hook a route
-        follower overrides (a carrot point along a route); the guarantees do not depend on it."""
-        return np.asarray(self.p.goal, float)
+        """The point the stage and terminal costs track (the ``ref`` parameter) at this step: the goal, or the
+        route's carrot when routing is on (:meth:`route_reference`, set at the start of :meth:`step`); the
+        guarantees do not depend on it."""
+        return np.asarray(self.ref, float)
 
     def kappa(self, xi: np.ndarray, centre: np.ndarray | None = None) -> np.ndarray:
         """Terminal controller about ``centre`` (default the announced hold point h_hat; the goal in the strict
@@ -453,6 +462,7 @@ class Agent:
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
         measured = self.unwrap(measured)
+        self.ref = self.route_reference(t, measured, plans)
         inp = self.build_inputs(measured, plans)
         Xc, Uc = inp["candidate"]
         prob, table = inp["problem"], inp["table"]
@@ -481,6 +491,8 @@ class Agent:
                 # applied all the same (nothing better exists), but said
                 detail = f"{detail}; fallback_infeasible: {chk.describe()}"
                 extra.setdefault("events", []).append({"kind": "fallback_infeasible", "detail": chk.describe()})
+        if self.router is not None:
+            extra.setdefault("events", []).extend(self.router.pop_events())
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])

@@ -23,6 +23,7 @@ from .fields import (
     fail,
     found,
     join,
+    read_choice,
     read_fields,
     read_footprint,
     read_identifier,
@@ -41,6 +42,7 @@ from .spec import (
     INTEGRATORS,
     METHODS,
     MODELS,
+    ROUTES,
     TERMINAL_MODES,
     TUBES,
     AgentSpec,
@@ -374,6 +376,15 @@ _CAPF = Section(
     ),
     keys=("k_a", "k_c", "k_r", "influence", "swirl"),
 )
+
+
+def _route(value: object, path: str, context: object) -> str:
+    """``controller.route``: auto, on or off (YAML 1.1 reads a bare on/off as a boolean: taken as meant)."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return read_choice(value, path, ROUTES, "route mode")
+
+
 _CONTROLLER = Section(
     ControllerSpec,
     (
@@ -388,6 +399,7 @@ _CONTROLLER = Section(
         Field("solve_budget", read_solve_budget),
         Field.choice("model", MODELS, "prediction model"),
         Field.boolean("intersample"),
+        Field("route", _route),
         Field.section("solver", _SOLVER),
         Field.section("capf", _CAPF),
     ),

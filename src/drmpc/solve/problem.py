@@ -481,7 +481,7 @@ class LocalProblem:
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
         ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
         (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``ref`` is the cost's reference point
-        (``goal`` is the same keyword under its old name); ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows
+        (default ``goal``); ``goal`` the strict terminal centre when ``hold`` is not given; ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows
         ``hold_A h >= hold_c`` (default: every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost
         w_h ||h - ref||^2 (hold mode); ``hold`` the hold point when it is not a variable (default ``ref``: the
         goal, strict mode)."""
@@ -509,7 +509,8 @@ class LocalProblem:
         hc = -np.ones(H) if hold_c is None else np.asarray(hold_c, float).reshape(H)
         P.put(v, "holdA", hA)
         P.put(v, "holdc", hc)
-        P.put(v, "hold", ref if hold is None else hold)
+        # the terminal centre when h is not a variable: the hold point given, else the goal (strict mode), else ref
+        P.put(v, "hold", (ref if goal is None else goal) if hold is None else hold)
         P.put(v, "hold_weight", hold_weight)
         return v
 
