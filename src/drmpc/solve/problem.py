@@ -481,10 +481,9 @@ class LocalProblem:
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
         ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
         (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``ref`` is the cost's reference point
-        (default ``goal``); ``goal`` the strict terminal centre when ``hold`` is not given; ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows
-        ``hold_A h >= hold_c`` (default: every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost
-        w_h ||h - ref||^2 (hold mode); ``hold`` the hold point when it is not a variable (default ``ref``: the
-        goal, strict mode)."""
+        (default ``goal``); ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows ``hold_A h >= hold_c`` (default:
+        every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost w_h ||h - ref||^2 (hold mode); ``hold`` the
+        hold point when it is not a variable (default ``goal``, else ``ref``: the strict mode's terminal centre)."""
         P = self.params
         N, H = self.shape.N, self.shape.holds
         if ref is None:
