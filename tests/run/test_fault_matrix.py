@@ -199,11 +199,17 @@ def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path):
 
 @pytest.mark.parametrize("clock", ["period", "lockstep"])
 def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock):
-    """SIGSTOP a3 for 3 s at step 4 (with a 0.6 s period, or in lockstep with 0.5 s deadlines): when it resumes
-    it is behind schedule (more than a period, or its neighbours already two steps ahead), stops its robot for
-    the rest of the run and leaves the team; the folder has every step (a3's from its own records)."""
-    sc = scenario_file(tmp_path, "paced", period=0.6) if clock == "period" else "paper"
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", "a3:4:3", steps=12)
+    """SIGSTOP a3 at step 4 for 6 s with a 2 s period, or for 3 s in lockstep with 0.5 s deadlines (its Zenoh token
+    stays, the lease is 10 s): its neighbours avoid, from the first missed deadline on, both its last plan
+    shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and brake when their shifted
+    plan enters that (docs/theory.md, "A peer that hangs"). When a3 resumes it is behind schedule (more than a
+    period, or its neighbours already two steps ahead), stops its robot for the rest of the run and leaves the
+    team; the folder has every step (a3's from its own records) and is safe by its verdict and by the
+    independent geometry check. (The period leaves room for the deadline plus an infeasible solve, about 1 s
+    on a loaded machine: with less the neighbours overrun too and stop, which is safe but another drill.)"""
+    sc = scenario_file(tmp_path, "paced", period=2.0) if clock == "period" else "paper"
+    hang = "a3:4:6" if clock == "period" else "a3:4:3"  # at least two periods behind when it resumes
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, steps=12)
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
@@ -214,15 +220,10 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
     assert np.all(traj["inputs"][2, stopped[0] :] == 0.0)
     assert s["meta"]["network"]["lost_agents"] == ["a3"]
     assert traj["states"].shape[1] == 13
+    silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == "a3" and e["step"] > 0]
+    assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
     ok, smallest = geometry_safe(folder)
-    verdict = s["metrics"]["verdict"]
-    assert (verdict == "safe") == ok and code == (0 if ok else 1), (verdict, smallest, out)
-    if not ok:
-        pytest.xfail(
-            f"known gap outside the runtime (smallest distance {smallest:.4g} m): while a3 is hung its neighbours "
-            "assume it follows its last plan (inbox: shifted, grown), but its robot stands still; and an "
-            "infeasible neighbour's fallback does not brake out of a lost agent's set (agents)"
-        )
+    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, s["metrics"]["verdict"], out)
 
 
 @pytest.mark.parametrize("mode", ["tls", "insecure"])

@@ -64,26 +64,67 @@ class AssumedPlan:
         return AssumedPlan(self.agent_id, self.step + n, self.states[idx].copy(), margins, self.body)
 
     def reachable(
-        self, step: int, reach: float, m1: float, stop_steps: int | None = None, w: float | None = None
+        self,
+        step: int,
+        reach: float,
+        m1: float,
+        stop_steps: int | None = None,
+        w: float | None = None,
+        *,
+        along: int = 0,
+        elapsed: float | None = None,
     ) -> AssumedPlan:
-        """The sender as an obstacle at ``step`` when it is lost (its process gone) since this plan.
+        """The sender as an obstacle at ``step`` when it is lost or silent (no plan since this one).
 
-        Its true pose at this plan's step is within ``m1`` (its margin m(1): one step's disturbance on the
-        body plus its inter-sample margin) of the announced xi_hat(0); from there every step moves any point
-        of its body by at most ``reach`` (its own motion under an input in U) plus ``w`` (the disturbance on
-        the body, gamma_p + rho gamma_theta; default ``m1``). At time ``step + k``, n = step + k - this plan's
-        step steps later, it is therefore inside the body at xi_hat(0) plus the disc of radius
+        ``along = 0``: its true pose at this plan's step is within ``m1`` (its margin m(1): one step's
+        disturbance on the body plus its inter-sample margin) of the announced xi_hat(0); from there every step
+        moves any point of its body by at most ``reach`` (its own motion under an input in U) plus ``w`` (the
+        disturbance on the body, gamma_p + rho gamma_theta; default ``m1``). At time ``step + k``, n = step + k -
+        this plan's step steps later, it is therefore inside the body at xi_hat(0) plus the disc of radius
         m1 + min(n, stop_steps) reach + n w (disc growth: the margins are disc radii, the body is not grown).
         The motion term stops growing at ``stop_steps`` when the robot is known to stop by then (its base's
         command timeout; ``None``: never); the disturbance keeps acting on a stopped robot, so its term does not.
+
+        ``along = L >= 1`` (docs/theory.md, "A peer that hangs"): the robot moved as this plan announced for
+        l <= L of its steps (assumption T: a robot is inside the set it announced for the next step; a process
+        that resumes finishes at most the step it was in) and then received no command: its base stops it
+        within ``stop_steps`` of the last one, which it received at this plan's step + l - 1, so after stage l
+        it moves at most max(stop_steps - 1, 0) more steps. At time t0 + n (n >= l) it is inside
+        E(xi_hat(l)) + B(s(l) + min(n - l, stop_steps - 1) reach + (n - l) w), with s(0) taken as ``m1``. The
+        sets of l = 0..min(L, n) are covered by one disc per stage: centred at the stage c that needs the
+        smallest radius, max over l of that radius plus the most any body point moves between the poses
+        xi_hat(c) and xi_hat(l) (||dp|| + rho |dtheta|, rho the body's radius about its head point).
+
+        ``elapsed``: the steps (possibly fractional: wall-clock seconds over dt) since this plan's step, at
+        stage 0; the larger of it and ``step`` - this plan's step is used.
         """
         N = self.N
-        n = (int(step) - int(self.step)) + np.arange(N + 1, dtype=float)
-        n = np.maximum(n, 0.0)
-        moving = n if stop_steps is None else np.minimum(n, float(stop_steps))
+        n0 = max(float(int(step) - int(self.step)), 0.0 if elapsed is None else float(elapsed), 0.0)
+        n = n0 + np.arange(N + 1, dtype=float)
         w = float(m1) if w is None else float(w)
-        margins = float(m1) + moving * float(reach) + n * w
-        states = np.repeat(self.states[:1], N + 1, axis=0)
+        L = min(int(along), N)
+        if L <= 0:
+            moving = n if stop_steps is None else np.minimum(n, float(stop_steps))
+            margins = float(m1) + moving * float(reach) + n * w
+            states = np.repeat(self.states[:1], N + 1, axis=0)
+            return AssumedPlan(self.agent_id, int(step), states, margins, self.body)
+        rho = float(self.body.radius())
+        S1 = None if stop_steps is None else max(int(stop_steps) - 1, 0)
+        base = np.asarray(self.margins, float)[: L + 1].copy()
+        base[0] = float(m1)
+        X = self.states[: L + 1]
+        D = np.hypot(X[:, None, 0] - X[None, :, 0], X[:, None, 1] - X[None, :, 1])
+        D = D + rho * np.abs(X[:, None, 2] - X[None, :, 2])  # D[c, l]: body displacement bound
+        states = np.empty((N + 1, 3))
+        margins = np.empty(N + 1)
+        for k in range(N + 1):
+            ls = np.arange(min(L, int(np.floor(n[k] + 1e-9))) + 1)
+            after = n[k] - ls
+            moving = after if S1 is None else np.minimum(after, float(S1))
+            r = base[ls] + moving * float(reach) + after * w
+            R = np.max(r[None, :] + D[:, ls], axis=1)  # one radius per centre c = 0..L
+            c = int(np.argmin(R))
+            states[k], margins[k] = X[c], R[c]
         return AssumedPlan(self.agent_id, int(step), states, margins, self.body)
 
 

@@ -54,6 +54,9 @@ STEP_RTOL = 1e-6
 STEP_SLACK = 1e-6
 #: at most this many plans of the next step are held per neighbour until that step (the newest ones)
 MAX_HELD = 4
+#: how many steps along its newest plan a silent or lost neighbour's robot may still have moved before it stopped
+#: (the step its process was in, and one whose plan was lost on the way: docs/theory.md, "A peer that hangs")
+HOLD_ALONG = 2
 #: the reasons that count towards ``max_bad_plans``: a well-formed plan of the sender that is implausible
 CONTENT_REASONS = frozenset({"margins", "workspace", "dynamics", "incompatible"})
 
@@ -66,7 +69,7 @@ class PlanLimits:
     the bound of the compatibility row at stage k); ``bound``: the reach bound N dt s_bar_j that the states may
     lie outside the workspace ``box`` (xmin, xmax, ymin, ymax) and the margins above s_j; ``step_p``,
     ``step_theta``: how far its head point and heading move in one step (dt s_bar_j, dt omega_max_j);
-    ``theta_max``: the largest plausible |heading|.
+    ``theta_max``: the largest plausible |heading|; ``gamma_p``, ``gamma_theta``: one step's disturbance.
     """
 
     s: np.ndarray
@@ -77,6 +80,8 @@ class PlanLimits:
     step_p: float
     step_theta: float
     theta_max: float
+    gamma_p: float = 0.0  # one step's disturbance on the head point (a stop plan's held state vs the plan before)
+    gamma_theta: float = 0.0  # and on the heading
 
     @classmethod
     def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
@@ -94,6 +99,8 @@ class PlanLimits:
             step_p=dt * float(p.s_bar),
             step_theta=dt * float(p.omega_max),
             theta_max=theta0 + 2 * np.pi + (T + N + 1) * per_step,
+            gamma_p=float(scenario.disturbance.position),
+            gamma_theta=float(scenario.disturbance.heading),
         )
 
     def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
@@ -136,27 +143,81 @@ class PlanLimits:
         Each plan's stage k is the previous plan's solution at stage k+1, within eps(k+1) of the previous
         announcement (docs/formulation.md §4.2); over n steps the bounds add up: for k = 1..N-n,
         ||p_t(k) - p_t0(k+n)|| <= sum_{i=1..n} eps_p(k+i) and the same for the heading (wrapped to (-pi, pi]).
-        Stage 0 (the measured state) is not compared."""
+        Stage 0 (the measured state) is not compared.
+
+        A **stop** (a braking plan, docs/formulation.md §4.4): when stages q..N-1 (at least two) hold one state
+        h, only the stages before q are compared as above, and h must be within the bound of prev's stage
+        j = q + n or j = q + n - 1 plus one step's disturbance (a robot that stops where its plan had it, or one
+        step short of it, at its measured state)."""
         n = int(plan.step) - int(prev.step)
         N = plan.N
         if n <= 0 or n >= N:
             return None
-        k = np.arange(1, N - n + 1)
+        q = hold_stage(plan.states)
         cp = np.concatenate([[0.0], np.cumsum(self.eps_p[1:])])  # cp[j] = sum_{i=1..j} eps_p(i)
         ct = np.concatenate([[0.0], np.cumsum(self.eps_theta[1:])])
+        k = np.arange(1, min(N - n, q if q is not None else N) + 1)
         bp, bt = cp[k + n] - cp[k], ct[k + n] - ct[k]
         new, old = plan.states[k], prev.states[k + n]
         dp2 = np.sum((new[:, :2] - old[:, :2]) ** 2, axis=1)
         dth = np.abs((new[:, 2] - old[:, 2] + np.pi) % (2 * np.pi) - np.pi)
         with np.errstate(invalid="ignore"):
             bad = (dp2 > bp**2 + n * COMPAT_SLACK_SQ) | (dth > bt + n * COMPAT_SLACK)
-        if not np.any(bad):
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            return "incompatible", (
+                f"stage {int(k[i])} is {np.sqrt(dp2[i]):.4g} m and {dth[i]:.4g} rad from stage {int(k[i]) + n} of "
+                f"its plan of step {prev.step}; the compatibility bound over {n} step(s) is {bp[i]:.4g} m, "
+                f"{bt[i]:.4g} rad"
+            )
+        if q is None:
             return None
-        i = int(np.argmax(bad))
+        h = plan.states[q]
+        for j in (min(q + n, N), min(q + n - 1, N)):
+            lo = max(j - n, 0)
+            bpj = cp[j] - cp[lo] + self.gamma_p
+            btj = ct[j] - ct[lo] + self.gamma_theta
+            dpj = float(np.hypot(*(h[:2] - prev.states[j, :2])))
+            dtj = abs((float(h[2] - prev.states[j, 2]) + np.pi) % (2 * np.pi) - np.pi)
+            if dpj**2 <= bpj**2 + n * COMPAT_SLACK_SQ and dtj <= btj + n * COMPAT_SLACK:
+                return None
         return "incompatible", (
-            f"stage {int(k[i])} is {np.sqrt(dp2[i]):.4g} m and {dth[i]:.4g} rad from stage {int(k[i]) + n} of its "
-            f"plan of step {prev.step}; the compatibility bound over {n} step(s) is {bp[i]:.4g} m, {bt[i]:.4g} rad"
+            f"a stop at stage {q}: the held state is {dpj:.4g} m from stage {j} of its plan of step {prev.step} and "
+            f"further from stage {min(q + n, N)}; a stop must be within the compatibility bound plus one step's "
+            "disturbance of where that plan had it"
         )
+
+
+def hold_stage(states: np.ndarray) -> int | None:
+    """The first stage q of a stop: stages q..N-1 (at least two; the last stage may differ, it is the terminal
+    controller's step appended by the shift) hold exactly one state; ``None`` if there is no such tail."""
+    X = np.asarray(states)
+    N = X.shape[0] - 1
+    if N < 2 or not np.array_equal(X[N - 2], X[N - 1]):
+        return None
+    q = N - 2
+    while q > 0 and np.array_equal(X[q - 1], X[N - 1]):
+        q -= 1
+    return q
+
+
+def cover(a: AssumedPlan, b: AssumedPlan) -> AssumedPlan:
+    """One announced set per stage that contains both ``a``'s and ``b``'s (the same sender, body and horizon).
+
+    With D = ||p_a - p_b|| + rho |theta_a - theta_b| the most any body point moves between the two poses (rho:
+    the body's radius about its head point), the pose c = a + lam (b - a) (position and heading) is within
+    lam D of a and (1 - lam) D of b, so E(c) + B(r) contains E(a) + B(r_a) and E(b) + B(r_b) for
+    r = max(r_a + lam D, r_b + (1 - lam) D); lam = clip((r_b - r_a + D) / (2 D), 0, 1) makes it smallest,
+    (r_a + r_b + D) / 2 when the two terms can be balanced (docs/formulation.md §4.4)."""
+    rho = float(a.body.radius())
+    A, B = np.asarray(a.states, float), np.asarray(b.states, float)
+    ra, rb = np.asarray(a.margins, float), np.asarray(b.margins, float)
+    D = np.hypot(A[:, 0] - B[:, 0], A[:, 1] - B[:, 1]) + rho * np.abs(A[:, 2] - B[:, 2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.where(D > 0, np.clip((rb - ra + D) / (2 * D), 0.0, 1.0), 0.0)
+    states = A + lam[:, None] * (B - A)
+    margins = np.maximum(ra + lam * D, rb + (1.0 - lam) * D)
+    return AssumedPlan(a.agent_id, a.step, states, margins, a.body)
 
 
 @dataclass
@@ -175,9 +236,16 @@ class Neighbour:
     lost_at: int | None = None  # step at which its loss was noticed
     last: AssumedPlan | None = None  # its newest plan when it was lost
     limits: PlanLimits | None = None  # what its plans must satisfy (None: only the codec's checks)
-    held: list[tuple[str, bytes]] = field(default_factory=list)  # plans of the next step, checked at that step
+    held: list[tuple[str, bytes, float]] = field(default_factory=list)  # plans of the next step (and when they came)
     bad_in_row: int = 0  # its plans that failed the receiver's checks since its last good one
     capped: bool = True  # when lost: its robot is known to stop within stop_steps (False: it may still move)
+    arrived: dict[int, float] = field(default_factory=dict)  # wall-clock time each kept plan came, by step
+    seed_at: float | None = None  # wall-clock time of the start (its part of the initial plan is known from then)
+
+    def since(self, plan: AssumedPlan, now: float) -> float:
+        """Wall-clock seconds since ``plan`` (one of its plans, or its seed) came; 0 if not known."""
+        at = self.arrived.get(plan.step) if plan is not self.seed else self.seed_at
+        return max(now - at, 0.0) if at is not None else 0.0
 
     def newest(self, at_most: int) -> AssumedPlan | None:
         steps = [s for s in self.plans if s <= at_most]
@@ -189,6 +257,7 @@ class Neighbour:
         keep = {t, max(before)} if before else {t}
         for s in [s for s in self.plans if s not in keep]:
             del self.plans[s]
+            self.arrived.pop(s, None)
 
 
 class Inbox:
@@ -203,6 +272,7 @@ class Inbox:
         stop_steps: int | None = None,
         event: EventSink | None = None,
         max_bad_plans: int = MAX_BAD_PLANS,
+        dt: float | None = None,
     ) -> None:
         if int(max_bad_plans) < 1:
             raise ValueError(f"max_bad_plans must be at least 1, got {max_bad_plans!r}")
@@ -211,8 +281,10 @@ class Inbox:
         self.nb: dict[str, Neighbour] = {n.id: n for n in neighbours}
         self.check = check
         self.stop_steps = stop_steps
+        self.dt = dt  # the sampling time: converts the wall-clock time since a plan into steps (None: steps only)
         self.event: EventSink = event or (lambda *args, **kw: None)
         self.queue: queue.Queue[tuple[str, Any, Any, float]] = queue.Queue()
+        self.stops: dict[str, AssumedPlan] = {}  # the stop sets of the silent and lost neighbours, last step
         self.counters: dict[str, Any] = {
             "plans_received": 0,
             "plans_on_time": 0,
@@ -256,7 +328,9 @@ class Inbox:
                 )
             )
         stop = scenario.network.stop_steps
-        return cls(params[index].id, nbs, check, stop_steps=stop, event=event, max_bad_plans=max_bad_plans)
+        return cls(
+            params[index].id, nbs, check, stop_steps=stop, event=event, max_bad_plans=max_bad_plans, dt=scenario.dt
+        )
 
     # ------------------------------------------------------------------------------------ arrivals
     def on_plan(self, topic: str, payload: bytes) -> None:
@@ -277,11 +351,11 @@ class Inbox:
 
     def handle(self, item: tuple[str, Any, Any, float], t: int) -> None:
         """Handle one queued arrival during step ``t``."""
-        kind, a, b, _ = item
+        kind, a, b, at = item
         if kind == "alive":
             self.handle_alive(a, b, t)
         else:
-            self.handle_plan(a, b, t)
+            self.handle_plan(a, b, t, at)
 
     def handle_alive(self, name: str, alive: bool, t: int) -> None:
         """A neighbour's liveliness token appeared (``alive``) or disappeared (its process is gone)."""
@@ -294,8 +368,10 @@ class Inbox:
         elif nb.alive and nb.lost_at is None:
             self.lose(nb.id, t, "neighbour_lost", "its liveliness token disappeared (process gone)")
 
-    def handle_plan(self, topic: str, payload: bytes, t: int) -> None:
-        """A message under ``topic`` (``agent/<id>/plan``) during step ``t``: kept, held, or dropped and counted."""
+    def handle_plan(self, topic: str, payload: bytes, t: int, at: float | None = None) -> None:
+        """A message under ``topic`` (``agent/<id>/plan``) during step ``t``, that came at wall-clock time ``at``
+        (default now): kept, held, or dropped and counted."""
+        at = time.time() if at is None else float(at)
         parts = topic.split("/")
         key_sender = parts[1] if len(parts) == 3 and parts[0] == "agent" and parts[2] == "plan" else None
         if key_sender is None:
@@ -319,7 +395,7 @@ class Inbox:
             return
         if plan.step == t + 1:
             # an early plan of the next step (the sender is a step ahead): checked when we get there
-            nb.held.append((topic, bytes(payload)))
+            nb.held.append((topic, bytes(payload), at))
             if len(nb.held) > MAX_HELD:
                 nb.held.pop(0)
                 self.bad(t, "held_overflow", f"more than {MAX_HELD} plans of step {t + 1} from {nb.id}", topic)
@@ -344,6 +420,7 @@ class Inbox:
         else:
             self.counters["plans_received"] += 1
         nb.plans[plan.step] = plan  # the newest valid plan of the step wins
+        nb.arrived[plan.step] = at
         if nb.alive is None:
             nb.alive = True
         nb.prune(t)
@@ -363,8 +440,8 @@ class Inbox:
         """At the start of step ``t``: handle the plans of step t that came early, in the order they came."""
         for nb in self.nb.values():
             held, nb.held = nb.held, []
-            for topic, payload in held:
-                self.handle_plan(topic, payload, t)
+            for topic, payload, at in held:
+                self.handle_plan(topic, payload, t, at)
 
     def drain(self, t: int, until: float) -> None:
         """Handle messages until every neighbour that is not lost has its plan of step t, or ``until``."""
@@ -388,11 +465,14 @@ class Inbox:
             self.handle(item, t)
 
     # ------------------------------------------------------------------------------------ losses
-    def seed(self, X: np.ndarray, params: Sequence[AgentParams]) -> None:
-        """Every neighbour's first announced plan: its part ``X[j]`` of the initial plan, known to all."""
+    def seed(self, X: np.ndarray, params: Sequence[AgentParams], at: float | None = None) -> None:
+        """Every neighbour's first announced plan: its part ``X[j]`` of the initial plan, known to all (from the
+        wall-clock time ``at``, the run's start; default now)."""
+        at = time.time() if at is None else float(at)
         for nb in self.nb.values():
             p = params[nb.index]
             nb.seed = AssumedPlan(nb.id, 0, X[nb.index].copy(), p.s.copy(), p.body)
+            nb.seed_at = at
 
     def lose(self, name: str, t: int, kind: str, why: str) -> None:
         """From step ``t`` on, neighbour ``name`` is an obstacle: the set it can reach from its newest plan."""
@@ -417,14 +497,30 @@ class Inbox:
                 self.lose(nb.id, 0, "neighbour_missing", "never seen by the end of the first deadline")
 
     # ------------------------------------------------------------------------------------ what to avoid
-    def assumed(self, t: int, own: AssumedPlan) -> dict[str, AssumedPlan]:
-        """The announced sets for step t: ``own`` and the neighbours' fresh, shifted (late) or reachable (lost)."""
+    def stop_set(self, nb: Neighbour, base: AssumedPlan, t: int, now: float) -> AssumedPlan:
+        """Where ``nb``'s robot can be from step ``t`` on if it stopped after its plan ``base`` (hung, dead or
+        stopped): :meth:`AssumedPlan.reachable` along :data:`HOLD_ALONG` steps of that plan, its base stopping
+        it within ``stop_steps``; untrusted (its robot may still be moving): from base's stage 0 with no cap.
+        Grown by the wall-clock time since ``base`` came when that is more steps than t - base.step."""
+        elapsed = nb.since(base, now) / self.dt if self.dt else None
+        if not nb.capped:
+            return base.reachable(t, nb.reach, nb.m1, None, nb.w, elapsed=elapsed)
+        return base.reachable(t, nb.reach, nb.m1, self.stop_steps, nb.w, along=HOLD_ALONG, elapsed=elapsed)
+
+    def assumed(self, t: int, own: AssumedPlan, now: float | None = None) -> dict[str, AssumedPlan]:
+        """The announced sets for step t (at wall-clock time ``now``, default now): ``own`` and the neighbours'
+        fresh ones; for a silent neighbour (no plan of step t) one set per stage holding both its newest plan
+        shifted (it is running, its plan is late) and its stop set (its process hung or died:
+        :meth:`stop_set`); for a lost one its stop set. The stop sets of this step stay in :attr:`stops` (by
+        neighbour id) for a braking plan (:mod:`drmpc.run.distributed.brake`)."""
+        now = time.time() if now is None else float(now)
         out: dict[str, AssumedPlan] = {self.me: own}
+        self.stops = {}
         for nb in self.nb.values():
             if nb.lost_at is not None:
                 base = nb.last or nb.newest(t)
                 if base is not None:
-                    out[nb.id] = base.reachable(t, nb.reach, nb.m1, self.stop_steps if nb.capped else None, nb.w)
+                    out[nb.id] = self.stops[nb.id] = self.stop_set(nb, base, t, now)
                 continue
             if t in nb.plans:
                 self.counters["plans_on_time"] += 1
@@ -440,12 +536,14 @@ class Inbox:
                 continue
             n = t - old.step
             self.counters["late_plans"] += 1
-            out[nb.id] = old.shifted(n, reach=nb.reach)
+            self.stops[nb.id] = self.stop_set(nb, old, t, now)
+            out[nb.id] = cover(old.shifted(n, reach=nb.reach), self.stops[nb.id])
             self.event(
                 t,
                 "late_plan",
-                f"no plan of {nb.id} for step {t} by the deadline: using its plan of step {old.step} shifted by "
-                f"{n} (stage k takes the margin s(k + {n}) of that plan)",
+                f"no plan of {nb.id} for step {t} by the deadline ({nb.since(old, now):.2f} s since its plan of "
+                f"step {old.step}): avoiding both its plan of step {old.step} shifted by {n} (stage k takes the "
+                f"margin s(k + {n})) and where its robot can be if it stopped after that plan",
                 neighbour=nb.id,
                 missed=n,
             )

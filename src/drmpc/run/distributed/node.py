@@ -34,6 +34,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,7 @@ from ...exchange import (
 from ...plant import Plant
 from ...scenario import Scenario
 from ..faults import Faults, bad_messages
+from .brake import BRAKE_TOL, choose_brake, plan_worst
 from .inbox import Inbox
 from .initial import own_start, prepare_initial
 from .recorder import append_record, record_log_path
@@ -148,8 +150,8 @@ class AgentNode:
             raise RuntimeFailure(f"initial plan of shape {X.shape}/{U.shape}, expected {(A, N + 1, 3)}/{(N, 2)}")
         self.agent.initialise(X[self.index], U, **warm_from_tree(dict(tree.get("warm") or {})))
         # every agent's first announced plan is its part of the initial plan, known to all
-        self.inbox.seed(X, self.params)
         self.start_time = float(tree.get("start_time", time.time()))
+        self.inbox.seed(X, self.params, at=self.start_time)
         if self.id in tree.get("missing", []):
             raise RuntimeFailure(f"{self.id} joined after the run had started without it")
         for name in tree.get("missing", []):
@@ -252,7 +254,11 @@ class AgentNode:
                 x = self._stopped_step(t, t_begin, x, wait_ms)
                 continue
             plans = self.assumed_neighbours(t)
+            t_step = time.time()
             res = self.agent.step(t, x, plans)
+            t_brake = time.time()
+            res = self.brake_if_needed(t, res, plans)
+            brake_ms = (time.time() - t_brake) * 1e3
             x_next, w = self.plant.step(self.index, x, res.u)
             if res.status != "ok":
                 self.event(t, res.status, res.detail)
@@ -286,7 +292,9 @@ class AgentNode:
             self._publish_record(t, record)
             late = [k for k, p in plans.items() if p.step != t]
             self.log(
-                f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms, waited {wait_ms:.1f} ms"
+                f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms (agent step {(t_brake - t_step) * 1e3:.0f} ms"
+                + (f", brake {brake_ms:.0f} ms" if brake_ms >= 1.0 else "")
+                + f"), waited {wait_ms:.1f} ms"
                 + (f", not fresh: {late}" if late else "")
             )
             x = x_next
@@ -304,6 +312,21 @@ class AgentNode:
         self._new_events = []
         self._publish_record(self.steps, final)
         return final
+
+    def brake_if_needed(self, t: int, res: Any, plans: dict[str, AssumedPlan]) -> Any:
+        """A fallback whose candidate breaks an avoidance row in exact geometry is replaced by a braking plan
+        (:func:`~drmpc.run.distributed.brake.choose_brake`): the agent announces it and applies its first input."""
+        chk = (res.extra or {}).get("fallback_check")
+        if res.status != "fallback" or chk is None or chk.get("ok", True):
+            return res
+        worst = plan_worst(self.agent, res.X, plans)
+        if worst[1] <= BRAKE_TOL:
+            return res  # the broken row is not an avoidance row: the candidate keeps clear of everything
+        b = choose_brake(self.agent, res.X, res.U, plans, self.inbox.stops)
+        self.agent.shift(b.X, b.U)  # the braking plan is what the agent applies and announces next
+        kind = "brake" if b.ok else "brake_infeasible"
+        self.event(t, kind, f"the shifted plan enters {worst[0]} by {worst[1]:.3g} m; {b.describe()}", m=b.m)
+        return replace(res, u=np.array(b.U[0], float), X=b.X, U=b.U, detail=f"{res.detail}; {b.describe()}")
 
     # ---------------------------------------------------------------------------------------- records
     def _publish_record(self, t: int, record: dict[str, Any]) -> None:
