@@ -199,7 +199,7 @@ def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path):
 
 @pytest.mark.parametrize("clock", ["period", "lockstep"])
 def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock):
-    """SIGSTOP a3 at step 4 for 6 s with a 2 s period, or for 3 s in lockstep with 0.5 s deadlines (its Zenoh token
+    """SIGSTOP a3 at step 4 for 6 s, with a 2 s period or in lockstep with 0.5 s deadlines (its Zenoh token
     stays, the lease is 10 s): its neighbours avoid, from the first missed deadline on, both its last plan
     shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and brake when their shifted
     plan enters that (docs/theory.md, "A peer that hangs"). When a3 resumes it is behind schedule (more than a
@@ -208,7 +208,7 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
     independent geometry check. (The period leaves room for the deadline plus an infeasible solve, about 1 s
     on a loaded machine: with less the neighbours overrun too and stop, which is safe but another drill.)"""
     sc = scenario_file(tmp_path, "paced", period=2.0) if clock == "period" else "paper"
-    hang = "a3:4:6" if clock == "period" else "a3:4:3"  # at least two periods behind when it resumes
+    hang = "a3:4:6"  # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
     code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, steps=12)
     folder = tmp_path / "hang"
     s = summary(folder)

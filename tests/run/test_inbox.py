@@ -1,6 +1,7 @@
 """An agent's inbox driven directly, without processes or a bus: fresh plans, late ones shifted by the n steps
 they missed (states and margins), lost neighbours replaced by the set they can reach, stale and malformed plans
-dropped and counted, the newest plan of a step kept. (The receiver's plausibility checks:
+dropped and counted, the newest plan of a step kept; a silent neighbour avoided as both its shifted plan and
+its stop set. (The receiver's plausibility checks:
 tests/run/test_receiver_checks.py.)
 
 The plans here are plausible ones: each neighbour drives straight at a constant slow speed from its start, so
@@ -13,9 +14,11 @@ import time
 import numpy as np
 import pytest
 
+from drmpc.core import point_polygon_distance
 from drmpc.design import derive_params
 from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan, reach_per_step
 from drmpc.run import Inbox, bad_messages
+from drmpc.run.distributed.inbox import HOLD_ALONG, cover
 from drmpc.scenario import load_scenario
 
 
@@ -73,28 +76,86 @@ def test_a_fresh_plan_is_used_as_it_came(setup):
     assert {e["neighbour"] for e in events if e["kind"] == "late_plan"} == {"a3", "a4"}
 
 
-def test_missing_steps_shift_the_newest_plan_and_its_margins_by_n(setup):
+def contains(outer: AssumedPlan, inner: AssumedPlan, k: int) -> bool:
+    """E(inner(k)) + B(s_inner(k)) inside E(outer(k)) + B(s_outer(k)), checked at its extreme points (every
+    vertex pushed out by the inner margin in 24 directions) with exact point-polygon distances."""
+    xi, xo = inner.states[k], outer.states[k]
+    V = inner.body.transform(xi[:2], float(xi[2])).vertices
+    E = outer.body.transform(xo[:2], float(xo[2]))
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    pts = (V[:, None, :] + inner.margins[k] * np.column_stack([np.cos(ang), np.sin(ang)])[None]).reshape(-1, 2)
+    return max(point_polygon_distance(y, E) for y in pts) <= outer.margins[k] + 1e-9
+
+
+def test_a_silent_neighbour_is_avoided_as_its_shifted_plan_and_its_stop_set(setup):
+    """No plan of step 5 from a2 (newest: step 2): it may be running with its plans late (then it is in its plan
+    of step 2 shifted by 3, CONTRACT10) or its process may have hung or died (then its robot stopped: the stop
+    set, along HOLD_ALONG steps of that plan); the set used holds both."""
     sc, params = setup
     inbox, events, _ = make(setup)
     p = plan_of(setup, 1, 2)
     send(inbox, setup, p, 2)
     n, N = 3, sc.horizon
-    out = inbox.assumed(2 + n, own(setup, 2 + n))["a2"]
-    q = params[1]
+    now = time.time()
+    out = inbox.assumed(2 + n, own(setup, 2 + n), now=now)["a2"]
     assert out.step == 2 + n
+    q, nb = params[1], inbox.nb["a2"]
+    shifted = p.shifted(n, reach=nb.reach)
+    # the shifted plan as formulated: stage k takes the margin s(k + n); past the horizon it grows by
+    # reach + s(N) - s(N-1) per step
     k = np.arange(N + 1)
     idx = np.minimum(k + n, N)
-    assert np.array_equal(out.states, p.states[idx])
-    # stage k takes the margin s(k + n) of that plan; past the horizon it grows by reach + s(N) - s(N-1) per step
     reach = reach_per_step(sc.dt, q.s_bar, q.rho, q.omega_max)
+    assert np.array_equal(shifted.states, p.states[idx])
     beyond = np.maximum(k + n - N, 0)
-    expected = q.s[idx] + beyond * (reach + q.s[N] - q.s[N - 1])
-    assert np.allclose(out.margins, expected, rtol=0, atol=1e-12)
-    assert np.all(out.margins[k + n > N] > q.s[N])  # past the horizon: grown beyond the last announced margin
+    assert np.allclose(shifted.margins, q.s[idx] + beyond * (reach + q.s[N] - q.s[N - 1]), rtol=0, atol=1e-12)
+    stop = inbox.stops["a2"]
+    assert np.array_equal(stop.margins, inbox.stop_set(nb, p, 2 + n, now).margins)
+    for kk in range(N + 1):
+        assert contains(out, shifted, kk) and contains(out, stop, kk), kk
     late = [ev for ev in events if ev["kind"] == "late_plan" and ev["neighbour"] == "a2"]
     assert [(ev["step"], ev["missed"]) for ev in late] == [(2 + n, n)]
     assert f"shifted by {n} (stage k takes the margin s(k + {n})" in late[0]["detail"]
+    assert "where its robot can be if it stopped" in late[0]["detail"]
     assert inbox.counters["late_plans"] == 3  # a2 late by 3, a3 and a4 late since their initial plans
+
+
+def test_cover_holds_both_sets_and_is_smallest_in_between(setup):
+    sc, params = setup
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = plan_of(setup, 1, 3)
+        b = AssumedPlan(
+            "a2",
+            3,
+            a.states + np.column_stack([rng.normal(0, 0.5, (sc.horizon + 1, 2)), rng.normal(0, 0.5, sc.horizon + 1)]),
+            rng.uniform(0.05, 0.9, sc.horizon + 1),
+            a.body,
+        )
+        c = cover(a, b)
+        for k in range(sc.horizon + 1):
+            assert contains(c, a, k) and contains(c, b, k)
+        # never larger than the better of the two end-point centres
+        rho = a.body.radius()
+        D = np.hypot(*(a.states[:, :2] - b.states[:, :2]).T) + rho * np.abs(a.states[:, 2] - b.states[:, 2])
+        ends = np.minimum(np.maximum(a.margins, b.margins + D), np.maximum(b.margins, a.margins + D))
+        assert np.all(c.margins <= ends + 1e-12)
+
+
+def test_the_stop_set_grows_with_the_wall_clock_time_since_the_plan(setup):
+    """Steps paced slower than dt (or a hung sender): the time since its plan, not the step count, says how long
+    the disturbance has acted on its robot."""
+    sc, _ = setup
+    inbox, _, _ = make(setup)
+    p = plan_of(setup, 1, 2)
+    t_plan = time.time()
+    inbox.handle_plan("agent/a2/plan", encode_plan(p, sc.fingerprint()), 2, at=t_plan)
+    nb = inbox.nb["a2"]
+    soon = inbox.stop_set(nb, p, 3, t_plan + 0.1)
+    later = inbox.stop_set(nb, p, 3, t_plan + 10 * sc.dt)
+    assert np.array_equal(soon.margins, p.reachable(3, nb.reach, nb.m1, 1, nb.w, along=HOLD_ALONG).margins)
+    assert np.allclose(later.margins, p.reachable(3, nb.reach, nb.m1, 1, nb.w, along=HOLD_ALONG, elapsed=10).margins)
+    assert np.all(later.margins > soon.margins)
 
 
 def test_at_step_0_the_initial_plan_stands_in_and_nothing_counts_as_late(setup):
@@ -116,18 +177,15 @@ def test_a_lost_neighbour_becomes_the_set_it_can_reach(setup):
     lost = [e for e in events if e["kind"] == "neighbour_lost"]
     assert [(e["step"], e["neighbour"], e["last_plan_step"]) for e in lost] == [(5, "a2", 4)]
     assert inbox.counters["neighbours_lost"] == 1
-    out = inbox.assumed(7, own(setup, 7))["a2"]
-    # held at its last announced pose, margins growing with the steps since that plan (capped at stop_steps)
-    assert np.array_equal(out.states, np.repeat(p.states[:1], sc.horizon + 1, axis=0))
-    assert out.step == 7 and np.all(np.diff(out.margins) >= 0) and out.margins[0] > 0
-    # m(1) + min(n, stop_steps) reach + n w, n = 3 + k steps since its plan of step 4: its motion stops after
-    # stop_steps, the disturbance w = gamma_p + rho gamma_theta on its body does not
-    q, dist = params[1], sc.disturbance
-    reach = reach_per_step(sc.dt, q.s_bar, q.rho, q.omega_max)
-    nk = 3.0 + np.arange(sc.horizon + 1)
-    w = dist.position + q.rho * dist.heading
-    expected = q.m[1] + np.minimum(nk, sc.network.stop_steps) * reach + nk * w
-    assert np.allclose(out.margins, expected, rtol=0, atol=1e-12)
+    now = time.time()
+    out = inbox.assumed(7, own(setup, 7), now=now)["a2"]
+    # where its robot can be if it stopped after that plan (its process is gone): the stop set along
+    # HOLD_ALONG steps of its plan of step 4, 3 + k steps later (docs/formulation.md §4.4)
+    nb = inbox.nb["a2"]
+    expected = p.reachable(7, nb.reach, nb.m1, sc.network.stop_steps, nb.w, along=HOLD_ALONG)
+    assert out.step == 7 and np.allclose(out.margins, expected.margins, rtol=0, atol=1e-9)
+    assert np.array_equal(out.states, expected.states) and np.all(np.diff(out.margins) >= 0)
+    assert inbox.stops["a2"] is out
     # its later plans are ignored, and no late-plan event is raised for it
     send(inbox, setup, plan_of(setup, 1, 7), 7)
     assert inbox.counters["ignored_from_lost"] == 1
@@ -193,3 +251,24 @@ def test_drain_returns_as_soon_as_every_plan_of_the_step_is_in(setup):
     inbox.drain(2, t0 + 0.2)
     assert time.time() - t0 >= 0.2
     assert inbox.assumed(2, own(setup, 2))["a2"].step == 2 and inbox.counters["late_plans"] == 3
+
+
+def test_a_stop_is_accepted_where_the_plan_had_the_robot_and_refused_elsewhere(setup):
+    """A braking plan (stages q..N-1 hold one state) is compared before its stop as usual, and its held state
+    with where the sender's previous plan had it (at most one step short, plus one step's disturbance); a stop
+    somewhere else is implausible (docs/formulation.md §4.4)."""
+    sc, _ = setup
+    inbox, events, _ = make(setup)
+    send(inbox, setup, plan_of(setup, 1, 2), 2)
+    prev = plan_of(setup, 1, 2)
+    for m in (0, 1, 3):  # stop now (held: its stage 0 of step 2), or after m steps of its plan
+        X = plan_of(setup, 1, 3).states.copy()
+        X[max(m - 1, 0) : sc.horizon] = prev.states[m]
+        stop = AssumedPlan("a2", 3, X, prev.margins.copy(), prev.body)
+        assert inbox.nb["a2"].limits.compatible(stop, prev) is None, m
+    for q, msg in ((2, "stage 2 is 0.5 m"), (0, "a stop at stage 0")):  # half a metre off its plan
+        X = plan_of(setup, 1, 3).states.copy()
+        X[q : sc.horizon] = prev.states[q + 1] + np.array([0.0, 0.5, 0.0])
+        far = AssumedPlan("a2", 3, X, prev.margins.copy(), prev.body)
+        failed = inbox.nb["a2"].limits.compatible(far, prev)
+        assert failed is not None and failed[0] == "incompatible" and msg in failed[1], failed

@@ -292,7 +292,8 @@ class AgentNode:
             self._publish_record(t, record)
             late = [k for k, p in plans.items() if p.step != t]
             self.log(
-                f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms (agent step {(t_brake - t_step) * 1e3:.0f} ms"
+                f"{self.id}: step {t} {res.status} solve {res.solve_ms:.1f} ms "
+                + f"(agent step {(t_brake - t_step) * 1e3:.0f} ms"
                 + (f", brake {brake_ms:.0f} ms" if brake_ms >= 1.0 else "")
                 + f"), waited {wait_ms:.1f} ms"
                 + (f", not fresh: {late}" if late else "")
