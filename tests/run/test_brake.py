@@ -121,12 +121,12 @@ def test_inside_a_stopped_neighbours_set_nothing_is_certified(paper):
     assert rows.moving(1)[1] > 0.5  # the own stage-1 pose is inside it
 
 
-def team(sc, tap=None, adjust=None):
+def team(sc, tap=None, adjust=None, absent=()):
     hub = MemoryHub()
     hub.tap = tap
     rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc), run_id="mem")
     rec.start()
-    nodes = [AgentNode(sc, a, hub.connect(a)) for a in sc.agent_ids]
+    nodes = [AgentNode(sc, a, hub.connect(a)) for a in sc.agent_ids if a not in absent]
     for node in nodes:
         if adjust is not None:
             adjust(node)
@@ -210,3 +210,19 @@ def test_an_agent_nobody_hears_runs_on_and_the_run_is_safe():
     assert smallest_distance(sc, log.states) >= sc.controller.d_min
     a3 = next(n for n in nodes if n.id == "a3")
     assert a3.counters["bad_messages"] == 0, a3.counters
+
+
+def test_a_partial_start_parks_the_missing_robot_and_the_others_keep_clear():
+    """network.start: partial and a2 never starts: after first_deadline the others start, a2 is an obstacle
+    parked at its start (a4's goal in `paper`, so a4 drives at it and must brake), and the run is safe."""
+    sc = load_scenario("paper")
+    sc = replace(sc, steps=10, network=replace(sc.network, deadline=0.3, first_deadline=2.0, start="partial"))
+    log, nodes = team(sc, absent=("a2",))
+    missing = [(e["agent"], e["neighbour"]) for e in log.events if e["kind"] == "neighbour_missing"]
+    assert sorted(missing) == [("a1", "a2"), ("a3", "a2"), ("a4", "a2")]
+    assert log.meta["network"]["lost_agents"] == ["a2"]
+    assert np.all(log.states[1] == np.asarray(sc.agents[1].start_array))  # held at its start
+    assert summarize(log)["verdict"] == "safe"
+    assert smallest_distance(sc, log.states) >= sc.controller.d_min
+    for node in nodes:
+        assert node.inbox.nb["a2"].parked

@@ -301,6 +301,7 @@ _NETWORK = Section(
         Field.number("first_deadline", gt=0.0, hint="a deadline in seconds must be positive"),
         Field.number("period", gt=0.0, hint="seconds per step, or 'lockstep'", words=(("lockstep", None),)),
         Field.integer("stop_steps", ge=0, words=(("never", None),)),
+        Field.choice("start", ("all", "partial"), "start rule"),
     ),
     check=_deadline_before_period,
 )

@@ -229,13 +229,17 @@ class NetworkSpec:
     while the peers are still joining. ``period``: wall-clock seconds per step (``None``: lockstep, every
     step starts as soon as the previous one is done; ``period: lockstep`` in files). ``stop_steps``: a
     neighbour whose process is lost comes to rest within this many steps of its last plan (its base's command
-    timeout); ``None`` (``never``): its reachable set keeps growing.
+    timeout); ``None`` (``never``): its reachable set keeps growing. ``start``: ``all`` (the start barrier waits
+    for the whole team; an agent still missing after ``first_deadline`` aborts the run, nobody moves) or
+    ``partial`` (after ``first_deadline`` the agents that are up start; each never-seen agent is a parked
+    obstacle at its start: docs/formulation.md §4.4).
     """
 
     deadline: float = 0.5
     first_deadline: float = 10.0
     period: float | None = None
     stop_steps: int | None = 1
+    start: str = "all"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -382,6 +386,8 @@ def _scenario_document(s: Scenario) -> dict[str, Any]:
             "first_deadline": float(s.network.first_deadline),
             "period": "lockstep" if s.network.period is None else float(s.network.period),
             "stop_steps": "never" if s.network.stop_steps is None else int(s.network.stop_steps),
+            # only when not the default, so the fingerprints of every other scenario stay as they were
+            **({"start": s.network.start} if s.network.start != "all" else {}),
         },
         "plant": {
             "integrator": s.plant.integrator,

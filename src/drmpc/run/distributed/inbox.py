@@ -241,6 +241,7 @@ class Neighbour:
     capped: bool = True  # when lost: its robot is known to stop within stop_steps (False: it may still move)
     arrived: dict[int, float] = field(default_factory=dict)  # wall-clock time each kept plan came, by step
     seed_at: float | None = None  # wall-clock time of the start (its part of the initial plan is known from then)
+    parked: bool = False  # never started (network.start: partial): at its start pose for the whole run
 
     def since(self, plan: AssumedPlan, now: float) -> float:
         """Wall-clock seconds since ``plan`` (one of its plans, or its seed) came; 0 if not known."""
@@ -490,6 +491,17 @@ class Inbox:
             last_plan_step=last,
         )
 
+    def park(self, name: str, start: np.ndarray, why: str) -> None:
+        """Neighbour ``name`` never started (``network.start: partial``): from step 0 on an obstacle parked at its
+        start pose (its robot never got a command), grown by the disturbance only (:meth:`stop_set`)."""
+        nb = self.nb[name]
+        N = nb.seed.N if nb.seed is not None else self.check.horizon
+        body = nb.seed.body if nb.seed is not None else self.check.bodies[name]
+        s = nb.seed.margins.copy() if nb.seed is not None else np.zeros(N + 1)
+        nb.seed = AssumedPlan(name, 0, np.repeat(np.asarray(start, float)[None, :], N + 1, axis=0), s, body)
+        nb.parked = True
+        self.lose(name, 0, "neighbour_missing", why)
+
     def lose_unseen(self) -> None:
         """At the end of the first deadline: neighbours never seen (no token, no plan) are missing."""
         for nb in self.nb.values():
@@ -503,6 +515,8 @@ class Inbox:
         it within ``stop_steps``; untrusted (its robot may still be moving): from base's stage 0 with no cap.
         Grown by the wall-clock time since ``base`` came when that is more steps than t - base.step."""
         elapsed = nb.since(base, now) / self.dt if self.dt else None
+        if nb.parked:  # never started: at its start pose, only the disturbance moves it (stop_steps = 0)
+            return base.reachable(t, 0.0, nb.m1, 0, nb.w, elapsed=elapsed)
         if not nb.capped:
             return base.reachable(t, nb.reach, nb.m1, None, nb.w, elapsed=elapsed)
         return base.reachable(t, nb.reach, nb.m1, self.stop_steps, nb.w, along=HOLD_ALONG, elapsed=elapsed)

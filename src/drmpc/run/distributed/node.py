@@ -154,9 +154,10 @@ class AgentNode:
         self.inbox.seed(X, self.params, at=self.start_time)
         if self.id in tree.get("missing", []):
             raise RuntimeFailure(f"{self.id} joined after the run had started without it")
-        for name in tree.get("missing", []):
+        for name in tree.get("missing", []):  # network.start: partial - never started: parked at its start
             if name in self.inbox.nb:
-                self.inbox.lose(name, 0, "neighbour_missing", "it was not up when the run started")
+                start = np.asarray(self.scenario.agents[self.inbox.nb[name].index].start_array, float)
+                self.inbox.park(name, start, "it was not up when the run started (network.start: partial)")
 
     def fetch_initial(self, timeout: float) -> dict[str, Any]:
         """Ask the recorder for this agent's INITIAL message until it answers (the start barrier)."""

@@ -190,8 +190,8 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------ start barrier
     def _barrier(self) -> None:
-        """Release when every agent is up; abort when one is still missing ``first_deadline`` seconds after the
-        first came up (lock held)."""
+        """Release when every agent is up; when one is still missing ``first_deadline`` seconds after the first
+        came up, abort (``network.start: all``) or release the others with it missing (``partial``) (lock held)."""
         if self.released is not None or self.aborted:
             return
         missing = [a for a in self.ids if not self.alive.get(a)]
@@ -204,6 +204,16 @@ class Recorder:
             self.released = time.time()
             period = self.scenario.network.period
             self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
+        elif waited >= self.scenario.network.first_deadline and self.scenario.network.start == "partial":
+            # network.start: partial - the agents that are up start; the missing ones are parked obstacles
+            self.missing = missing
+            self.released = time.time()
+            period = self.scenario.network.period
+            self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
+            self.log(
+                f"recorder: {', '.join(missing)} not up after {waited:.1f} s; the others start (network.start: "
+                "partial), each missing robot a parked obstacle at its start"
+            )
         elif waited >= self.scenario.network.first_deadline:
             self.aborted = missing
             self.log(f"recorder: {', '.join(missing)} not up after {waited:.1f} s; nobody starts")
