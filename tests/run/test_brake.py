@@ -23,6 +23,7 @@ from drmpc.exchange import AssumedPlan, MemoryHub, decode_header
 from drmpc.report import summarize
 from drmpc.run import AgentNode, Recorder, prepare_initial
 from drmpc.run.distributed.brake import BRAKE_TOL, BrakeRows, brake_plan, choose_brake
+from drmpc.run.distributed.inbox import CONTENT_REASONS
 from drmpc.scenario import NetworkSpec, load_scenario
 
 
@@ -189,7 +190,7 @@ def test_a_hung_agent_in_process_is_avoided_and_the_run_is_safe():
     assert summarize(log)["verdict"] == "safe"
     assert smallest_distance(sc, log.states) >= sc.controller.d_min
     for node in nodes:  # no braking plan was refused as implausible
-        assert node.counters["bad_by_reason"].get("incompatible", 0) == 0, (node.id, node.counters)
+        assert not set(node.counters["bad_by_reason"]) & CONTENT_REASONS, (node.id, node.counters)
 
 
 def test_an_agent_nobody_hears_runs_on_and_the_run_is_safe():
@@ -208,8 +209,8 @@ def test_an_agent_nobody_hears_runs_on_and_the_run_is_safe():
     assert late == {"a1", "a2", "a4"}
     assert summarize(log)["verdict"] == "safe"
     assert smallest_distance(sc, log.states) >= sc.controller.d_min
-    a3 = next(n for n in nodes if n.id == "a3")
-    assert a3.counters["bad_messages"] == 0, a3.counters
+    a3 = next(n for n in nodes if n.id == "a3")  # a3 accepted its neighbours' braking plans (timing drops aside)
+    assert not set(a3.counters["bad_by_reason"]) & CONTENT_REASONS, a3.counters
 
 
 def test_a_partial_start_parks_the_missing_robot_and_the_others_keep_clear():

@@ -1,4 +1,5 @@
-"""The drills of ``drmpc launch`` on ``paper`` (short runs over Zenoh on loopback): every drill ends with the
+"""The drills of ``drmpc launch`` on ``paper`` (short runs over Zenoh on loopback, with the default mutual TLS
+and with ``--insecure``): every drill ends with the
 documented exit code, a run folder with every step up to the fault (or rebuilt from the agents' own records),
 every event in summary.json, and - checked by the run's own verdict and by an independent geometry check with
 :func:`drmpc.core.signed_distance` on the recorded states - no collision and no d_min violation.
@@ -35,6 +36,12 @@ pytestmark = pytest.mark.slow
 
 STEPS = 10
 TIMEOUT = 180
+#: every drill runs with the default mutual TLS and access rules and with --insecure (plain TCP)
+MODES = ["tls", "insecure"]
+
+
+def mode_flags(mode: str) -> list[str]:
+    return ["--insecure"] if mode == "insecure" else []
 
 
 @pytest.fixture
@@ -134,9 +141,10 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
     assert "--crash-at: the step must be >= 0" in capsys.readouterr().err
 
 
-def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path):
+@pytest.mark.parametrize("mode", MODES)
+def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, mode):
     sc = scenario_file(tmp_path, "quick_start", first_deadline=4.0)
-    code, out = launch(spawn, tmp_path, "absent", sc, "--absent", "a2")
+    code, out = launch(spawn, tmp_path, "absent", sc, "--absent", "a2", *mode_flags(mode))
     assert code == 3, out
     assert "a2 not up within network.first_deadline = 4 s; nobody moved" in out
     assert not (tmp_path / "absent" / "trajectory.csv").exists()
@@ -147,8 +155,9 @@ def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path):
     assert not (logs / "a2.log").exists()
 
 
-def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path):
-    code, out = launch(spawn, tmp_path, "badrec", "paper", "--bad-record", "a1:3")
+@pytest.mark.parametrize("mode", MODES)
+def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path, mode):
+    code, out = launch(spawn, tmp_path, "badrec", "paper", "--bad-record", "a1:3", *mode_flags(mode))
     assert code == 0, out
     folder = tmp_path / "badrec"
     s = summary(folder)
@@ -161,8 +170,9 @@ def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path):
     assert_safe(folder)
 
 
-def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spawn, tmp_path):
-    code, out = launch(spawn, tmp_path, "krec", "paper", "--kill-recorder", "5")
+@pytest.mark.parametrize("mode", MODES)
+def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spawn, tmp_path, mode):
+    code, out = launch(spawn, tmp_path, "krec", "paper", "--kill-recorder", "5", *mode_flags(mode))
     assert code == 3, out
     assert "the recorder was killed at step 5" in out
     folder, logs = tmp_path / "krec", tmp_path / "krec-logs"
@@ -186,8 +196,9 @@ def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spa
     assert_safe(rebuilt)
 
 
-def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path):
-    code, out = launch(spawn, tmp_path, "kill", "paper", "--kill", "a2:5")
+@pytest.mark.parametrize("mode", MODES)
+def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path, mode):
+    code, out = launch(spawn, tmp_path, "kill", "paper", "--kill", "a2:5", *mode_flags(mode))
     assert code == 0, out
     folder = tmp_path / "kill"
     s = summary(folder)
@@ -197,8 +208,8 @@ def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path):
     assert_safe(folder)
 
 
-@pytest.mark.parametrize("clock", ["period", "lockstep"])
-def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock):
+@pytest.mark.parametrize(("clock", "mode"), [("period", "insecure"), ("lockstep", "tls")])
+def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock, mode):
     """SIGSTOP a3 at step 4 for 6 s, with a 2 s period or in lockstep with 0.5 s deadlines (its Zenoh token
     stays, the lease is 10 s): its neighbours avoid, from the first missed deadline on, both its last plan
     shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and brake when their shifted
@@ -209,7 +220,7 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
     on a loaded machine: with less the neighbours overrun too and stop, which is safe but another drill.)"""
     sc = scenario_file(tmp_path, "paced", period=2.0) if clock == "period" else "paper"
     hang = "a3:4:6"  # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, steps=12)
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=12)
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
@@ -245,6 +256,23 @@ def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
         else:
             assert c["bad_messages"] == 0, c  # refused by the access rules before any receiver saw them
         assert c["replaced_plans"] == 0, c
+    ok, smallest = geometry_safe(folder)
+    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
+
+
+def test_an_absent_agent_with_a_partial_start_is_a_parked_obstacle(spawn, tmp_path):
+    """network.start: partial: a2 never starts; after first_deadline the others start and avoid it parked at its
+    start (a4's goal: a4 brakes short of it). Exit 0, safe by the verdict and the geometry check, a2 held at its
+    start in the folder, every other agent's neighbour_missing event in summary.json."""
+    sc = scenario_file(tmp_path, "partial", first_deadline=4.0, start="partial")
+    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--insecure", steps=8)
+    folder = tmp_path / "partial"
+    s = summary(folder)
+    missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")
+    assert missing == [("a1", "a2"), ("a3", "a2"), ("a4", "a2")], out
+    assert s["meta"]["network"]["lost_agents"] == ["a2"]
+    X = read_trajectory_csv(folder / "trajectory.csv")["states"]
+    assert X.shape[1] == 9 and np.all(X[1] == np.asarray(load_scenario("paper").agents[1].start_array))
     ok, smallest = geometry_safe(folder)
     assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
 

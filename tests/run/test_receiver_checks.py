@@ -14,7 +14,7 @@ from drmpc.design import derive_params
 from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan
 from drmpc.plant import Plant
 from drmpc.run import DistributedTeam, Inbox, bad_messages
-from drmpc.run.distributed.inbox import CONTENT_REASONS, MAX_BAD_PLANS, PlanLimits
+from drmpc.run.distributed.inbox import CONTENT_REASONS, MAX_BAD_PLANS, PlanLimits, cover
 from drmpc.scenario import load_scenario
 
 
@@ -104,9 +104,10 @@ def test_each_forged_plan_is_dropped_with_its_reason(setup, name):
     assert c["bad_by_reason"] == {reason: 1} and c["bad_messages"] == 1
     bad = [e for e in events if e["kind"] == "bad_message"]
     assert len(bad) == 1 and bad[0]["reason"] == reason and bad[0]["step"] == 3 and "a2" in bad[0]["detail"]
-    # not used: a2 is late at step 3, its plan of step 2 shifted by one stands in
+    # not used: a2 is silent at step 3, its plan of step 2 shifted by one (with its stop set) stands in
     out = used(inbox, setup, 3)
-    assert np.array_equal(out.states[:-1], plan_of(setup, 1, 2).states[1:])
+    expected = cover(plan_of(setup, 1, 2).shifted(1, reach=inbox.nb["a2"].reach), inbox.stops["a2"])
+    assert np.array_equal(out.states, expected.states) and np.array_equal(out.margins, expected.margins)
     assert inbox.nb["a2"].bad_in_row == (1 if reason in CONTENT_REASONS else 0)
     # the real plan still comes through afterwards
     send(inbox, setup, plan_of(setup, 1, 3), 3)

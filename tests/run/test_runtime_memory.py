@@ -1,5 +1,5 @@
 """The runtime's protocol on the in-process bus (agents in threads, no Zenoh needed): the simulator's results,
-lost plans replaced by shifted and grown ones, wall-clock pacing, an agent behind schedule stopping its robot."""
+lost plans replaced by shifted and grown ones (with the sender's stop set), wall-clock pacing, an agent behind schedule stopping its robot."""
 
 from __future__ import annotations
 
@@ -66,10 +66,16 @@ def test_a_lost_plan_is_replaced_by_the_shifted_grown_one_and_the_run_stays_safe
     late = {(e["agent"], e["step"], e["neighbour"], e["missed"]) for e in log.events if e["kind"] == "late_plan"}
     expected = {("a1", 2, "a2", 1), ("a3", 2, "a2", 1), ("a4", 2, "a2", 1)}
     assert expected <= late
-    # a2 itself did not wait at step 2, so at step 3 it may be a deadline ahead of the others (a race, safe)
-    assert all(ev[0] == "a2" and ev[1] == 3 for ev in late - expected), late
+    # silent for a step: its plan of step 1 shifted and its stop set together (docs/formulation.md §4.4); what
+    # that costs (fallbacks, braking, slower steps, so other plans may miss a deadline too) is timing, not
+    # asserted here
+    assert all(
+        "where its robot can be if it stopped" in e["detail"]
+        for e in log.events
+        if e["kind"] == "late_plan" and e["step"] == 2 and e["neighbour"] == "a2"
+    )
     assert summarize(log)["verdict"] == "safe"
-    assert log.meta["network"]["agents"]["a1"]["counters"]["late_plans"] == 1
+    assert log.meta["network"]["agents"]["a1"]["counters"]["late_plans"] >= 1
 
 
 def test_wall_clock_pacing():

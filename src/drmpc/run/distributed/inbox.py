@@ -146,9 +146,10 @@ class PlanLimits:
         Stage 0 (the measured state) is not compared.
 
         A **stop** (a braking plan, docs/formulation.md §4.4): when stages q..N-1 (at least two) hold one state
-        h, only the stages before q are compared as above, and h must be within the bound of prev's stage
-        j = q + n or j = q + n - 1 plus one step's disturbance (a robot that stops where its plan had it, or one
-        step short of it, at its measured state)."""
+        h, stages 1..q are compared as above, and h must be within the bound of prev's stage j = q + n or
+        j = q + n - 1 plus one step's disturbance (a robot that stops where its plan had it, or one step short
+        of it, at its measured state); for a stop already under way (q = 0) any stage j = 0..n (it may have
+        begun at any step since prev)."""
         n = int(plan.step) - int(prev.step)
         N = plan.N
         if n <= 0 or n >= N:
@@ -173,7 +174,8 @@ class PlanLimits:
         if q is None:
             return None
         h = plan.states[q]
-        for j in (min(q + n, N), min(q + n - 1, N)):
+        # a stop under way (q = 0) may have begun at any time since prev: any of prev's stages 0..n
+        for j in range(min(n, N), -1, -1) if q == 0 else (min(q + n, N), min(q + n - 1, N)):
             lo = max(j - n, 0)
             bpj = cp[j] - cp[lo] + self.gamma_p
             btj = ct[j] - ct[lo] + self.gamma_theta
@@ -183,8 +185,8 @@ class PlanLimits:
                 return None
         return "incompatible", (
             f"a stop at stage {q}: the held state is {dpj:.4g} m from stage {j} of its plan of step {prev.step} and "
-            f"further from stage {min(q + n, N)}; a stop must be within the compatibility bound plus one step's "
-            "disturbance of where that plan had it"
+            "not closer to the others it may stop at; a stop must be within the compatibility bound plus one "
+            "step's disturbance of where that plan had it"
         )
 
 
