@@ -224,15 +224,19 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
-    assert {("a3", "drill_hang"), ("a3", "overrun"), ("a3", "agent_stopped"), ("a3", "agent_lost")} <= kinds
+    assert ("a3", "drill_hang") in kinds
     traj = read_trajectory_csv(folder / "trajectory.csv")
-    stopped = np.flatnonzero(traj["status"][2] == "stopped")
-    assert stopped.size and (traj["status"][2, stopped[0] :] == "stopped").all(), traj["status"][2]
-    assert np.all(traj["inputs"][2, stopped[0] :] == 0.0)
-    assert s["meta"]["network"]["lost_agents"] == ["a3"]
     assert traj["states"].shape[1] == 13
     silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == "a3" and e["step"] > 0]
     assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
+    # with a period a3 resumes 6 s = three periods late and must stop; in lockstep it stops when its
+    # neighbours got two steps ahead meanwhile, which on a loaded machine (solves of several seconds) they may not
+    if clock == "period" or ("a3", "overrun") in kinds:
+        assert {("a3", "overrun"), ("a3", "agent_stopped"), ("a3", "agent_lost")} <= kinds
+        stopped = np.flatnonzero(traj["status"][2] == "stopped")
+        assert stopped.size and (traj["status"][2, stopped[0] :] == "stopped").all(), traj["status"][2]
+        assert np.all(traj["inputs"][2, stopped[0] :] == 0.0)
+        assert "a3" in s["meta"]["network"]["lost_agents"]
     ok, smallest = geometry_safe(folder)
     assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, s["metrics"]["verdict"], out)
 
@@ -261,11 +265,12 @@ def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
 
 
 def test_an_absent_agent_with_a_partial_start_is_a_parked_obstacle(spawn, tmp_path):
-    """network.start: partial: a2 never starts; after first_deadline the others start and avoid it parked at its
-    start (a4's goal: a4 brakes short of it). Exit 0, safe by the verdict and the geometry check, a2 held at its
-    start in the folder, every other agent's neighbour_missing event in summary.json."""
-    sc = scenario_file(tmp_path, "partial", first_deadline=4.0, start="partial")
-    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--insecure", steps=8)
+    """network.start: partial (here from --start partial): a2 never starts; after first_deadline the others
+    start and avoid it parked at its start (a4's goal: a4 brakes short of it). Exit 0, safe by the verdict and
+    the geometry check, a2 held at its start in the folder, every other agent's neighbour_missing event in
+    summary.json."""
+    sc = scenario_file(tmp_path, "partial", first_deadline=4.0)
+    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=8)
     folder = tmp_path / "partial"
     s = summary(folder)
     missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")

@@ -1,5 +1,6 @@
 """The runtime's protocol on the in-process bus (agents in threads, no Zenoh needed): the simulator's results,
-lost plans replaced by shifted and grown ones (with the sender's stop set), wall-clock pacing, an agent behind schedule stopping its robot."""
+lost plans replaced by shifted and grown ones (with the sender's stop set), wall-clock pacing, an agent behind
+schedule stopping its robot."""
 
 from __future__ import annotations
 

@@ -166,6 +166,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from .common import load_arg
 
     sc = load_arg(args)
+    if args.start is not None:  # network.start: all (the whole team) or partial (start without the missing)
+        from dataclasses import replace
+
+        sc = replace(sc, network=replace(sc.network, start=args.start))
     _check_run_id(args.run)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-launch"
     # every drill value is checked here, before any process is spawned
@@ -401,6 +405,11 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--inject-bad", action="append", metavar="AGENT:STEP", help="malformed plans from an agent")
     p.add_argument("--bad-record", action="append", metavar="AGENT:STEP", help="drill: one malformed record")
     p.add_argument("--absent", action="append", metavar="AGENT", help="drill: never start this agent")
+    p.add_argument(
+        "--start",
+        choices=("all", "partial"),
+        help="network.start: wait for the whole team (all), or start without the missing ones (partial)",
+    )
     p.add_argument(
         "--hang", action="append", metavar="AGENT:STEP:SECONDS", help="drill: SIGSTOP an agent at a step, then SIGCONT"
     )
