@@ -131,6 +131,10 @@ class Agent:
         self.max_slots = self.slots.max_slots
         self.sizes = self.slots.sizes
         self.weights = (p.q, p.r_v, p.r_w, p.p_f)
+        # input rates (design.rate): weights (terminal ones only with the strict terminal set, where kappa is
+        # admissible), k_f for the junction row; u_prev is the input applied at the previous step (0: at rest)
+        self.rate = (p.r_dv, p.r_dw, p.r_dv if p.strict else 0.0, p.r_dw if p.strict else 0.0, p.k_f)
+        self.u_prev = np.zeros(2)
         self._force_fail: set[int] = set()
         #: True between initialise() and the first shift: the assumed plan is then the t = 0 plan itself
         self._fresh = False
@@ -159,6 +163,7 @@ class Agent:
         self.Uhat = np.array(U, float)
         self.warm = WarmStart(dict(mem or {}), base_lx, base_lg)
         self._fresh = True
+        self.u_prev = np.zeros(2)  # robots start at rest
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body)
@@ -245,6 +250,8 @@ class Agent:
             g=p.body.b,
             slot_A=slot_A,
             slot_b=slot_b,
+            u_prev=self.u_prev,
+            rate=self.rate,
             **self.radii(compat),
         )
         margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)
@@ -324,6 +331,8 @@ class Agent:
             d_min=self.scenario.controller.d_min,
             active=active,
             margins=margins,
+            rate_limit=p.delta,
+            junction=p.junction if p.strict else (np.inf, np.inf),
         )
 
     def dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:
@@ -397,6 +406,7 @@ class Agent:
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
+        self.u_prev = np.array(u, float)  # the next step's rate rows start from the input applied now
         self.shift(X, U)
         return AgentStep(
             agent_id=self.id,

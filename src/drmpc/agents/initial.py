@@ -113,6 +113,7 @@ class JointProblem:
                 g=ag.p.body.b,
                 slot_A=slot_A,
                 slot_b=slot_b,
+                rate=ag.rate,  # the rate rows from rest (u_prev = 0) and the junction row
                 **ag.radii(compat=False),
             )
             p_i = ca.MX(ca.DM(base))

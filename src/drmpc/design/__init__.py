@@ -2,7 +2,7 @@
 
 Tube and disc margins (:mod:`.tube`), terminal ingredients and cost (:mod:`.terminal`), the derived numbers
 with the auto gain scan (:mod:`.params`), the §8 conditions and their report (:mod:`.conditions`), the ISS
-region (:mod:`.iss`).
+region (:mod:`.iss`), the acceleration limits' bounds (:mod:`.rate`).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from .conditions import (
     initial_feasibility,
     invariance_condition,
     plant_condition,
+    rate_condition,
     reach_condition,
     require_guarantees,
     terminal_set_empty,
@@ -40,6 +41,7 @@ from .params import (
     Derived,
     Room,
     TerminalChoice,
+    agent_rate,
     agent_tubes,
     announced_margins,
     auto_radius,
@@ -58,6 +60,18 @@ from .params import (
     terminal_stage_need,
     terminal_weight_min,
     workspace_room,
+)
+from .rate import (
+    RATE_TOL,
+    RateNumbers,
+    kappa_chain,
+    kappa_change,
+    plan_rate_excess,
+    rate_b,
+    rate_limits,
+    rate_numbers,
+    rate_stage_bound,
+    rate_violations,
 )
 from .terminal import CONTRACTION_GRID, AgentParams, kappa, kappa_np, plan_cost, terminal_contraction
 from .tube import (
@@ -82,6 +96,8 @@ __all__ = [
     "Derived",
     "FIXED_POINT_ROUNDS",
     "FIXED_POINT_TOL",
+    "RATE_TOL",
+    "RateNumbers",
     "ISSRegion",
     "KF_GRID",
     "KF_MIN",
@@ -92,6 +108,7 @@ __all__ = [
     "TerminalChoice",
     "Tube",
     "admissibility_condition",
+    "agent_rate",
     "agent_tubes",
     "announced_margins",
     "auto_radius",
@@ -122,11 +139,20 @@ __all__ = [
     "iss_region",
     "iss_regions",
     "kappa",
+    "kappa_change",
+    "kappa_chain",
     "kappa_np",
     "model_mismatch",
     "neighbour_halfspaces",
     "neighbour_margins",
     "plan_cost",
+    "plan_rate_excess",
+    "rate_b",
+    "rate_condition",
+    "rate_limits",
+    "rate_numbers",
+    "rate_stage_bound",
+    "rate_violations",
     "plant_condition",
     "reach_condition",
     "require_guarantees",

@@ -18,10 +18,11 @@ from ..core import Polytope, polygon_distance
 from ..errors import GuaranteeError
 from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .params import Derived, derive_numbers, model_mismatch
+from .rate import plan_rate_excess
 from .terminal import AgentParams
 
 #: the order of the conditions in :func:`format_report`
-CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "T")
+CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "6a", "6", "7", "8", "T")
 
 
 @dataclass
@@ -235,6 +236,45 @@ def clearance_condition(x: Derived) -> Condition:
     )
 
 
+def rate_condition(x: Derived, dt: float) -> Condition | None:
+    """8 (acceleration limits given): two successive kappa inputs, and kappa at the candidate's state against
+    kappa at the plan's, fit the limits: chain + L dev <= Delta component-wise (design.rate)."""
+    r = x.rate
+    if r is None or not r.limited:
+        return None
+    ok = r.miss() <= 1e-12
+    parts = []
+    for c, (name, unit) in enumerate((("v", "m/s"), ("omega", "rad/s"))):
+        if np.isfinite(r.delta[c]):
+            parts.append(
+                f"{name}: chain {r.chain[c]:.4g} + L dev {r.dev[c]:.4g} = {r.chain[c] + r.dev[c]:.4g} <= "
+                f"Delta = {r.delta[c]:.4g} {unit}"
+            )
+    detail = "; ".join(parts) + f" (on ||e|| <= beta + d = {r.r:.4g} m)"
+    if not ok:
+        need = (r.chain + r.dev) / dt
+        what = [f"a_max >= {need[0]:.4g} m/s^2" if np.isfinite(r.delta[0]) else "", ""]
+        what[1] = f"alpha_max >= {need[1]:.4g} rad/s^2" if np.isfinite(r.delta[1]) else ""
+        detail += (
+            "; the terminal controller cannot follow these limits: raise them ("
+            + ", ".join(w for w in what if w)
+            + ") or lower the terminal gain (controller.terminal.gain)"
+        )
+    return _on_terminal_set(
+        x,
+        "8",
+        "inputs within the acceleration limits",
+        ok,
+        detail,
+        {
+            "delta_v": float(r.delta[0]),
+            "delta_omega": float(r.delta[1]),
+            "need_v": float(r.chain[0] + r.dev[0]),
+            "need_omega": float(r.chain[1] + r.dev[1]),
+        },
+    )
+
+
 def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     """6a (strict terminal mode): the terminal set is within one horizon's reach of the start."""
     p = x.params
@@ -287,6 +327,9 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
                 clearance_condition(x),
             ]
         )
+        rate = rate_condition(x, dt)
+        if rate is not None:
+            report.conditions.append(rate)
         if strict:
             report.conditions.append(reach_condition(x, scenario))
         else:
@@ -403,14 +446,20 @@ def initial_feasibility(
         )
         uv = max(np.max(np.abs(inputs[i, :, 0])) - p.v_max, np.max(np.abs(inputs[i, :, 1])) - p.omega_max)
         term = float(np.linalg.norm(states[i, N, :2] - p.goal)) - p.beta if p.strict else -np.inf
+        # the rate rows from rest and the junction row (design.rate); -inf when no limit is given
+        rate = plan_rate_excess(
+            inputs[i], states[i, N] if p.strict else None, p.goal, p.k_f, p.ell, np.array(p.delta), np.array(p.junction)
+        )
         empty = p.strict and p.terminal_empty
-        ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and not empty
+        ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and rate <= tol and not empty
         detail = (
             f"{_at_least_zero('separation slack', worst, tol, '.4g', ' m')} (tightest: {where}); "
             f"{_at_least_zero('workspace slack', ws, tol, '.4g')}; {_at_most_zero('input excess', uv, tol, '.3g')}"
         )
         if p.strict:
             detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
+        if np.isfinite(rate):
+            detail += f"; {_at_most_zero('input-rate excess (from rest, junction)', rate, tol, '.3g')}"
         if empty:
             detail = f"terminal set is empty (beta = {p.beta:.4g} <= 0, see conditions 2-5); " + detail
         report.add(
@@ -419,7 +468,8 @@ def initial_feasibility(
             ok,
             detail,
             p.id,
-            {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv},
+            {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv}
+            | ({"rate_excess": rate} if np.isfinite(rate) else {}),
         )
 
 

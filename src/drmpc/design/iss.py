@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..scenario import Scenario
+from .rate import rate_b
 from .terminal import AgentParams
 from .tube import tube_radii
 
@@ -73,6 +74,9 @@ def iss_region(scenario: Scenario, p: AgentParams) -> ISSRegion:
     # p_f (1 - rho_kappa^2) >= q + k_f^2 max(r_v, r_w / ell^2), covers it on ||e|| <= beta + d (exact model:
     # rho_kappa(beta + d) of design.terminal_contraction), where the terminal constraint puts it
     b = q * float(np.sum(d_p[: N - 1] ** 2)) + pf * float(d_p[N - 1] ** 2)
+    if p.strict:  # the candidate's junction rate term (docs/theory.md §8): kappa moved by the deviation
+        d = float(d_p[N - 1])
+        b += rate_b(p.r_dv, p.r_dw, p.k_f, p.ell, d, gt, max(p.beta, 0.0) + d)
     lam = math.sqrt(max(0.0, 1.0 - q / pf)) if pf > q else 0.0
     V_inf = math.sqrt(b) / (1.0 - lam)
     upsilon = lam * V_inf / math.sqrt(q) + gp

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..core import Polytope, euler_mismatch_bound, point_polygon_distance, speed_bound, stagewise
 from ..scenario import AgentSpec, CompatibilitySpec, Scenario, neighbour_graph
+from .rate import RateNumbers, rate_numbers, rate_stage_bound
 from .terminal import AgentParams, terminal_contraction
 from .tube import Tube, body_margins, compatibility_body_bound, intersample_margin, neighbour_margins, tube_radii
 
@@ -103,6 +104,7 @@ class Derived:
     radius_from: str  # see TerminalChoice
     k_min: float
     scan_note: str | None = None  # what the auto gain scan found when nothing passed
+    rate: RateNumbers | None = None  # condition 8's numbers (design.rate)
 
     @property
     def r_p_N(self) -> float:
@@ -281,14 +283,17 @@ def gain_grid(dt: float, gain: float | None = None) -> np.ndarray:
     return np.array([hi]) if lo == hi else np.geomspace(lo, hi, KF_GRID)
 
 
-def terminal_stage_bound(q: float, r_v: float, r_w: float, k_f: float, ell: float) -> float:
-    """q + k_f^2 max(r_v, r_w / ell^2): the stage cost along kappa per unit ||p - p_r||^2 (condition 4)."""
-    return q + k_f**2 * max(r_v, r_w / ell**2)
+def terminal_stage_bound(q: float, r_v: float, r_w: float, k_f: float, ell: float, rate: float = 0.0) -> float:
+    """q + k_f^2 max(r_v, r_w / ell^2) (+ ``rate``, the rate cost of a kappa step, design.rate): the stage cost
+    along kappa per unit ||p - p_r||^2 (condition 4)."""
+    return q + k_f**2 * max(r_v, r_w / ell**2) + rate
 
 
-def terminal_weight_min(q: float, r_v: float, r_w: float, k_f: float, ell: float, rho_kappa: float) -> float:
+def terminal_weight_min(
+    q: float, r_v: float, r_w: float, k_f: float, ell: float, rho_kappa: float, rate: float = 0.0
+) -> float:
     """The smallest P with P (1 - rho_kappa^2) >= the stage bound (condition 4)."""
-    return terminal_stage_bound(q, r_v, r_w, k_f, ell) / max(1.0 - rho_kappa**2, 1e-300)
+    return terminal_stage_bound(q, r_v, r_w, k_f, ell, rate) / max(1.0 - rho_kappa**2, 1e-300)
 
 
 def contraction_at(a: AgentTube, k_f: float, beta: float, dt: float) -> float:
@@ -358,6 +363,31 @@ def terminal_fixed_point(
     ]
 
 
+def agent_rate(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> RateNumbers:
+    """Condition 8's numbers of agent ``a`` for the terminal gain ``k_f`` and radius ``beta`` (design.rate)."""
+    rb = a.spec.robot
+    return rate_numbers(
+        a_max=rb.a_max,
+        alpha_max=rb.alpha_max,
+        dt=float(scenario.dt),
+        k_f=k_f,
+        ell=rb.offset,
+        omega_max=rb.omega_max,
+        beta=beta,
+        d=float(a.true_tube.d_p[-1]),
+        d_theta=float(a.true_tube.d_theta[-1]),
+        gamma_p=float(scenario.disturbance.position),
+        gamma_theta=float(scenario.disturbance.heading),
+    )
+
+
+def _rate_term(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> float:
+    """The rate weights' term of condition 4 (design.rate.rate_stage_bound) on ||e|| <= beta + d."""
+    wts = scenario.controller.weights
+    r = max(beta, 0.0) + float(a.true_tube.d_p[-1])
+    return rate_stage_bound(wts.rate[0], wts.rate[1], k_f, a.spec.robot.offset, float(scenario.dt), r)
+
+
 def choice_miss(scenario: Scenario, agents: list[AgentTube], choices: list[TerminalChoice]) -> tuple[float, str]:
     """How far the choice misses conditions 2, 3 and 5 (and 4 when P is given), worst agent first: <= 0 passes."""
     dt = float(scenario.dt)
@@ -373,8 +403,12 @@ def choice_miss(scenario: Scenario, agents: list[AgentTube], choices: list[Termi
             (c.k_f * (c.beta + d) - a.c_adm * (1 + 1e-9), "condition 3"),
         ]
         if wts.P is not None:
-            p_min = terminal_weight_min(q, r_v, r_w, c.k_f, a.spec.robot.offset, rk)
+            ell, rt = a.spec.robot.offset, _rate_term(scenario, a, c.k_f, c.beta)
+            p_min = terminal_weight_min(q, r_v, r_w, c.k_f, ell, rk, rt)
             misses.append(((p_min - float(wts.P)) / p_min, "condition 4"))
+        rate = agent_rate(scenario, a, c.k_f, c.beta)
+        if rate.limited:  # condition 8, relative to Delta: a gain fails when kappa's chain does not fit
+            misses.append((rate.miss(), "condition 8"))
         for m, w in misses:
             if m > worst:
                 worst, what = m, f"{w} for agent {a.spec.id}"
@@ -435,7 +469,9 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
         e = np.asarray(compatibility_body_bound(c.eps_p, c.eps_theta, a.rho), float)
         e[0] = 0.0
         rk = contraction_at(a, c.k_f, c.beta, dt)
-        p_min = terminal_weight_min(q, r_v, r_w, c.k_f, ell, rk)
+        rate_term = _rate_term(scenario, a, c.k_f, c.beta)
+        p_min = terminal_weight_min(q, r_v, r_w, c.k_f, ell, rk, rate_term)
+        rate = agent_rate(scenario, a, c.k_f, c.beta)
         params = AgentParams(
             id=ag.id,
             index=i,
@@ -463,6 +499,10 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
             start=ag.start_array,
             sigma=a.sigma,
             model=a.model,
+            delta=(float(rate.delta[0]), float(rate.delta[1])),
+            junction=(float(rate.junction[0]), float(rate.junction[1])),
+            r_dv=float(wts.rate[0]),
+            r_dw=float(wts.rate[1]),
         )
         d, dth = candidate_deviation(a)
         lp, lt = compatibility_min(a, c.k_f, c.beta, dt)
@@ -475,12 +515,13 @@ def derive_numbers(scenario: Scenario, method: str | None = None) -> list[Derive
                 eps_p_min=lp,
                 eps_theta_min=lt,
                 rho_kappa=rk,
-                stage_bound=terminal_stage_bound(q, r_v, r_w, c.k_f, ell),
+                stage_bound=terminal_stage_bound(q, r_v, r_w, c.k_f, ell, rate_term),
                 p_min=p_min,
                 room=goal_room(scenario, agents, eps, i, neighbours),
                 radius_from=c.radius_from,
                 k_min=c.k_min,
                 scan_note=note,
+                rate=rate,
             )
         )
     return out

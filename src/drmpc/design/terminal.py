@@ -94,6 +94,12 @@ class AgentParams:
     start: np.ndarray
     sigma: float = 0.0  # the inter-sample margin (0 when controller.intersample is false)
     model: str = "exact"  # the prediction model, "exact" or "euler"
+    # input rates (docs/formulation.md §6, design.rate): Delta = (a_max dt, alpha_max dt) per step (inf: no
+    # limit), the junction row's bound Delta - L dev, and the rate weights (r_dv, r_dw)
+    delta: tuple[float, float] = (float("inf"), float("inf"))
+    junction: tuple[float, float] = (float("inf"), float("inf"))
+    r_dv: float = 0.0
+    r_dw: float = 0.0
 
     @property
     def N(self) -> int:
@@ -122,13 +128,28 @@ class AgentParams:
             "r_theta": [float(x) for x in self.tube.r_theta],
             "m": [float(x) for x in self.m],
             "s": [float(x) for x in self.s],
+            "rate_limit": [float(x) for x in self.delta],
+            "rate_junction": [float(x) for x in self.junction],
+            "rate_weights": [self.r_dv, self.r_dw],
         }
 
 
-def plan_cost(p: AgentParams, X: np.ndarray, U: np.ndarray, goal: np.ndarray | None = None) -> float:
+def plan_cost(
+    p: AgentParams, X: np.ndarray, U: np.ndarray, goal: np.ndarray | None = None, u_prev: Any = None
+) -> float:
     """Agent ``p``'s MPC objective of a plan (docs/formulation.md §6): sum_k q ||p_k - p_r||^2 + r_v v_k^2 +
-    r_w w_k^2 over k = 0..N-1, plus p_f ||p_N - p_r||^2; ``goal`` defaults to the agent's goal p_r."""
-    e = np.asarray(X, float)[:, :2] - np.asarray(p.goal if goal is None else goal, float)
+    r_w w_k^2 over k = 0..N-1, plus p_f ||p_N - p_r||^2; ``goal`` defaults to the agent's goal p_r. With rate
+    weights: + sum_k ||u_k - u_{k-1}||^2_Rd (u_{-1} = ``u_prev``, zero when omitted) and, in the strict
+    terminal mode, the terminal rate term ||kappa(x_N) - u_{N-1}||^2_Rd."""
+    g = np.asarray(p.goal if goal is None else goal, float)
+    e = np.asarray(X, float)[:, :2] - g
     U = np.asarray(U, float)
     stage = p.q * np.sum(e[:-1] ** 2) + p.r_v * np.sum(U[:, 0] ** 2) + p.r_w * np.sum(U[:, 1] ** 2)
-    return float(stage + p.p_f * np.sum(e[-1] ** 2))
+    J = float(stage + p.p_f * np.sum(e[-1] ** 2))
+    if p.r_dv or p.r_dw:
+        prev = np.zeros(2) if u_prev is None else np.asarray(u_prev, float)
+        du = np.diff(np.vstack([prev[None], U]), axis=0)
+        if p.strict:
+            du = np.vstack([du, kappa_np(np.asarray(X, float)[-1], g, p.k_f, p.ell) - U[-1]])
+        J += float(p.r_dv * np.sum(du[:, 0] ** 2) + p.r_dw * np.sum(du[:, 1] ** 2))
+    return J

@@ -200,6 +200,17 @@ def _compatibility(value: object, path: str) -> CompatibilitySpec:
     )
 
 
+def _rate_weights(value: object, path: str) -> tuple[float, float]:
+    what = "[r_dv, r_domega] (two numbers >= 0: the weights on the input changes from one step to the next)"
+    items = read_list(value, path, what)
+    if len(items) != 2:
+        fail(path, f"expected {what}, found {found(items)}")
+    r = tuple(
+        read_number(v, f"{path}[{k}]", ge=0.0, hint="a rate weight is >= 0 (0: none)") for k, v in enumerate(items)
+    )
+    return (r[0], r[1])
+
+
 def _solver_options(value: object, path: str) -> tuple[tuple[str, Any], ...]:
     if not isinstance(value, Mapping):
         fail(path, f"expected a mapping of solver options (name: value), found {found(value)}")
@@ -271,8 +282,20 @@ _ROBOT = Section(
         Field.number("v_max", gt=0.0),
         Field.number("omega_max", gt=0.0),
         Field.value("footprint", read_footprint),
+        Field.number(
+            "a_max",
+            gt=0.0,
+            hint="an acceleration limit in m/s^2 must be positive; write 'none' for no limit",
+            words=(("none", None),),
+        ),
+        Field.number(
+            "alpha_max",
+            gt=0.0,
+            hint="an angular acceleration limit in rad/s^2 must be positive; write 'none' for no limit",
+            words=(("none", None),),
+        ),
     ),
-    keys=("offset", "footprint", "v_max", "omega_max"),
+    keys=("offset", "footprint", "v_max", "omega_max", "a_max", "alpha_max"),
 )
 _DISTURBANCE = Section(
     DisturbanceSpec,
@@ -323,6 +346,7 @@ _WEIGHTS = Section(
         Field.number("Q", gt=0.0),
         Field.vector("R", 2, "[r_v, r_omega] (two numbers > 0)", gt=0.0),
         Field.auto_or_number("P", gt=0.0),
+        Field.value("rate", _rate_weights),
     ),
 )
 _TERMINAL = Section(

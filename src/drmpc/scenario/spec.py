@@ -44,6 +44,9 @@ class RobotSpec:
     footprint: tuple[tuple[float, float], ...] = ((-0.35, -0.15), (0.05, -0.15), (0.05, 0.15), (-0.35, 0.15))
     v_max: float = 1.0
     omega_max: float = 1.5
+    #: acceleration limits [m/s^2, rad/s^2] (None: no limit): |u(k) - u(k-1)| <= (a_max, alpha_max) dt
+    a_max: float | None = None
+    alpha_max: float | None = None
 
     @property
     def body(self) -> Polytope:
@@ -137,11 +140,13 @@ class CommunicationSpec:
 
 @dataclass(frozen=True, kw_only=True)
 class WeightsSpec:
-    """Stage cost q ||p - p_r||^2 + r_v v^2 + r_w w^2; terminal cost p_f ||p - p_r||^2 (``P=None``: auto)."""
+    """Stage cost q ||p - p_r||^2 + r_v v^2 + r_w w^2 + r_dv (v - v_prev)^2 + r_dw (w - w_prev)^2; terminal cost
+    p_f ||p - p_r||^2 (``P=None``: auto). ``rate`` = (r_dv, r_dw), the input-rate weights (0: none)."""
 
     Q: float = 1.0
     R: tuple[float, float] = (0.1, 0.1)
     P: float | None = None
+    rate: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -313,6 +318,8 @@ def _robot_doc(robot: RobotSpec) -> dict[str, Any]:
         "footprint": {"polygon": _points_doc(robot.footprint)},
         "v_max": float(robot.v_max),
         "omega_max": float(robot.omega_max),
+        "a_max": "none" if robot.a_max is None else float(robot.a_max),
+        "alpha_max": "none" if robot.alpha_max is None else float(robot.alpha_max),
     }
 
 
@@ -335,7 +342,12 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
     return {
         "method": c.method,
         "d_min": float(c.d_min),
-        "weights": {"Q": float(w.Q), "R": [float(r) for r in w.R], "P": _auto_doc(w.P)},
+        "weights": {
+            "Q": float(w.Q),
+            "R": [float(r) for r in w.R],
+            "P": _auto_doc(w.P),
+            "rate": [float(r) for r in w.rate],
+        },
         "compatibility": _compatibility_doc(c.compatibility),
         "terminal": {"mode": t.mode, "gain": _auto_doc(t.gain), "radius": _auto_doc(t.radius)},
         "tube": c.tube,

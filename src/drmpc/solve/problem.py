@@ -12,10 +12,13 @@ packs them into the smallest prebuilt slot count that fits; unused (slot, stage)
 
 Constraints, stage-wise::
 
-    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal ]
+    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal | rate ]
 
 with ``dyn_k`` the prediction model of the shape (``exact`` ZOH or ``euler``, :func:`drmpc.core.model_step`),
-``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
+``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5). ``rate`` (appended after the
+terminal row, one block: :meth:`LocalProblem._rate_block`) = u(k) - u(k-1) for k = 0..N-1 (u(-1) = the
+``u_prev`` parameter, the input applied at the previous step), two rows each, then the junction
+kappa(x_N) - u(N-1) (two rows); their bounds are +-Delta and +-(Delta - L dev) (``inf``: off; design.rate).
 
 Disc growth (THEORY10 §3): bodies and polytopes are never grown. The distance row is the dual distance
 between the UN-GROWN own body and the slot's UN-GROWN polytope, and every margin sits on its lower bound:
@@ -50,6 +53,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import model_step, stagewise
+from ..design import kappa
 
 INF = np.inf
 #: the scaled rows' bound is 1 - SCALED_GUARD, not 1: IPOPT relaxes bounds by bound_relax_factor (1e-8) and
@@ -60,6 +64,8 @@ SCALED_GUARD = 2e-6
 ROWS_PER_SLOT = 4
 #: constraint rows per stage before the slots: dynamics (3), compatibility position and heading (2)
 BASE_ROWS = 5
+#: rate rows after the terminal row: two per input change u(k) - u(k-1), k = 0..N-1, then the junction (two)
+RATE_ROWS_PER_STAGE = 2
 
 
 def dual_avoidance(p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam: Any, mu: Any) -> tuple[Any, Any, Any]:
@@ -102,7 +108,7 @@ class ProblemShape:
         return self.slots * self.slot_vars
 
     def fingerprint(self, extra: dict[str, Any] | None = None) -> str:
-        doc = {"shape": asdict(self), "extra": extra or {}, "v": 3}
+        doc = {"shape": asdict(self), "extra": extra or {}, "v": 4}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -182,6 +188,8 @@ class LocalProblem:
         P.add("inv_beta", ())
         P.add("slotA", (S, N, F, 2))
         P.add("slotb", (S, N, F))
+        P.add("u_prev", (2,))  # the input applied at the previous step (0 at t = 0: robots start at rest)
+        P.add("rate", (5,))  # r_dv, r_dw, the terminal rate weights (0 in the relaxed mode), k_f
         self.params = P
         p = ca.SX.sym("p", P.size)
         self.p = p
@@ -247,6 +255,10 @@ class LocalProblem:
                 ]
         g_parts.append(ca.sumsqr(Xs[N][:2] - goal) * inv_beta**2)
         labels.append("terminal")
+        self.terminal_row = len(labels) - 1
+        rate_rows, rate_labels, rate_cost = self._rate_block(Xs, Us, goal, ell, P.get(p, "u_prev"), P.get(p, "rate"))
+        g_parts += rate_rows
+        labels += rate_labels
         self.g = ca.vertcat(*g_parts)
         self.g_labels = labels
         self.n_g = int(self.g.numel())
@@ -257,7 +269,34 @@ class LocalProblem:
         for k in range(N):
             J += q * ca.sumsqr(Xs[k][:2] - goal) + rv * Us[k][0] ** 2 + rw * Us[k][1] ** 2
         J += pf * ca.sumsqr(Xs[N][:2] - goal)
-        self.f = J
+        self.f = J + rate_cost
+
+    # ---------------------------------------------------------------------------- input rates (§6, rate)
+    def _rate_block(
+        self, Xs: list[Any], Us: list[Any], centre: Any, ell: Any, u_prev: Any, rate: Any
+    ) -> tuple[list[Any], list[str], Any]:
+        """The input-rate rows, appended after the terminal row, and the rate cost (docs/formulation.md §6).
+
+        Rows: u(k) - u(k-1), k = 0..N-1 (u(-1) = ``u_prev``), then the junction kappa(x_N, centre) - u(N-1),
+        kappa the terminal controller about the terminal centre (today the goal). Cost: r_dv, r_dw on every
+        change, and the terminal rate weights (rate[2], rate[3]) on the junction. Bounds: :meth:`bounds`."""
+        N = self.shape.N
+        rows: list[Any] = []
+        labels: list[str] = []
+        cost: Any = 0
+        prev = u_prev
+        for k in range(N):
+            du = Us[k] - prev
+            rows += [du[0], du[1]]
+            labels += [f"rate[k={k}].v", f"rate[k={k}].omega"]
+            cost += rate[0] * du[0] ** 2 + rate[1] * du[1] ** 2
+            prev = Us[k]
+        dj = kappa(ca, Xs[N], centre, rate[4], ell) - Us[N - 1]
+        rows += [dj[0], dj[1]]
+        labels += ["rate_junction.v", "rate_junction.omega"]
+        cost += rate[2] * dj[0] ** 2 + rate[3] * dj[1] ** 2
+        self.rate_row = self.terminal_row + 1
+        return rows, labels, cost
 
     # ----------------------------------------------------------------------------------- index helpers
     def x_slice(self, k: int) -> slice:
@@ -296,14 +335,15 @@ class LocalProblem:
         return np.concatenate([X[0], body.reshape(-1)])
 
     def split_lam_g(self, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), terminal (1)."""
+        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), and every row
+        after the stages (the terminal row, then the rate rows) as one tail."""
         N, S = self.shape.N, self.shape.slots
         body = np.asarray(lg[3 : 3 + N * self.stage_g], float).reshape(N, self.stage_g)
         return (
             np.asarray(lg[:3], float),
             body[:, :BASE_ROWS].copy(),
             body[:, BASE_ROWS:].reshape(N, S, ROWS_PER_SLOT).copy(),
-            np.asarray(lg[-1:], float),
+            np.asarray(lg[3 + N * self.stage_g :], float),
         )
 
     def join_lam_g(self, l0: np.ndarray, base: np.ndarray, slots: np.ndarray, term: np.ndarray) -> np.ndarray:
@@ -325,8 +365,13 @@ class LocalProblem:
         d_min: float,
         active: np.ndarray,
         margins: np.ndarray | None = None,
+        rate_limit: Any = (INF, INF),
+        junction: Any = (INF, INF),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
+
+        ``rate_limit`` = Delta (v, omega) bounds every input change |u(k) - u(k-1)|, ``junction`` the junction
+        row |kappa(x_N) - u(N-1)| (``inf``: off).
 
         The distance row of (slot s, stage k) has the lower bound ``d_min + margins[s, k-1]`` (disc growth:
         m_i(k) for an obstacle, m_i(k) + s_j(k) for a neighbour; default 0). ``eps_p``, ``eps_theta``: a number or
@@ -366,9 +411,16 @@ class LocalProblem:
         shi[:, :, 0] = INF
         slo[:, :, 3] = -INF
         shi[:, :, 3] = 1.0
-        lbg[-1] = -INF
+        lbg[self.terminal_row] = -INF
         # beta <= 0 (no room for the tightened terminal set) makes the terminal row infeasible, not vacuous
-        ubg[-1] = (one if beta > 0 else -1.0) if beta is not None else INF
+        T = self.terminal_row
+        ubg[T] = (one if beta > 0 else -1.0) if beta is not None else INF
+        # the rate block (after the terminal row): +-Delta on every change, +-(Delta - L dev) on the junction
+        lim = np.tile(np.asarray(rate_limit, float), N)
+        lbg[self.rate_row : self.rate_row + 2 * N], ubg[self.rate_row : self.rate_row + 2 * N] = -lim, lim
+        jb = np.asarray(junction, float)
+        lbg[self.rate_row + 2 * N : self.rate_row + 2 * N + 2] = -jb
+        ubg[self.rate_row + 2 * N : self.rate_row + 2 * N + 2] = jb
         return lbx, ubx, lbg, ubg
 
     def scaled(self, eps_p: Any, eps_theta: Any, beta: float | None, *, compat: bool = True) -> ScaledRows:
@@ -377,7 +429,7 @@ class LocalProblem:
         ep = stagewise(eps_p, N)[1:] if compat else np.full(N, INF)
         et = stagewise(eps_theta, N)[1:] if compat else np.full(N, INF)
         stage0 = 3 + np.arange(N) * self.stage_g
-        rows = np.concatenate([stage0 + 3, stage0 + 4, [self.n_g - 1]])
+        rows = np.concatenate([stage0 + 3, stage0 + 4, [self.terminal_row]])
         radius = np.concatenate([ep, et, [beta if beta is not None and beta > 0 else INF]])
         quadratic = np.concatenate([np.ones(N, bool), np.zeros(N, bool), [True]])
         keep = np.isfinite(radius)
@@ -400,11 +452,14 @@ class LocalProblem:
         eps_p: Any = INF,
         eps_theta: Any = INF,
         beta: float | None = None,
+        u_prev: Any = (0.0, 0.0),
+        rate: Any = (0.0, 0.0, 0.0, 0.0, 0.0),
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
         ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
-        (``inf`` / ``None``: off, with the matching :meth:`bounds`)."""
+        (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``u_prev``: the input applied at the
+        previous step (zero: at rest); ``rate`` = (r_dv, r_dw, terminal r_dv, terminal r_dw, k_f)."""
         P = self.params
         N = self.shape.N
         v = np.zeros(P.size)
@@ -421,6 +476,8 @@ class LocalProblem:
         P.put(v, "inv_beta", _inverse(np.array([beta if beta is not None else INF]))[0])
         P.put(v, "slotA", slot_A)
         P.put(v, "slotb", slot_b)
+        P.put(v, "u_prev", u_prev)
+        P.put(v, "rate", rate)
         return v
 
     def nlp(self) -> dict[str, ca.SX]:
