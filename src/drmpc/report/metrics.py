@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import Polytope, plain, signed_distance, stats_of
+from ..design import rate_limits, rate_violations
 from .batch import batch_signed_distance, pad_polygons, place_polygons
 from .intersample import continuous_distances, continuous_minima, event_counts, intersample_info
 
@@ -195,6 +196,23 @@ def input_index(log: RunLog) -> np.ndarray:
     return np.maximum(np.abs(U[..., 0]) / v_max, np.abs(U[..., 1]) / w_max)
 
 
+def input_rate_violations(log: RunLog) -> dict[str, Any]:
+    """The applied inputs' changes from one step to the next against each robot's acceleration limits,
+    |u(t) - u(t-1)| <= (a_max, alpha_max) dt (u(-1) = 0: robots start at rest; design.rate): how many
+    agent-steps exceed them (by more than design.RATE_TOL), and the largest change of v and omega."""
+    U = np.asarray(log.inputs, float)
+    dt = float(log.scenario.dt)
+    count, dv, dw = 0, 0.0, 0.0
+    for i, a in enumerate(log.scenario.agents):
+        Ui = U[i][np.all(np.isfinite(U[i]), axis=1)] if U.size else np.zeros((0, 2))
+        if not len(Ui):
+            continue
+        du = np.abs(np.diff(np.vstack([np.zeros((1, 2)), Ui]), axis=0))
+        dv, dw = max(dv, float(du[:, 0].max())), max(dw, float(du[:, 1].max()))
+        count += rate_violations(Ui, rate_limits(a.robot.a_max, a.robot.alpha_max, dt))
+    return {"count": int(count), "max_dv": dv, "max_domega": dw}
+
+
 def state_violation(log: RunLog) -> np.ndarray:
     """``(A, T+1)``: Euclidean distance of the head point outside the workspace box (0 inside)."""
     x0, x1, y0, y1 = (float(v) for v in log.scenario.workspace)
@@ -344,6 +362,7 @@ def summarize(
     sv = state_violation(log)
     max_sv = float(sv.max()) if sv.size else 0.0
     ii = input_index(log)
+    rates = input_rate_violations(log)
 
     # cost
     cpa = cost_per_agent(log)
@@ -412,6 +431,8 @@ def summarize(
         "max_input_violation": max_iv,
         "max_input_index": float(ii.max()) if ii.size else None,
         "inputs_in_bounds": bool(max_iv <= input_tol),
+        "input_rate_violations": rates["count"],
+        "max_input_change": {"v": rates["max_dv"], "omega": rates["max_domega"]},
         "max_state_violation": max_sv,
         "total_cost": float(cpa.sum()),
         "cost_per_agent": {ids[k]: float(cpa[k]) for k in range(A)},

@@ -15,6 +15,8 @@ robot:
   footprint: {box: {length: 0.4, width: 0.3, center: [-0.15, 0.0]}}
   v_max: 1.0
   omega_max: 1.5
+  a_max: 1.5        # m/s^2: |v(k) - v(k-1)| <= 0.9 m/s per step (robots start at rest)
+  alpha_max: 1.0    # rad/s^2: |omega(k) - omega(k-1)| <= 0.6 rad/s per step (condition 8 needs >= 0.91)
 agents:
   - {id: a1, start: [0.0, 0.0, 0.785], goal: [4.5, 4.5]}
   - {id: a2, start: [4.5, 0.0, 2.356], goal: [0.0, 4.5]}
@@ -27,6 +29,6 @@ communication: complete
 controller:
   method: robust
   d_min: 0.05
-  weights: {Q: 1.0, R: [0.1, 0.1], P: auto}
+  weights: {Q: 1.0, R: [0.1, 0.1], P: auto, rate: [0.5, 0.5]}
   compatibility: auto
   terminal: auto
