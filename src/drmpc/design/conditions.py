@@ -84,6 +84,8 @@ def terminal_set_empty(x: Derived) -> str | None:
     rN = x.r_p_N
     if x.radius_from == "terminal.radius":
         why = f"terminal.radius = {p.alpha:.4g} m is not wider than the tube at the horizon, r_p(N) = {rN:.4g} m"
+    elif x.radius_from == "acceleration limits":
+        why = "the acceleration limits leave the terminal controller no radius (condition 8, see its numbers)"
     elif x.radius_from == "room":
         why = f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m)"
     else:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..core import Polytope, euler_mismatch_bound, point_polygon_distance, speed_bound, stagewise
 from ..scenario import AgentSpec, CompatibilitySpec, Scenario, neighbour_graph
-from .rate import RateNumbers, rate_numbers, rate_stage_bound
+from .rate import RateNumbers, rate_numbers, rate_radius, rate_stage_bound
 from .terminal import AgentParams, terminal_contraction
 from .tube import Tube, body_margins, compatibility_body_bound, intersample_margin, neighbour_margins, tube_radii
 
@@ -83,7 +83,8 @@ class TerminalChoice:
     beta: float
     eps_p: np.ndarray  # stage-wise compatibility radii, index 0 unused
     eps_theta: np.ndarray
-    radius_from: str  # what set beta: "terminal.radius", "room" (condition 5) or "admissibility" (condition 3)
+    radius_from: str  # what set beta: "terminal.radius", "room" (condition 5), "admissibility" (condition 3) or
+    # "acceleration limits" (condition 8)
     k_min: float  # the gain the auto radius was sized for (condition 3): the chosen k_f
 
 
@@ -267,10 +268,12 @@ def goal_room(
     return Room(tuple(limits))
 
 
-def auto_radius(room: float, c_adm: float, k_min: float, d: float) -> tuple[float, str]:
-    """beta = min(ROOM_FRACTION room, c_adm / k_min - d) and which of the two set it."""
+def auto_radius(room: float, c_adm: float, k_min: float, d: float, by_rate: float = np.inf) -> tuple[float, str]:
+    """beta = min(ROOM_FRACTION room, c_adm / k_min - d, by_rate) and which of them set it (``by_rate``: the
+    largest beta condition 8 admits, design.rate.rate_radius)."""
     by_room, by_input = ROOM_FRACTION * room, c_adm / k_min - d
-    return (by_room, "room") if by_room <= by_input else (by_input, "admissibility")
+    b, what = (by_room, "room") if by_room <= by_input else (by_input, "admissibility")
+    return (by_rate, "acceleration limits") if by_rate < b else (b, what)
 
 
 def gain_grid(dt: float, gain: float | None = None) -> np.ndarray:
@@ -333,6 +336,7 @@ def terminal_fixed_point(
     rho = np.array([a.rho for a in agents])
     m_N = np.array([float(a.m[-1]) for a in agents])
     beta = [0.0 for _ in agents]
+    by_rate = [_rate_radius(scenario, a, k_f) for a in agents]
     source = ["terminal.radius" if term.radius is not None else "room" for _ in agents]
 
     def all_eps() -> list[tuple[np.ndarray, np.ndarray]]:
@@ -350,7 +354,7 @@ def terminal_fixed_point(
                 idx, gap = pairs[i]
                 need = rho[i] + rho[idx] + np.maximum(m_N[i] + s_N[idx], m_N[idx] + s_N[i])
                 room = min([fixed[i], *((gap - need - d_min) / 2.0)])
-                b, source[i] = auto_radius(room, a.c_adm, k_f, float(a.true_tube.d_p[-1]))
+                b, source[i] = auto_radius(room, a.c_adm, k_f, float(a.true_tube.d_p[-1]), by_rate[i])
             changed = max(changed, abs(b - beta[i]))
             new.append(b)
         beta = new
@@ -374,6 +378,23 @@ def agent_rate(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> Rat
         ell=rb.offset,
         omega_max=rb.omega_max,
         beta=beta,
+        d=float(a.true_tube.d_p[-1]),
+        d_theta=float(a.true_tube.d_theta[-1]),
+        gamma_p=float(scenario.disturbance.position),
+        gamma_theta=float(scenario.disturbance.heading),
+    )
+
+
+def _rate_radius(scenario: Scenario, a: AgentTube, k_f: float) -> float:
+    """The largest beta condition 8 admits for agent ``a`` and the gain ``k_f`` (inf without limits)."""
+    rb = a.spec.robot
+    return rate_radius(
+        a_max=rb.a_max,
+        alpha_max=rb.alpha_max,
+        dt=float(scenario.dt),
+        k_f=k_f,
+        ell=rb.offset,
+        omega_max=rb.omega_max,
         d=float(a.true_tube.d_p[-1]),
         d_theta=float(a.true_tube.d_theta[-1]),
         gamma_p=float(scenario.disturbance.position),

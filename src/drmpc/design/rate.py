@@ -161,3 +161,39 @@ def plan_rate_excess(
         dj = np.abs(kappa_np(x_N, goal, k_f, ell) - U[-1])
         worst = max(worst, float(np.max(dj[jl] - junction[jl])))
     return worst
+
+
+def rate_radius(
+    *,
+    a_max: float | None,
+    alpha_max: float | None,
+    dt: float,
+    k_f: float,
+    ell: float,
+    omega_max: float,
+    d: float,
+    d_theta: float,
+    gamma_p: float,
+    gamma_theta: float,
+) -> float:
+    """The largest beta condition 8 admits for the gain ``k_f`` (chain + L dev grow with r = beta + d):
+    ``inf`` without limits, negative when even beta = 0 fails (bisection, 60 halvings)."""
+    kw = dict(a_max=a_max, alpha_max=alpha_max, dt=dt, k_f=k_f, ell=ell, omega_max=omega_max, d=d,
+              d_theta=d_theta, gamma_p=gamma_p, gamma_theta=gamma_theta)  # fmt: skip
+
+    def miss(beta: float) -> float:
+        return rate_numbers(beta=beta, **kw).miss()  # type: ignore[arg-type]
+
+    if not np.any(np.isfinite(rate_limits(a_max, alpha_max, dt))):
+        return float("inf")
+    if miss(0.0) > 0:
+        return -1.0
+    lo, hi = 0.0, 1.0
+    while miss(hi) <= 0:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e6:
+            return float("inf")
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if miss(mid) <= 0 else (lo, mid)
+    return lo
