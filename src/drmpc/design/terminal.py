@@ -134,21 +134,19 @@ class AgentParams:
         }
 
 
-def plan_cost(
-    p: AgentParams, X: np.ndarray, U: np.ndarray, goal: np.ndarray | None = None, u_prev: Any = None
-) -> float:
+def plan_cost(p: AgentParams, X: np.ndarray, U: np.ndarray, goal: np.ndarray | None = None) -> float:
     """Agent ``p``'s MPC objective of a plan (docs/formulation.md §6): sum_k q ||p_k - p_r||^2 + r_v v_k^2 +
     r_w w_k^2 over k = 0..N-1, plus p_f ||p_N - p_r||^2; ``goal`` defaults to the agent's goal p_r. With rate
-    weights: + sum_k ||u_k - u_{k-1}||^2_Rd (u_{-1} = ``u_prev``, zero when omitted) and, in the strict
-    terminal mode, the terminal rate term ||kappa(x_N) - u_{N-1}||^2_Rd."""
+    weights: + sum_{k=1..N-1} ||u_k - u_{k-1}||^2_Rd and, in the strict terminal mode, the terminal rate
+    term ||kappa(x_N) - u_{N-1}||^2_Rd (the change from the previously applied input is limited, not
+    costed, so the cost is a function of the plan alone)."""
     g = np.asarray(p.goal if goal is None else goal, float)
     e = np.asarray(X, float)[:, :2] - g
     U = np.asarray(U, float)
     stage = p.q * np.sum(e[:-1] ** 2) + p.r_v * np.sum(U[:, 0] ** 2) + p.r_w * np.sum(U[:, 1] ** 2)
     J = float(stage + p.p_f * np.sum(e[-1] ** 2))
     if p.r_dv or p.r_dw:
-        prev = np.zeros(2) if u_prev is None else np.asarray(u_prev, float)
-        du = np.diff(np.vstack([prev[None], U]), axis=0)
+        du = np.diff(U, axis=0)
         if p.strict:
             du = np.vstack([du, kappa_np(np.asarray(X, float)[-1], g, p.k_f, p.ell) - U[-1]])
         J += float(p.r_dv * np.sum(du[:, 0] ** 2) + p.r_dw * np.sum(du[:, 1] ** 2))

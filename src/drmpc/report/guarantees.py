@@ -96,14 +96,12 @@ def cost_series(log: RunLog, params: list[AgentParams], plan_inputs: np.ndarray 
             X = np.asarray(log.plans[i, t], float)
             U = plan_inputs[i, t] if plan_inputs is not None else recover_inputs(X, p.ell, dt, p.model)
             Us.append(U)
-            u_prev = Us[t - 1][0] if t > 0 else np.zeros(2)  # the input applied at t - 1 (rate terms, design.rate)
-            J[i, t] = plan_cost(p, X, U, u_prev=u_prev)
+            J[i, t] = plan_cost(p, X, U)
             e0 = X[0, :2] - p.goal
             stage[i, t] = p.q * float(e0 @ e0) + p.r_v * U[0, 0] ** 2 + p.r_w * U[0, 1] ** 2
-            stage[i, t] += p.r_dv * (U[0, 0] - u_prev[0]) ** 2 + p.r_dw * (U[0, 1] - u_prev[1]) ** 2
             if t > 0:
                 Xc, Uc = _candidate(np.asarray(log.states[i, t], float), Us[t - 1], p, dt)
-                J_cand[i, t] = plan_cost(p, Xc, Uc, u_prev=u_prev)
+                J_cand[i, t] = plan_cost(p, Xc, Uc)
     return {"J": J, "stage": stage, "J_cand": J_cand, "err": err}
 
 

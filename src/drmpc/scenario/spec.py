@@ -140,8 +140,9 @@ class CommunicationSpec:
 
 @dataclass(frozen=True, kw_only=True)
 class WeightsSpec:
-    """Stage cost q ||p - p_r||^2 + r_v v^2 + r_w w^2 + r_dv (v - v_prev)^2 + r_dw (w - w_prev)^2; terminal cost
-    p_f ||p - p_r||^2 (``P=None``: auto). ``rate`` = (r_dv, r_dw), the input-rate weights (0: none)."""
+    """Stage cost q ||p - p_r||^2 + r_v v^2 + r_w w^2 (+ r_dv dv^2 + r_dw dw^2 on the input changes within the
+    plan and at its junction with kappa); terminal cost p_f ||p - p_r||^2 (``P=None``: auto). ``rate`` =
+    (r_dv, r_dw), the input-rate weights (0: none)."""
 
     Q: float = 1.0
     R: tuple[float, float] = (0.1, 0.1)

@@ -278,8 +278,10 @@ class LocalProblem:
         """The input-rate rows, appended after the terminal row, and the rate cost (docs/formulation.md §6).
 
         Rows: u(k) - u(k-1), k = 0..N-1 (u(-1) = ``u_prev``), then the junction kappa(x_N, centre) - u(N-1),
-        kappa the terminal controller about the terminal centre (today the goal). Cost: r_dv, r_dw on every
-        change, and the terminal rate weights (rate[2], rate[3]) on the junction. Bounds: :meth:`bounds`."""
+        kappa the terminal controller about the terminal centre (today the goal). Cost: r_dv, r_dw on the
+        changes within the plan (k = 1..N-1; the change from u_prev is only limited, so the cost does not
+        depend on u_prev and the ISS argument keeps A2, docs/theory.md §8), and the terminal rate weights
+        (rate[2], rate[3]) on the junction. Bounds: :meth:`bounds`."""
         N = self.shape.N
         rows: list[Any] = []
         labels: list[str] = []
@@ -289,7 +291,8 @@ class LocalProblem:
             du = Us[k] - prev
             rows += [du[0], du[1]]
             labels += [f"rate[k={k}].v", f"rate[k={k}].omega"]
-            cost += rate[0] * du[0] ** 2 + rate[1] * du[1] ** 2
+            if k > 0:  # the change from u_prev is limited, not costed: the cost stays a function of the plan
+                cost += rate[0] * du[0] ** 2 + rate[1] * du[1] ** 2
             prev = Us[k]
         dj = kappa(ca, Xs[N], centre, rate[4], ell) - Us[N - 1]
         rows += [dj[0], dj[1]]
