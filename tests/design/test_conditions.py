@@ -22,7 +22,8 @@ from drmpc.scenario import load_scenario
 
 PAPER = load_scenario("paper")
 #: the conditions that are statements about the terminal set
-TERMINAL = {"1", "2", "3", "4", "5", "6a"}
+# the conditions about the terminal set (8: paper declares acceleration limits)
+TERMINAL = {"1", "2", "3", "4", "5", "6a", "8"}
 
 
 def paper_with(mutate):
@@ -181,11 +182,26 @@ def test_a_slack_within_the_tolerance_is_not_shown_as_negative():
     assert bad and all(not c.passed and "separation slack -2e-06 m" in c.detail for c in bad)
 
 
-def test_input_excess_within_the_tolerance():
+def _no_limits(doc):
+    for a in doc["agents"]:
+        a["a_max"] = a["alpha_max"] = "none"
+
+
+def test_condition_6_checks_the_rates_from_rest():
     params, _ = derive_params(PAPER)
     states, inputs = initial_at_goals(params, PAPER.horizon)
-    inputs[0, 3, 0] = params[0].v_max + 5e-7
+    assert condition_6(PAPER, params, states, inputs)[0].passed
+    inputs[0, 0, 1] = params[0].delta[1] + 1e-3  # the first turn rate exceeds alpha_max dt from rest
     c = condition_6(PAPER, params, states, inputs)[0]
+    assert not c.passed and "input-rate excess" in c.detail and c.values["rate_excess"] == pytest.approx(1e-3)
+
+
+def test_input_excess_within_the_tolerance():
+    sc = paper_with(_no_limits)  # a jump from rest to v_max is not what this test is about
+    params, _ = derive_params(sc)
+    states, inputs = initial_at_goals(params, sc.horizon)
+    inputs[0, 3, 0] = params[0].v_max + 5e-7
+    c = condition_6(sc, params, states, inputs)[0]
     assert c.passed and "input excess within the tolerance 1e-06" in c.detail
     inputs[0, 3, 0] = params[0].v_max + 5e-6
     c = condition_6(PAPER, params, states, inputs)[0]
