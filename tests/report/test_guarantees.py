@@ -26,6 +26,9 @@ def test_upsilon_formula_for_the_paper_scenario():
     gp, gt = PAPER.disturbance.position, PAPER.disturbance.heading
     d = [gp + k * dt * p.s_bar * gt for k in range(N)]
     b = p.q * sum(x * x for x in d[: N - 1]) + p.p_f * d[N - 1] ** 2
+    # the candidate's junction rate term (docs/theory.md Part I §8): kappa moved by the deviation (d, gamma_theta)
+    b += max(p.r_dv, p.r_dw / p.ell**2) * (p.k_f * (d[N - 1] + gt * (p.beta + d[N - 1]))) ** 2
+    assert p.r_dv > 0 and p.r_dw > 0  # paper declares rate weights, so the term is tested
     lam = math.sqrt(1 - p.q / p.p_f)
     v_inf = math.sqrt(b) / (1 - lam)
     assert reg.b == pytest.approx(b, rel=1e-12)
@@ -67,17 +70,20 @@ def test_recovered_inputs_reproduce_an_euler_plan(rng):
     np.testing.assert_allclose(recover_inputs(X, p.ell, PAPER.dt), U, atol=1e-12)
 
 
-@pytest.mark.parametrize("model", ["euler", "exact"])
+@pytest.mark.parametrize(("model", "rate"), [("euler", False), ("euler", True), ("exact", True)])
 @settings(max_examples=150, deadline=None)
 @given(data=st.data())
-def test_candidate_cost_bound_holds_for_every_disturbance_in_W(model, data):
+def test_candidate_cost_bound_holds_for_every_disturbance_in_W(model, rate, data):
     """(C) of docs/theory.md, independent of any solver: any plan of the agent's model, any w in W.
 
-    Euler: any goal (kappa contracts by |1 - dt k_f| everywhere). Exact: any goal the plan ends within beta of
-    (its terminal constraint, which the closed loop guarantees): kappa's contraction rho_kappa(beta + d) is what
-    condition 4 uses, and it holds only there (see the next test).
+    Euler without rate weights: any goal (kappa contracts by |1 - dt k_f| everywhere). Exact, or with rate
+    weights (paper's): any goal the plan ends within beta of (its terminal constraint, which the closed loop
+    guarantees): kappa's contraction rho_kappa(beta + d), the junction's kappa change and the kappa step's
+    rate cost are bounded there only (see the next test; theory.md Part I §8).
     """
     p = replace(PARAMS[0], model=model)
+    if not rate:
+        p = replace(p, r_dv=0.0, r_dw=0.0)
     reg = iss_region(PAPER, p)
     N, dt = PAPER.horizon, PAPER.dt
     gp, gt = PAPER.disturbance.position, PAPER.disturbance.heading
@@ -85,7 +91,7 @@ def test_candidate_cost_bound_holds_for_every_disturbance_in_W(model, data):
     U = np.array([[data.draw(f) * p.v_max, data.draw(f) * p.omega_max] for _ in range(N)])
     x0 = np.array([data.draw(st.floats(-3, 3)), data.draw(st.floats(-3, 3)), data.draw(st.floats(-4, 4))])
     X = _rollout(model, x0, U, p.ell, dt)
-    if model == "euler":
+    if model == "euler" and not rate:
         goal = np.array([data.draw(st.floats(-3, 3)), data.draw(st.floats(-3, 3))])
     else:
         phi, rad = data.draw(st.floats(0, 2 * np.pi)), p.beta * data.draw(st.floats(0, 1))
@@ -114,9 +120,10 @@ def _rollout(model: str, x0: np.ndarray, U: np.ndarray, ell: float, dt: float) -
 def test_exact_candidate_bound_needs_the_terminal_region(model, lateral, holds):
     """A robot standing still with its goal ``lateral`` m to its left: kappa's held turn contracts the error
     enough for condition 4 on ||e|| <= beta + d (0.83 m for paper) only; 3 m away the exact model's arc breaks
-    (C), the Euler step does not (docs/theory.md Part II, Step 2)."""
+    (C), the Euler step does not (docs/theory.md Part II, Step 2). Without rate weights: their terms need the
+    terminal region for either model (theory.md Part I §8)."""
     N, dt = PAPER.horizon, PAPER.dt
-    p = replace(PARAMS[0], model=model, goal=np.array([0.0, lateral]))
+    p = replace(PARAMS[0], model=model, goal=np.array([0.0, lateral]), r_dv=0.0, r_dw=0.0)
     reg = iss_region(PAPER, p)
     U, X = np.zeros((N, 2)), np.zeros((N + 1, 3))
     bound = (math.sqrt(plan_cost(p, X, U) - p.q * lateral**2) + math.sqrt(reg.b)) ** 2

@@ -19,7 +19,8 @@ from drmpc.scenario import CapfSpec, load_scenario
 # compatibility radii of the last stage depend on beta (THEORY10 §4: kappa's omega difference), the inter-sample
 # margin on the disturbance (its spread over the step), and the terminal weight P (condition 4) on the exact
 # model's contraction factor rho_kappa(beta + d)
-MARGIN_FIELDS = {"tube", "m", "s", "alpha", "beta", "sigma", "eps_p", "eps_theta", "e", "p_f"}
+# "junction" = Delta - L dev depends on beta (L dev = k_f (d + d_theta (beta + d)), design.rate)
+MARGIN_FIELDS = {"tube", "m", "s", "alpha", "beta", "sigma", "eps_p", "eps_theta", "e", "p_f", "junction"}
 
 
 def _announced(p, N: int) -> np.ndarray:
@@ -96,13 +97,15 @@ def test_nominal_builds_the_same_problem_with_other_numbers(paper):
         for key in ("lbx", "ubx"):
             d = np.flatnonzero(ir[key] != inn[key])
             assert d.size and set(d) <= pos, key
-        # constraint bounds (disc growth): only the distance rows' lower bounds, by the body margin m(k)
+        # constraint bounds (disc growth): only the distance rows' lower bounds, by the body margin m(k), and the
+        # rate junction's bound Delta - L dev (it depends on beta)
         rows = {prob.distance_row(s, k): (s, k) for s in range(len(table)) for k in range(1, N + 1)}
+        junction = {prob.n_g - 2, prob.n_g - 1}
         d = np.flatnonzero(ir["lbg"] != inn["lbg"])
-        assert d.size and set(d) <= set(rows)
+        assert d.size and set(d) <= set(rows) | junction
         for r, (_, k) in rows.items():
             assert ir["lbg"][r] - inn["lbg"][r] == pytest.approx(rob[i].m[k] - nom[i].m[k], abs=1e-15)
-        np.testing.assert_array_equal(ir["ubg"], inn["ubg"])
+        assert set(np.flatnonzero(ir["ubg"] != inn["ubg"])) <= junction
         # and the neighbours see each method's announced margins s
         np.testing.assert_array_equal(ar.assumed_plan(0).margins, rob[i].s)
         np.testing.assert_array_equal(an.assumed_plan(0).margins, nom[i].s)

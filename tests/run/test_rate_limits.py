@@ -8,7 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from drmpc.design import derive_params
+from drmpc.core import inputs_from_states
+from drmpc.design import derive_params, plan_rate_excess
 from drmpc.report import metrics
 from drmpc.run import run
 from drmpc.scenario import load_scenario
@@ -48,6 +49,16 @@ def test_applied_inputs_stay_within_the_limits(failures):
     # the limits bind (otherwise the test would prove nothing): v starts from rest at its limit
     assert np.max(du[..., 0]) >= delta[0, 0] - 1e-6
     assert s["max_input_change"]["v"] == pytest.approx(float(np.max(du[..., 0])))
+    # every applied plan, solved or fallback, meets its rate rows from the input applied before it, junction
+    # included (the candidate's own junction is condition 8's chain bound)
+    params, _ = derive_params(sc)
+    for i, p in enumerate(params):
+        for t in range(log.n_steps):
+            X = np.asarray(log.plans[i, t], float)
+            U = inputs_from_states(p.model, X, p.ell, sc.dt)
+            u_prev = np.asarray(log.inputs[i, t - 1], float) if t else np.zeros(2)
+            ex = plan_rate_excess(U, X[-1], p.goal, p.k_f, p.ell, np.array(p.delta), np.array(p.junction), u_prev)
+            assert ex <= 1e-6, (p.id, t, ex)
 
 
 def test_the_count_sees_a_violation():

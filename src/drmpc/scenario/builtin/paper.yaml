@@ -3,7 +3,9 @@ description: >-
   Four robots whose routes cross, two rectangular obstacles between them (our reconstruction of the set-up
   of Dai et al. 2022, dt = 0.6 s, N = 12; the paper's positions, sizes and bounds were lost in extraction,
   so these numbers are ours). Predicted with the exact unicycle and kept d_min apart between samples too;
-  paper-euler is the paper-faithful variant (Euler model, sampled instants only).
+  paper-euler is the paper-faithful variant (Euler model, sampled instants only). The robots' accelerations
+  are limited (a_max, alpha_max) and input changes are weighted in the cost (weights.rate), so the drives
+  can follow the inputs.
 dt: 0.6
 horizon: 12
 steps: 40
@@ -29,6 +31,6 @@ communication: complete
 controller:
   method: robust
   d_min: 0.05
-  weights: {Q: 1.0, R: [0.1, 0.1], P: auto, rate: [0.5, 0.5]}
+  weights: {Q: 1.0, R: [0.1, 0.1], P: auto, rate: [0.2, 0.2]}
   compatibility: auto
   terminal: auto
