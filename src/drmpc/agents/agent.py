@@ -151,6 +151,10 @@ class Agent:
         self.max_slots = self.slots.max_slots
         self.sizes = self.slots.sizes
         self.weights = (p.q, p.r_v, p.r_w, p.p_f)
+        # input rates (design.rate): weights (the plan's changes, then the junction's), k_f for the junction row
+        # (kappa about the terminal centre); u_prev is the input applied at the previous step (0: at rest)
+        self.rate = (p.r_dv, p.r_dw, p.r_dv, p.r_dw, p.k_f)
+        self.u_prev = np.zeros(2)
         self._force_fail: set[int] = set()
         #: True between initialise() and the first shift: the assumed plan is then the t = 0 plan itself
         self._fresh = False
@@ -208,6 +212,7 @@ class Agent:
             self.h = np.array(self.Xhat[-1, :2] if self.hold_mode else self.p.goal, float)
         self.warm = WarmStart(dict(mem or {}), base_lx, base_lg)
         self._fresh = True
+        self.u_prev = np.zeros(2)  # robots start at rest
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.h.copy())
@@ -308,6 +313,8 @@ class Agent:
             hold_c=hc,
             hold_weight=p.p_f if self.hold_mode else 0.0,
             hold=self.h,
+            u_prev=self.u_prev,
+            rate=self.rate,
             **self.radii(compat),
         )
         margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)
@@ -413,6 +420,8 @@ class Agent:
             active=active,
             margins=margins,
             hold_box=self.hold_box(),
+            rate_limit=p.delta,
+            junction=p.junction,
         )
 
     def dual_guess(self, pose: np.ndarray, k: int, key: Key, plans: dict[str, AssumedPlan]) -> np.ndarray:
@@ -496,6 +505,7 @@ class Agent:
         self.slots.table = table
         # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
+        self.u_prev = np.array(u, float)  # the next step's rate rows start from the input applied now
         self.shift(X, U, h)
         return AgentStep(
             agent_id=self.id,

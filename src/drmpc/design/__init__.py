@@ -3,7 +3,7 @@
 Tube and disc margins (:mod:`.tube`), terminal ingredients and cost (:mod:`.terminal`), the derived numbers
 with the auto gain scan (:mod:`.params`), the §8 conditions and their report (:mod:`.conditions`), the ISS
 region (:mod:`.iss`), the hold mode's distances and rows (:mod:`.hold`), the communication radius: who is
-coupled at a step and condition 7 (:mod:`.comm`).
+coupled at a step and condition 7 (:mod:`.comm`), the acceleration limits' bounds (:mod:`.rate`).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from .conditions import (
     initial_feasibility,
     invariance_condition,
     plant_condition,
+    rate_condition,
     reach_condition,
     require_guarantees,
     terminal_set_empty,
@@ -66,6 +67,7 @@ from .params import (
     Derived,
     Room,
     TerminalChoice,
+    agent_rate,
     agent_tubes,
     announced_margins,
     auto_radius,
@@ -86,6 +88,18 @@ from .params import (
     terminal_stage_need,
     terminal_weight_min,
     workspace_room,
+)
+from .rate import (
+    RATE_TOL,
+    RateNumbers,
+    kappa_chain,
+    kappa_change,
+    plan_rate_excess,
+    rate_b,
+    rate_limits,
+    rate_numbers,
+    rate_stage_bound,
+    rate_violations,
 )
 from .terminal import CONTRACTION_GRID, AgentParams, kappa, kappa_np, plan_cost, terminal_contraction
 from .tube import (
@@ -117,6 +131,8 @@ __all__ = [
     "HOLD_FACTOR",
     "HOLD_PAD",
     "HOLD_SIZES",
+    "RATE_TOL",
+    "RateNumbers",
     "KF_GRID",
     "KF_MIN",
     "PROMISES",
@@ -135,6 +151,7 @@ __all__ = [
     "TerminalChoice",
     "Tube",
     "admissibility_condition",
+    "agent_rate",
     "agent_tubes",
     "announced_margins",
     "auto_radius",
@@ -176,6 +193,8 @@ __all__ = [
     "iss_region",
     "iss_regions",
     "kappa",
+    "kappa_change",
+    "kappa_chain",
     "kappa_np",
     "model_mismatch",
     "neighbour_halfspaces",
@@ -185,6 +204,13 @@ __all__ = [
     "pack_rows",
     "pair_row",
     "plan_cost",
+    "plan_rate_excess",
+    "rate_b",
+    "rate_condition",
+    "rate_limits",
+    "rate_numbers",
+    "rate_stage_bound",
+    "rate_violations",
     "plant_condition",
     "reach_condition",
     "require_guarantees",

@@ -23,12 +23,13 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, derive_numbers, model_mismatch
+from .rate import plan_rate_excess
 from .terminal import AgentParams
 
 #: the order of the conditions in :func:`format_report`
-CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "5h", "6a", "6", "7")
+CONDITION_ORDER = ("0a", "0b", "1", "2", "3", "4", "5", "5h", "6a", "6", "7", "8")
 #: the conditions ``terminal.mode: auto`` asks to pass before it takes the strict mode
-STRICT_CONDITIONS = ("1", "2", "3", "4", "5", "6a")
+STRICT_CONDITIONS = ("1", "2", "3", "4", "5", "6a", "8")
 #: what each terminal mode promises when every condition passes (the report's last line)
 PROMISES = {
     "strict": "Guarantees (recursive feasibility, constraint satisfaction at and between samples, ISS)",
@@ -101,6 +102,8 @@ def terminal_set_empty(x: Derived) -> str | None:
     rN = x.r_p_N
     if x.radius_from == "terminal.radius":
         why = f"terminal.radius = {p.alpha:.4g} m is not wider than the tube at the horizon, r_p(N) = {rN:.4g} m"
+    elif x.radius_from == "acceleration limits":
+        why = "the acceleration limits leave the terminal controller no radius (condition 8, see its numbers)"
     elif x.radius_from == "room":
         why = f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m)"
     else:
@@ -253,6 +256,45 @@ def clearance_condition(x: Derived) -> Condition:
     )
 
 
+def rate_condition(x: Derived, dt: float) -> Condition | None:
+    """8 (acceleration limits given): two successive kappa inputs, and kappa at the candidate's state against
+    kappa at the plan's, fit the limits: chain + L dev <= Delta component-wise (design.rate)."""
+    r = x.rate
+    if r is None or not r.limited:
+        return None
+    ok = r.miss() <= 1e-12
+    parts = []
+    for c, (name, unit) in enumerate((("v", "m/s"), ("omega", "rad/s"))):
+        if np.isfinite(r.delta[c]):
+            parts.append(
+                f"{name}: chain {r.chain[c]:.4g} + L dev {r.dev[c]:.4g} = {r.chain[c] + r.dev[c]:.4g} <= "
+                f"Delta = {r.delta[c]:.4g} {unit}"
+            )
+    detail = "; ".join(parts) + f" (on ||e|| <= beta + d = {r.r:.4g} m)"
+    if not ok:
+        need = (r.chain + r.dev) / dt
+        what = [f"a_max >= {need[0]:.4g} m/s^2" if np.isfinite(r.delta[0]) else "", ""]
+        what[1] = f"alpha_max >= {need[1]:.4g} rad/s^2" if np.isfinite(r.delta[1]) else ""
+        detail += (
+            "; the terminal controller cannot follow these limits: raise them ("
+            + ", ".join(w for w in what if w)
+            + ") or lower the terminal gain (controller.terminal.gain)"
+        )
+    return _on_terminal_set(
+        x,
+        "8",
+        "inputs within the acceleration limits",
+        ok,
+        detail,
+        {
+            "delta_v": float(r.delta[0]),
+            "delta_omega": float(r.delta[1]),
+            "need_v": float(r.chain[0] + r.dev[0]),
+            "need_omega": float(r.chain[1] + r.dev[1]),
+        },
+    )
+
+
 def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     """6a (strict terminal mode): the terminal set is within one horizon's reach of the start."""
     p = x.params
@@ -336,6 +378,9 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
                 decrease_condition(x, dt),
             ]
         )
+        rate = rate_condition(x, dt)
+        if rate is not None:
+            report.conditions.append(rate)
         if strict:
             report.conditions.extend([clearance_condition(x), reach_condition(x, scenario)])
     if not strict:
@@ -519,13 +564,17 @@ def initial_feasibility(
         uv = max(np.max(np.abs(inputs[i, :, 0])) - p.v_max, np.max(np.abs(inputs[i, :, 1])) - p.omega_max)
         centre = p.goal if holds is None else np.asarray(holds[i], float)
         term = float(np.linalg.norm(states[i, N, :2] - centre)) - p.beta
+        # the rate rows from rest and the junction row about the terminal centre (design.rate); -inf: no limit
+        rate = plan_rate_excess(inputs[i], states[i, N], centre, p.k_f, p.ell, np.array(p.delta), np.array(p.junction))
         empty = p.terminal_empty
-        ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and not empty
+        ok = worst >= -tol and ws >= -tol and uv <= tol and term <= tol and rate <= tol and not empty
         detail = (
             f"{_at_least_zero('separation slack', worst, tol, '.4g', ' m')} (tightest: {where}); "
             f"{_at_least_zero('workspace slack', ws, tol, '.4g')}; {_at_most_zero('input excess', uv, tol, '.3g')}"
         )
         detail += f"; {_at_most_zero('terminal excess', term, tol, '.3g')}"
+        if np.isfinite(rate):
+            detail += f"; {_at_most_zero('input-rate excess (from rest, junction)', rate, tol, '.3g')}"
         if empty:
             detail = f"terminal set is empty (beta = {p.beta:.4g} <= 0, see conditions 2-5); " + detail
         report.add(
@@ -534,7 +583,8 @@ def initial_feasibility(
             ok,
             detail,
             p.id,
-            {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv},
+            {"separation_slack": worst, "workspace_slack": ws, "input_excess": uv}
+            | ({"rate_excess": rate} if np.isfinite(rate) else {}),
         )
 
 

@@ -18,10 +18,13 @@ packs them into the smallest prebuilt slot count that fits; unused (slot, stage)
 
 Constraints, stage-wise::
 
-    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal | hold_1..hold_H ]
+    g = [ x_0 - xi(t) | dyn_1, compat_1, avoid_1 | ... | dyn_N, compat_N, avoid_N | terminal | hold_1..hold_H | rate ]
 
 with ``dyn_k`` the prediction model of the shape (``exact`` ZOH or ``euler``, :func:`drmpc.core.model_step`),
-``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5).
+``avoid_k`` = for every slot: distance row, two equality rows, norm row (§5). ``rate`` (appended after the
+terminal row, one block: :meth:`LocalProblem._rate_block`) = u(k) - u(k-1) for k = 0..N-1 (u(-1) = the
+``u_prev`` parameter, the input applied at the previous step), two rows each, then the junction
+kappa(x_N) - u(N-1) (two rows); their bounds are +-Delta and +-(Delta - L dev) (``inf``: off; design.rate).
 
 Disc growth (THEORY10 §3): bodies and polytopes are never grown. The distance row is the dual distance
 between the UN-GROWN own body and the slot's UN-GROWN polytope, and every margin sits on its lower bound:
@@ -61,6 +64,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import model_step, stagewise
+from ..design import kappa
 
 INF = np.inf
 #: the scaled rows' bound is 1 - SCALED_GUARD, not 1: IPOPT relaxes bounds by bound_relax_factor (1e-8) and
@@ -71,6 +75,8 @@ SCALED_GUARD = 2e-6
 ROWS_PER_SLOT = 4
 #: constraint rows per stage before the slots: dynamics (3), compatibility position and heading (2)
 BASE_ROWS = 5
+#: rate rows after the terminal row: two per input change u(k) - u(k-1), k = 0..N-1, then the junction (two)
+RATE_ROWS_PER_STAGE = 2
 
 
 def dual_avoidance(p: Any, theta: Any, G: Any, g_tilde: Any, A: Any, b: Any, lam: Any, mu: Any) -> tuple[Any, Any, Any]:
@@ -200,6 +206,8 @@ class LocalProblem:
         P.add("holdc", (H,))
         P.add("hold", (2,))  # the hold point when it is not a variable (strict: the goal)
         P.add("hold_weight", ())  # w_h of the hold point's cost w_h ||h - ref||^2 (0 in the strict mode)
+        P.add("u_prev", (2,))  # the input applied at the previous step (0 at t = 0: robots start at rest)
+        P.add("rate", (5,))  # r_dv, r_dw, the terminal rate weights (0 in the relaxed mode), k_f
         self.params = P
         p = ca.SX.sym("p", P.size)
         self.p = p
@@ -275,6 +283,10 @@ class LocalProblem:
         if H:
             g_parts.append(ca.mtimes(holdA, hvar) - holdc)
             labels += [f"hold[{r}]" for r in range(H)]
+        # the rate block, after the hold rows: the junction's kappa is about the terminal centre h
+        rate_rows, rate_labels, rate_cost = self._rate_block(Xs, Us, hvar, ell, P.get(p, "u_prev"), P.get(p, "rate"))
+        g_parts += rate_rows
+        labels += rate_labels
         self.g = ca.vertcat(*g_parts)
         self.g_labels = labels
         self.n_g = int(self.g.numel())
@@ -289,7 +301,36 @@ class LocalProblem:
         # next candidate's kappa step (towards h) moves on instead of back (constant when h is fixed: strict)
         if sh.free_hold:
             J += P.get(p, "hold_weight") * ca.sumsqr(hvar - ref)
-        self.f = J
+        self.f = J + rate_cost
+
+    # ---------------------------------------------------------------------------- input rates (§6, rate)
+    def _rate_block(
+        self, Xs: list[Any], Us: list[Any], centre: Any, ell: Any, u_prev: Any, rate: Any
+    ) -> tuple[list[Any], list[str], Any]:
+        """The input-rate rows, appended after the terminal row, and the rate cost (docs/formulation.md §6).
+
+        Rows: u(k) - u(k-1), k = 0..N-1 (u(-1) = ``u_prev``), then the junction kappa(x_N, centre) - u(N-1),
+        kappa the terminal controller about the terminal centre h (the goal in the strict mode). Cost: r_dv, r_dw on the
+        changes within the plan (k = 1..N-1; the change from u_prev is only limited, so the cost does not
+        depend on u_prev and the ISS argument keeps A2, docs/theory.md §13), and the terminal rate weights
+        (rate[2], rate[3]) on the junction. Bounds: :meth:`bounds`."""
+        N = self.shape.N
+        rows: list[Any] = []
+        labels: list[str] = []
+        cost: Any = 0
+        prev = u_prev
+        for k in range(N):
+            du = Us[k] - prev
+            rows += [du[0], du[1]]
+            labels += [f"rate[k={k}].v", f"rate[k={k}].omega"]
+            if k > 0:  # the change from u_prev is limited, not costed: the cost stays a function of the plan
+                cost += rate[0] * du[0] ** 2 + rate[1] * du[1] ** 2
+            prev = Us[k]
+        dj = kappa(ca, Xs[N], centre, rate[4], ell) - Us[N - 1]
+        rows += [dj[0], dj[1]]
+        labels += ["rate_junction.v", "rate_junction.omega"]
+        cost += rate[2] * dj[0] ** 2 + rate[3] * dj[1] ** 2
+        return rows, labels, cost
 
     # ----------------------------------------------------------------------------------- index helpers
     def x_slice(self, k: int) -> slice:
@@ -317,6 +358,11 @@ class LocalProblem:
     def hold_rows(self) -> slice:
         """Rows of g holding the H hold rows."""
         return slice(self.terminal_row + 1, self.terminal_row + 1 + self.shape.holds)
+
+    @property
+    def rate_row(self) -> int:
+        """First row of the rate block (2N input changes, then the two junction rows), after the hold rows."""
+        return self.terminal_row + 1 + self.shape.holds
 
     def split_h(self, w: np.ndarray) -> np.ndarray:
         """The hold point of a primal vector (a problem without the variable has none: ValueError)."""
@@ -354,8 +400,8 @@ class LocalProblem:
         return np.concatenate([X[0], body.reshape(-1), hv])
 
     def split_lam_g(self, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), and the rows
-        after the stages: terminal (1) then the hold rows (H)."""
+        """Constraint multipliers: init (3), per-stage base rows (N, 5), slot rows (N, slots, 4), and every row
+        after the stages as one tail: terminal (1), the hold rows (H), the rate rows (2N + 2)."""
         N, S = self.shape.N, self.shape.slots
         body = np.asarray(lg[3 : 3 + N * self.stage_g], float).reshape(N, self.stage_g)
         return (
@@ -385,12 +431,17 @@ class LocalProblem:
         active: np.ndarray,
         margins: np.ndarray | None = None,
         hold_box: tuple[float, float, float, float] | None = None,
+        rate_limit: Any = (INF, INF),
+        junction: Any = (INF, INF),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg). ``active (slots, N)`` switches each slot's distance row per stage.
 
         ``hold_box = (x_lo, x_hi, y_lo, y_hi)`` bounds the hold point h when it is a variable (the walls' box of
         docs/formulation.md §6); ``None`` leaves it free. The hold rows have the bounds [0, inf) (their right-hand
         sides are parameters).
+
+        ``rate_limit`` = Delta (v, omega) bounds every input change |u(k) - u(k-1)|, ``junction`` the junction
+        row |kappa(x_N) - u(N-1)| (``inf``: off).
 
         The distance row of (slot s, stage k) has the lower bound ``d_min + margins[s, k-1]`` (disc growth:
         m_i(k) for an obstacle, m_i(k) + s_j(k) for a neighbour; default 0). ``eps_p``, ``eps_theta``: a number or
@@ -440,6 +491,12 @@ class LocalProblem:
             hx0, hx1, hy0, hy1 = (float(v) for v in hold_box)
             lbx[self.h_slice] = [hx0, hy0]
             ubx[self.h_slice] = [hx1, hy1]
+        # the rate block (after the hold rows): +-Delta on every change, +-(Delta - L dev) on the junction
+        lim = np.tile(np.asarray(rate_limit, float), N)
+        lbg[self.rate_row : self.rate_row + 2 * N], ubg[self.rate_row : self.rate_row + 2 * N] = -lim, lim
+        jb = np.asarray(junction, float)
+        lbg[self.rate_row + 2 * N : self.rate_row + 2 * N + 2] = -jb
+        ubg[self.rate_row + 2 * N : self.rate_row + 2 * N + 2] = jb
         return lbx, ubx, lbg, ubg
 
     def scaled(self, eps_p: Any, eps_theta: Any, beta: float | None, *, compat: bool = True) -> ScaledRows:
@@ -476,11 +533,15 @@ class LocalProblem:
         hold_weight: float = 0.0,
         hold: np.ndarray | None = None,
         goal: np.ndarray | None = None,
+        u_prev: Any = (0.0, 0.0),
+        rate: Any = (0.0, 0.0, 0.0, 0.0, 0.0),
     ) -> np.ndarray:
         """Flat parameter vector. ``slot_A (slots, N, F, 2)`` and ``slot_b (slots, N, F)`` are the slots'
         UN-GROWN polytopes for k = 1..N (inactive pairs: any finite values); ``g`` is the UN-GROWN body.
         ``eps_p``, ``eps_theta`` (a number or one per stage) and ``beta`` are the radii of the scaled rows
-        (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``ref`` is the cost's reference point
+        (``inf`` / ``None``: off, with the matching :meth:`bounds`). ``u_prev``: the input applied at the
+        previous step (zero: at rest); ``rate`` = (r_dv, r_dw, terminal r_dv, terminal r_dw, k_f). ``ref`` is the
+        cost's reference point
         (default ``goal``); ``hold_A (H, 2)``, ``hold_c (H,)`` the hold rows ``hold_A h >= hold_c`` (default:
         every row inert, 0 h >= -1); ``hold_weight`` w_h of the cost w_h ||h - ref||^2 (hold mode); ``hold`` the
         hold point when it is not a variable (default ``goal``, else ``ref``: the strict mode's terminal centre)."""
@@ -511,6 +572,8 @@ class LocalProblem:
         # the terminal centre when h is not a variable: the hold point given, else the goal (strict mode), else ref
         P.put(v, "hold", (ref if goal is None else goal) if hold is None else hold)
         P.put(v, "hold_weight", hold_weight)
+        P.put(v, "u_prev", u_prev)
+        P.put(v, "rate", rate)
         return v
 
     def nlp(self) -> dict[str, ca.SX]:
