@@ -54,7 +54,8 @@ def test_layout_index_helpers_and_rows_after_the_terminal_row():
     assert prob.h_slice == slice(prob.n_w - 2, prob.n_w)
     assert prob.g_labels[prob.terminal_row] == "terminal"
     assert prob.g_labels[prob.hold_rows] == [f"hold[{r}]" for r in range(4)]
-    assert prob.n_g == prob.terminal_row + 1 + 4
+    assert prob.n_g == prob.terminal_row + 1 + 4 + 2 * N + 2  # then the rate block (2N changes, 2 junction rows)
+    assert prob.rate_row == prob.terminal_row + 1 + 4
     assert np.all(lbg[prob.hold_rows] == 0) and np.all(np.isinf(ubg[prob.hold_rows]))
     assert lbx[prob.h_slice].tolist() == [-5.0, -5.0] and ubx[prob.h_slice].tolist() == [5.0, 5.0]
     X = np.arange((N + 1) * 3, dtype=float).reshape(N + 1, 3)
@@ -66,13 +67,13 @@ def test_layout_index_helpers_and_rows_after_the_terminal_row():
     assert prob.split_h(w).tolist() == [7.0, 8.0]
     lg = np.arange(prob.n_g, dtype=float)
     l0, base, slots, term = prob.split_lam_g(lg)
-    assert term.tolist() == lg[prob.terminal_row :].tolist() and len(term) == 5
+    assert term.tolist() == lg[prob.terminal_row :].tolist() and len(term) == 1 + 4 + 2 * N + 2
     assert np.array_equal(prob.join_lam_g(l0, base, slots, term), lg)
 
 
 def test_strict_problem_has_no_hold_variable():
     prob, pv, (lbx, ubx, lbg, ubg) = _setup(False, 0, hold=np.array([0.1, 0.0]))
-    assert prob.n_w == 3 + N * prob.stage_w and prob.n_g == prob.terminal_row + 1
+    assert prob.n_w == 3 + N * prob.stage_w and prob.n_g == prob.terminal_row + 1 + 2 * N + 2
     with pytest.raises(ValueError):
         prob.split_h(np.zeros(prob.n_w))
     assert prob.params.get(pv, "hold").tolist() == [0.1, 0.0]

@@ -42,4 +42,4 @@ def test_the_reference_moves_the_cost_and_no_row():
     assert f2[0] == f0[0]
     # and the terminal row is the goal's: ||p(N) - goal||^2 / beta^2
     XN = w[prob.x_slice(N)][:2]
-    assert abs(g0[-1] - np.sum((XN - goal) ** 2) / 0.5**2) < 1e-12
+    assert abs(g0[prob.terminal_row] - np.sum((XN - goal) ** 2) / 0.5**2) < 1e-12
