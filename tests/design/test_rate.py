@@ -18,7 +18,8 @@ from drmpc.design import (
     rate_numbers,
     rate_violations,
 )
-from drmpc.design.params import agent_rate, agent_tubes, choice_miss, terminal_fixed_point
+from drmpc.design.params import agent_tubes
+from drmpc.design.scan import agent_rate, choice_miss, terminal_fixed_point
 from drmpc.scenario import TerminalSpec, WeightsSpec, neighbour_graph
 
 

@@ -16,9 +16,9 @@ import pytest
 
 from drmpc.core import point_polygon_distance
 from drmpc.design import derive_params
-from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan, reach_per_step
+from drmpc.exchange import AssumedPlan, PlanCheck, cover, encode_plan, reach_per_step
 from drmpc.run import Inbox, bad_messages
-from drmpc.run.distributed.inbox import HOLD_ALONG, cover
+from drmpc.run.distributed.inbox import HOLD_ALONG
 from drmpc.scenario import load_scenario
 
 

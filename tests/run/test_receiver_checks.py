@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from drmpc.design import derive_params
-from drmpc.exchange import AssumedPlan, PlanCheck, encode_plan
+from drmpc.exchange import AssumedPlan, PlanCheck, cover, encode_plan
 from drmpc.plant import Plant
 from drmpc.run import DistributedTeam, Inbox, bad_messages
-from drmpc.run.distributed.inbox import CONTENT_REASONS, MAX_BAD_PLANS, PlanLimits, cover
+from drmpc.run.distributed.inbox import CONTENT_REASONS, MAX_BAD_PLANS, PlanLimits
 from drmpc.scenario import load_scenario
 
 

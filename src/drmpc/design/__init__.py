@@ -26,7 +26,6 @@ from .conditions import (
     format_report,
     guarantees_required,
     hold_start_condition,
-    initial_feasibility,
     invariance_condition,
     plant_condition,
     rate_condition,
@@ -54,6 +53,7 @@ from .hold import (
     spread_row,
     start_clearance,
 )
+from .initial_check import initial_feasibility
 from .iss import ISSRegion, iss_region, iss_regions
 from .params import (
     FIXED_POINT_ROUNDS,
@@ -67,23 +67,16 @@ from .params import (
     Derived,
     Room,
     TerminalChoice,
-    agent_rate,
     agent_tubes,
     announced_margins,
     auto_radius,
-    beta_min,
     candidate_deviation,
-    choice_miss,
     compatibility,
     compatibility_min,
     contraction_at,
-    derive_numbers,
     gain_grid,
     goal_room,
-    hold_scan,
     model_mismatch,
-    terminal_fixed_point,
-    terminal_scan,
     terminal_stage_bound,
     terminal_stage_need,
     terminal_weight_min,
@@ -100,6 +93,15 @@ from .rate import (
     rate_numbers,
     rate_stage_bound,
     rate_violations,
+)
+from .scan import (
+    agent_rate,
+    beta_min,
+    choice_miss,
+    derive_numbers,
+    hold_scan,
+    terminal_fixed_point,
+    terminal_scan,
 )
 from .terminal import CONTRACTION_GRID, AgentParams, kappa, kappa_np, plan_cost, terminal_contraction
 from .tube import (

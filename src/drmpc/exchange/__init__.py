@@ -25,12 +25,13 @@ from .codec import (
     encode_tree,
 )
 from .memory import MemoryBus, MemoryHub
-from .plan import AssumedPlan, reach_per_step
+from .plan import AssumedPlan, cover, reach_per_step
 from .security import MESSAGES, acl_rules, config_for, make_pki, write_configs
 from .zenoh import ZenohBus, make_config, require_zenoh
 
 __all__ = [
     "AssumedPlan",
+    "cover",
     "CodecError",
     "Header",
     "INITIAL",

@@ -38,7 +38,7 @@ import numpy as np
 
 from ...core import stagewise
 from ...design import AgentParams, hold_step
-from ...exchange import AssumedPlan, CodecError, PlanCheck, decode_plan, reach_per_step
+from ...exchange import AssumedPlan, CodecError, PlanCheck, cover, decode_plan, reach_per_step
 from ...scenario import Scenario
 
 #: an event sink: ``event(step, kind, detail, **extra)``
@@ -229,28 +229,6 @@ def hold_stage(states: np.ndarray) -> int | None:
     while q > 0 and np.array_equal(X[q - 1], X[N - 1]):
         q -= 1
     return q
-
-
-def cover(a: AssumedPlan, b: AssumedPlan) -> AssumedPlan:
-    """One announced set per stage that contains both ``a``'s and ``b``'s (the same sender, body and horizon).
-
-    With D = ||p_a - p_b|| + rho |theta_a - theta_b| the most any body point moves between the two poses (rho:
-    the body's radius about its head point), the pose c = a + lam (b - a) (position and heading) is within
-    lam D of a and (1 - lam) D of b, so E(c) + B(r) contains E(a) + B(r_a) and E(b) + B(r_b) for
-    r = max(r_a + lam D, r_b + (1 - lam) D); lam = clip((r_b - r_a + D) / (2 D), 0, 1) makes it smallest,
-    (r_a + r_b + D) / 2 when the two terms can be balanced (docs/formulation.md §4.4)."""
-    rho = float(a.body.radius())
-    A, B = np.asarray(a.states, float), np.asarray(b.states, float)
-    ra, rb = np.asarray(a.margins, float), np.asarray(b.margins, float)
-    D = np.hypot(A[:, 0] - B[:, 0], A[:, 1] - B[:, 1]) + rho * np.abs(A[:, 2] - B[:, 2])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lam = np.where(D > 0, np.clip((rb - ra + D) / (2 * D), 0.0, 1.0), 0.0)
-    states = A + lam[:, None] * (B - A)
-    margins = np.maximum(ra + lam * D, rb + (1.0 - lam) * D)
-    # the hold rows' disc: about a's hold point, wide enough for b's (hold mode, docs/formulation.md §4.4)
-    ha, hb = a.hold_point, b.hold_point
-    spread = max(float(a.hold_spread), float(np.linalg.norm(hb - ha)) + float(b.hold_spread))
-    return AssumedPlan(a.agent_id, a.step, states, margins, a.body, ha.copy(), spread)
 
 
 @dataclass
