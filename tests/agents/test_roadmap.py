@@ -181,7 +181,7 @@ def _room(gap: float) -> dict:
         "workspace": [-6.0, 6.0, -6.0, 6.0],
         "agents": [{"id": "a", "start": [-5.0, 0.0, 0.0], "goal": [0.0, 0.0]}],
         "obstacles": [{"id": f"W{k}", "vertices": w} for k, w in enumerate(walls)],
-        "controller": {"terminal": {"mode": "relaxed"}},
+        "controller": {"terminal": {"mode": "hold"}},
     }
 
 

@@ -210,11 +210,11 @@ def test_the_agent_hook_returns_the_goal_without_routing_and_the_carrot_with_it(
     sc, params = mini
     ag = Agent(sc, params, 0, SolverPool(sc.controller.solver))
     assert ag.router is not None
-    ref = ag.reference(0, params[0].start, {})
+    ref = ag.route_reference(0, params[0].start, {})
     assert np.allclose(ref, ag.router.last["ref"])
     off = make_scenario(controller=ControllerSpec(route="off"))
     ag_off = Agent(off, derive_params(off)[0], 0, SolverPool(off.controller.solver))
-    assert ag_off.router is None and np.array_equal(ag_off.reference(0, params[0].start, {}), ag_off.p.goal)
+    assert ag_off.router is None and np.array_equal(ag_off.route_reference(0, params[0].start, {}), ag_off.p.goal)
 
 
 def test_a_stall_with_a_neighbour_ahead_is_yielded_by_the_later_agent_only():

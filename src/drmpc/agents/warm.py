@@ -80,10 +80,14 @@ class WarmStart:
             return None, None
         lam_x0 = prob.join_w(self.base_lx[0], self.base_lx[1], LX)
         l0, base, term = self.base_lg
-        # the terminal row's multiplier carries over; the hold rows are new every step (and their count may
-        # differ): they start at 0
-        rest = np.zeros(1 + prob.shape.holds)
-        rest[:1] = np.asarray(term, float)[:1]
+        # the terminal row's and the rate block's multipliers carry over (the block has 2N + 2 rows in every
+        # problem of the horizon); the hold rows are new every step (and their count may differ): they start at 0
+        old = np.asarray(term, float)
+        rest = np.zeros(prob.n_g - prob.terminal_row)
+        rest[:1] = old[:1]
+        rate = 2 * prob.shape.N + 2
+        if len(old) >= 1 + rate:
+            rest[-rate:] = old[-rate:]
         return lam_x0, prob.join_lam_g(l0, base, LG, rest)
 
     def remember(
