@@ -107,7 +107,7 @@ def test_launch_reproduces_the_simulator(spawn, tmp_path):
     net = summary["meta"]["network"]
     assert net["bad_messages"] == 0 and net["lost_agents"] == [] and net["event_counts"] == {}
     assert all(a["completed_steps"] == 8 for a in net["agents"].values())
-    assert net["recorder"]["plan_bytes"]["max"] == 521
+    assert net["recorder"]["plan_bytes"]["max"] == 537  # codec version 2: the hold point
     for f in ("scenario.yaml", "trajectory.csv", "summary.json", "plans.csv"):
         assert (out / f).is_file()
     assert summary["metrics"]["verdict"] == "safe"
