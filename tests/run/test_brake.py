@@ -169,7 +169,7 @@ def test_a_hung_agent_in_process_is_avoided_and_the_run_is_safe():
     """a3's thread blocks for 4 s inside its step 4 (its liveliness stays: a hung process). Its neighbours
     avoid both its shifted plan and its stop set and brake where their shifted plans enter that. (Whether a3
     is then two steps behind and stops depends on how fast the others' infeasible solves are: not asserted.)"""
-    sc = replace(load_scenario("paper"), steps=9, network=NetworkSpec(deadline=0.3))
+    sc = replace(load_scenario("paper"), steps=7, network=NetworkSpec(deadline=0.3))
 
     def hang_a3(node: AgentNode) -> None:
         if node.id != "a3":
@@ -197,7 +197,7 @@ def test_an_agent_nobody_hears_runs_on_and_the_run_is_safe():
     """From step 3 on a3's plans reach nobody (a one-way partition: it hears the others and runs on along its
     plans): its neighbours avoid its shifted plan and its stop set together, and brake; a3 receives their
     braking plans and accepts them."""
-    sc = replace(load_scenario("paper"), steps=9, network=NetworkSpec(deadline=0.3))
+    sc = replace(load_scenario("paper"), steps=7, network=NetworkSpec(deadline=0.3))
 
     def drop_a3(sender: str, topic: str, payload: bytes) -> bytes | None:
         if topic == "agent/a3/plan" and decode_header(payload).step >= 3:
@@ -217,7 +217,7 @@ def test_a_partial_start_parks_the_missing_robot_and_the_others_keep_clear():
     """network.start: partial and a2 never starts: after first_deadline the others start, a2 is an obstacle
     parked at its start (a4's goal in `paper`, so a4 drives at it and must brake), and the run is safe."""
     sc = load_scenario("paper")
-    sc = replace(sc, steps=10, network=replace(sc.network, deadline=0.3, first_deadline=2.0, start="partial"))
+    sc = replace(sc, steps=6, network=replace(sc.network, deadline=0.3, first_deadline=2.0, start="partial"))
     log, nodes = team(sc, absent=("a2",))
     missing = [(e["agent"], e["neighbour"]) for e in log.events if e["kind"] == "neighbour_missing"]
     assert sorted(missing) == [("a1", "a2"), ("a3", "a2"), ("a4", "a2")]

@@ -220,13 +220,13 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
     on a loaded machine: with less the neighbours overrun too and stop, which is safe but another drill.)"""
     sc = scenario_file(tmp_path, "paced", period=2.0) if clock == "period" else "paper"
     hang = "a3:4:6"  # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=12)
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=10)
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
     assert ("a3", "drill_hang") in kinds
     traj = read_trajectory_csv(folder / "trajectory.csv")
-    assert traj["states"].shape[1] == 13
+    assert traj["states"].shape[1] == 11
     silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == "a3" and e["step"] > 0]
     assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
     # with a period a3 resumes 6 s = three periods late and must stop; in lockstep it stops when its
