@@ -289,8 +289,8 @@ def test_commands_name_the_missing_extra(monkeypatch, capsys, tmp_path):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert 'pip install "drmpc[zenoh]"' in err, err
-    monkeypatch.setitem(sys.modules, "mcap_ros2", None)
-    monkeypatch.setitem(sys.modules, "mcap_ros2.writer", None)
+    monkeypatch.setitem(sys.modules, "rosbags", None)  # the export's messages come from rosbags
+    monkeypatch.setitem(sys.modules, "rosbags.typesys", None)
     assert main(["export", str(tmp_path), "--mcap", str(tmp_path / "x.mcap")]) == 2
     assert 'pip install "drmpc[mcap]"' in capsys.readouterr().err
 
