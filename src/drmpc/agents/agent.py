@@ -174,7 +174,9 @@ class Agent:
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
         """The reference point of the cost at step t: the route's carrot when routing is on, else the goal."""
-        return self.p.goal if self.router is None else self.router.reference(t, measured, plans)
+        if self.router is None:
+            return self.p.goal
+        return self.router.reference(t, measured, plans, lead=self.Xhat[-1, :2])
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int, holds: int = 0) -> ProblemShape:

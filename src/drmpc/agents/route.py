@@ -311,8 +311,13 @@ class Router:
         return None
 
     # ---------------------------------------------------------------------------------------- each step
-    def reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
-        """The reference point p_ref(t) for the cost (the module docstring says how it is chosen)."""
+    def reference(
+        self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan], lead: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The reference point p_ref(t) for the cost (the module docstring says how it is chosen). ``lead``: the
+        head point the robot's own plan ends at; when given, the progress monitor watches it instead of the
+        robot (in the hold mode the plan's end leads and the robot follows it a horizon later, so a robot that
+        starts from rest is not stalled while its plan moves on)."""
         x = np.asarray(measured, float)[:2]
         self.last = {"t": int(t)}
         if self.route is None and not self.plan(x, reason="retry"):
@@ -351,7 +356,11 @@ class Router:
         ref = self.carrot(x, polys)
         self.last.update(s_proj=self.s_proj, s_carrot=self.s_carrot, carrot=ref.copy())
         ref = self.bias(x, ref, nbrs, polys)
-        self.monitor.record(self.to_go(x))
+        if lead is None:
+            self.monitor.record(self.to_go(x))
+        else:
+            s_lead, d_lead = R.project(np.asarray(lead, float)[:2], self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
+            self.monitor.record(R.length - s_lead + d_lead)
         if float(np.linalg.norm(x - self.goal)) > self.cfg.goal_zone and self.monitor.stalled():
             self.stalls += 1
             progress = f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
