@@ -44,8 +44,9 @@ def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="aut
         agents=tuple(AgentSpec(id=i, start=s, goal=g, robot=ROBOT) for i, s, g in agents),
         obstacles=tuple(ObstacleSpec(id=o, vertices=v) for o, v in obstacles),
         plant=PlantSpec(draw="adversarial"),
-        # no wall-clock budget: these runs assert feasibility (0 fallbacks), which must not depend on the load
-        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None),
+        # no wall-clock budget: these runs assert feasibility (0 fallbacks), which must not depend on the load;
+        # no route: they test the terminal ingredient itself (the route's stall waypoints are tested on their own)
+        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None, route="off"),
     )
 
 
