@@ -79,6 +79,9 @@ def _print_iss(sc: Scenario, summary: dict[str, Any]) -> None:
     from ..design import derive_params, iss_regions
 
     params, _ = derive_params(sc)
+    if any(p.mode == "hold" for p in params):  # the hold mode certifies safety, not convergence: no region
+        print("  ISS region: not certified in the hold terminal mode (progress is measured, not proven)")
+        return
     fg = summary.get("final_goal_distance") or {}
     parts = []
     for reg in iss_regions(sc, params):
@@ -137,6 +140,9 @@ def cmd_check(args: argparse.Namespace) -> int:
             f"{p.eps_theta[1]:.4g} rad), eps(N) = ({p.eps_p[-1]:.4g} m, {p.eps_theta[-1]:.4g} rad), "
             f"sigma = {p.sigma:.4g} m, m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
         )
+    if any(p.mode == "hold" for p in ctrl.params):
+        print("  ISS region: not certified in the hold terminal mode (progress is measured, not proven)")
+        return 0 if ctrl.report.all_pass else 1
     for reg in iss_regions(sc, [p for p in ctrl.params if not p.terminal_empty]):
         print(
             f"  {reg.agent}: ISS region Upsilon = {reg.upsilon:.4g} m (b = {reg.b:.3g}, lambda = {reg.lam:.4g}, "

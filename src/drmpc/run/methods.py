@@ -69,4 +69,13 @@ def prepare(scenario: Scenario, method: str | None = None, *, workers: int = 1) 
     factory = CONTROLLERS.get(method)
     if factory is None:
         raise ScenarioError("controller.method", f"unknown method {method!r}")
-    return factory(scenario, method, workers)
+    ctrl = factory(scenario, method, workers)
+    # a goal no route can reach (enclosed by obstacles) is refused before any solve, for every method
+    params = getattr(ctrl, "params", None)
+    if params:
+        from ..agents import route_issues
+
+        for issue in route_issues(scenario, list(params)):
+            if issue.kind == "enclosed":
+                raise ScenarioError(issue.field, issue.message)
+    return ctrl
