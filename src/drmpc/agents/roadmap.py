@@ -398,7 +398,8 @@ def route_issues(scenario: Scenario, params: list[AgentParams]) -> list[RouteIss
                     p.id,
                     where,
                     "enclosed",
-                    f"no route from {p.id}'s start ({start[0]:.3g}, {start[1]:.3g}) to its goal ({goal[0]:.3g}, {goal[1]:.3g}): "
+                    f"no route from {p.id}'s start ({start[0]:.3g}, {start[1]:.3g}) to its goal "
+                    f"({goal[0]:.3g}, {goal[1]:.3g}): "
                     f"the head point must keep {r_nec:.3f} m (inner body radius + d_min + sigma) from every "
                     f"obstacle, and the goal is enclosed by {', '.join(around) or 'the workspace walls'}"
                     + (" and the workspace walls" if around and info["box_reached"] else "")
