@@ -189,6 +189,7 @@ def test_check_stops_at_a_necessary_condition_instead_of_searching(tmp_path, cap
     naming condition 6a once, instead of searching for a plan and then blaming reach and obstacles."""
     doc = load_scenario("paper").to_dict()
     doc["horizon"] = 6
+    doc["controller"]["terminal"] = {"mode": "strict"}  # auto would take the hold mode, where 6a is not needed
     f = tmp_path / "short.yaml"
     f.write_text(yaml.safe_dump(doc))
     t0 = time.perf_counter()

@@ -274,5 +274,8 @@ def test_hold_mode_senders_hold_point_may_move_at_most_delta_per_step():
     # a late neighbour: its newest plan shifted, the hold point kept with the spread n Delta
     out = inbox.assumed(5, AssumedPlan(params[0].id, 5, base.states, params[0].s.copy(), params[0].body))
     late = out[params[1].id]
+    # (covered together with its stop set, docs/formulation.md §4.4: the disc about the hold point holds both)
     assert late.hold_point.tolist() == two.hold_point.tolist()
-    assert late.hold_spread == pytest.approx(2 * lim.hold_step)
+    assert late.hold_spread >= 2 * lim.hold_step - 1e-12
+    stop = inbox.stops[params[1].id]
+    assert np.linalg.norm(stop.hold_point - late.hold_point) + stop.hold_spread <= late.hold_spread + 1e-12

@@ -179,7 +179,8 @@ def test_compare_scales_w_once(tmp_path):
     """``compare --disturbance-scale`` scales W for plant and controller together, not the plant's draws again
     on top (which put the draws outside the scaled W: the robust run was refused by condition 0a)."""
     out = tmp_path / "cmp"
-    args = ["compare", "paper", "--methods", "robust", "--steps", "2", "--disturbance-scale", "1.2"]
+    # crossing: paper's initial plan (with its acceleration limits, from rest) has no room for 1.2 W
+    args = ["compare", "crossing", "--methods", "robust", "--steps", "2", "--disturbance-scale", "1.2"]
     assert main([*args, "--out", str(out), "--quiet", "--no-figures"]) == 0
     _, runs = read_csv(out / "runs.csv")
     assert [r["status"] for r in runs] == ["ok"]
