@@ -217,7 +217,13 @@ class Agent:
         self.u_prev = np.zeros(2)  # robots start at rest
 
     def assumed_plan(self, step: int) -> AssumedPlan:
-        return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.h.copy())
+        return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.centre.copy())
+
+    @property
+    def centre(self) -> np.ndarray:
+        """The terminal centre: the announced hold point h in the hold mode, the goal in the strict mode (read
+        from the parameters each time, so a goal moved during the run, e.g. from ROS, is the centre at once)."""
+        return self.h if self.hold_mode else np.asarray(self.p.goal, float)
 
     def reference(self) -> np.ndarray:
         """The point the stage and terminal costs track (the ``ref`` parameter) at this step: the goal, or the
@@ -229,7 +235,7 @@ class Agent:
         """Terminal controller about ``centre`` (default the announced hold point h_hat; the goal in the strict
         mode), saturated to U. Inside the terminal set kappa is admissible (condition 3), so the saturation never
         acts on a plan that satisfies the terminal row; it is a guard for plans that do not."""
-        c = self.h if centre is None else centre
+        c = self.centre if centre is None else centre
         u = kappa_np(xi, c, self.p.k_f, self.p.ell)
         return np.clip(u, [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
 
@@ -314,7 +320,7 @@ class Agent:
             hold_A=hA,
             hold_c=hc,
             hold_weight=p.p_f if self.hold_mode else 0.0,
-            hold=self.h,
+            hold=self.centre,
             u_prev=self.u_prev,
             rate=self.rate,
             **self.radii(compat),
@@ -468,7 +474,7 @@ class Agent:
         """The plan ``(X, U)`` with hold point ``h`` (default the announced one) against the rows of this step's
         problem with slot table ``table`` and hold rows ``rows``, in exact geometry
         (:func:`drmpc.agents.check.check_plan`)."""
-        return check_plan(self, X, U, plans, table, compat=compat, h=self.h if h is None else h, rows=rows)
+        return check_plan(self, X, U, plans, table, compat=compat, h=self.centre if h is None else h, rows=rows)
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
@@ -488,12 +494,12 @@ class Agent:
             extra["events"] = [{"kind": "solve_budget", "detail": res.status}]
         if res is not None and res.ok:
             X, U = prob.unpack(res.w)
-            h = prob.split_h(res.w) if self.hold_mode else self.h.copy()
+            h = prob.split_h(res.w) if self.hold_mode else self.centre.copy()
             self.remember(prob, table, res)
             status = "ok"
         else:
             X, U = Xc, Uc
-            h = self.h.copy()  # the candidate keeps the announced hold point
+            h = self.centre.copy()  # the candidate keeps the announced hold point (strict: the goal)
             self.warm.forget()  # a failed solve's multipliers are no guide
             status = "fallback"
             chk = self.check_plan(X, U, plans, table, h=h, rows=inp["hold_rows"])
