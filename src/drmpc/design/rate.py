@@ -16,6 +16,7 @@ right-hand side (:func:`junction_bound`), and the rate terms of condition 4 and 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -177,7 +178,24 @@ def rate_radius(
     gamma_theta: float,
 ) -> float:
     """The largest beta condition 8 admits for the gain ``k_f`` (chain + L dev grow with r = beta + d):
-    ``inf`` without limits, negative when even beta = 0 fails (bisection, 60 halvings)."""
+    ``inf`` without limits, negative when even beta = 0 fails (bisection, 60 halvings). Memoised: the gain scan
+    asks the same question for every agent of a kind and every derivation of a scenario."""
+    return _rate_radius(a_max, alpha_max, dt, k_f, ell, omega_max, d, d_theta, gamma_p, gamma_theta)
+
+
+@functools.lru_cache(maxsize=65536)
+def _rate_radius(
+    a_max: float | None,
+    alpha_max: float | None,
+    dt: float,
+    k_f: float,
+    ell: float,
+    omega_max: float,
+    d: float,
+    d_theta: float,
+    gamma_p: float,
+    gamma_theta: float,
+) -> float:
     kw = dict(a_max=a_max, alpha_max=alpha_max, dt=dt, k_f=k_f, ell=ell, omega_max=omega_max, d=d,
               d_theta=d_theta, gamma_p=gamma_p, gamma_theta=gamma_theta)  # fmt: skip
 
