@@ -32,6 +32,7 @@ import numpy as np
 
 from ..core import stagewise, step_np
 from ..design import (
+    HOLD_SIZES,
     AgentParams,
     HoldRow,
     hold_box,
@@ -218,6 +219,16 @@ class Agent:
 
     def assumed_plan(self, step: int) -> AssumedPlan:
         return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.centre.copy())
+
+    def warm_up(self) -> int:
+        """Build the solver of every slot count this agent can need (with the fewest hold rows in the hold
+        mode) and its budgeted variant, before the run: a new shape met in the loop costs a build of tens to
+        hundreds of milliseconds, which a real-time step cannot afford. Returns the number of shapes."""
+        holds = HOLD_SIZES[0] if self.hold_mode else 0
+        for S in self.sizes:
+            _, solver = self.pool.get(self.shape(S, holds))
+            solver.prepare(self.budget)
+        return len(self.sizes)
 
     @property
     def centre(self) -> np.ndarray:

@@ -141,6 +141,11 @@ class CompiledSolver:
         self._budgeted: dict[float, Any] = {}
         self.build_s = time.perf_counter() - t0
 
+    def prepare(self, budget: float | None) -> None:
+        """Build now what a solve with this ``budget`` will call (its ``nlpsol``), so that the first closed-loop
+        solve does not pay for it (a real-time run warms its solvers up before the start)."""
+        self._with_budget(budget)
+
     def _with_budget(self, budget: float | None) -> Any:
         """The ``nlpsol`` to call: the plain one, or (IPOPT) one built once per budget with ``max_wall_time``."""
         if budget is None or self.spec.name != "ipopt":

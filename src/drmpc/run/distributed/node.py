@@ -422,6 +422,7 @@ class AgentNode:
 
     def start(self, initial: dict[str, Any] | None = None, *, local: bool = False) -> None:
         """Subscribe, announce liveliness, get the initial plan (given, computed here, or from the recorder)."""
+        self.agent.warm_up()  # every solver built before it declares itself up, not in the first real-time steps
         self.bus.subscribe("agent/*/plan", self._on_plan)
         self.bus.watch_alive(self.inbox.on_alive)
         self.bus.declare_alive(self.id)
