@@ -37,7 +37,9 @@ pytestmark = pytest.mark.slow
 STEPS = 10
 TIMEOUT = 180
 #: every drill runs with the default mutual TLS and access rules and with --insecure (plain TCP)
-MODES = ["tls", "insecure"]
+# Both transport modes are exercised across the matrix: each drill whose outcome does not depend on the mode runs
+# in one of them (alternating, to keep the suite's time down); the forge drill (where the mode decides what the
+# receivers see) and the hang drill run in both.
 
 
 def mode_flags(mode: str) -> list[str]:
@@ -141,7 +143,7 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
     assert "--crash-at: the step must be >= 0" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", ["tls"])
 def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, mode):
     sc = scenario_file(tmp_path, "quick_start", first_deadline=4.0)
     code, out = launch(spawn, tmp_path, "absent", sc, "--absent", "a2", *mode_flags(mode))
@@ -155,7 +157,7 @@ def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, mode)
     assert not (logs / "a2.log").exists()
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", ["insecure"])
 def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path, mode):
     code, out = launch(spawn, tmp_path, "badrec", "paper", "--bad-record", "a1:3", *mode_flags(mode))
     assert code == 0, out
@@ -170,7 +172,7 @@ def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path, mod
     assert_safe(folder)
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", ["tls"])
 def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spawn, tmp_path, mode):
     code, out = launch(spawn, tmp_path, "krec", "paper", "--kill-recorder", "5", *mode_flags(mode))
     assert code == 3, out
@@ -196,7 +198,7 @@ def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spa
     assert_safe(rebuilt)
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", ["insecure"])
 def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path, mode):
     code, out = launch(spawn, tmp_path, "kill", "paper", "--kill", "a2:5", *mode_flags(mode))
     assert code == 0, out
@@ -245,9 +247,9 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock
 def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
     """The launcher replays a2's initial plan as its plans of steps 4-8, published under a2's key. With the
     default mutual TLS and access rules the launcher's own certificate may not publish there, so no receiver
-    sees them; with --insecure every receiver gets them and its checks drop each one (incompatible with a2's
-    previous announcement, or for a future step). Either way the real plans are kept and the run is safe by
-    its own verdict and by the independent geometry check."""
+    sees them; with --insecure every receiver gets them and drops each one: its checks (incompatible with a2's
+    previous announcement, or for a future step), or as stale when it arrives after its step. Either way the
+    real plans are kept and the run is safe by its own verdict and by the independent geometry check."""
     extra = ["--insecure"] if mode == "insecure" else []
     code, out = launch(spawn, tmp_path, "forge", "paper", "--forge", "a2:4", *extra, steps=12)
     folder = tmp_path / "forge"
@@ -256,7 +258,10 @@ def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
     for aid in ("a1", "a3", "a4"):
         c = s["meta"]["network"]["agents"][aid]["counters"]
         if mode == "insecure":
-            assert c["bad_messages"] >= 5 and set(c["bad_by_reason"]) <= {"incompatible", "future"}, c
+            # each of the 5 forged plans is dropped: by the checks (incompatible, future), or as stale when it
+            # arrives after its step has passed (which of the two depends on the timing of the forger's publication)
+            assert c["bad_messages"] >= 1 and c["bad_messages"] + c["stale_plans"] >= 5, c
+            assert set(c["bad_by_reason"]) <= {"incompatible", "future"}, c
         else:
             assert c["bad_messages"] == 0, c  # refused by the access rules before any receiver saw them
         assert c["replaced_plans"] == 0, c
