@@ -89,39 +89,31 @@ def terminal_fixed_point(
     ]
 
 
-def agent_rate(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> RateNumbers:
-    """Condition 8's numbers of agent ``a`` for the terminal gain ``k_f`` and radius ``beta`` (design.rate)."""
+def _rate_args(scenario: Scenario, a: AgentTube, k_f: float) -> dict:
+    """The keyword arguments of design.rate's functions for agent ``a`` and the terminal gain ``k_f``."""
     rb = a.spec.robot
-    return rate_numbers(
+    return dict(
         a_max=rb.a_max,
         alpha_max=rb.alpha_max,
         dt=float(scenario.dt),
         k_f=k_f,
         ell=rb.offset,
         omega_max=rb.omega_max,
-        beta=beta,
         d=float(a.true_tube.d_p[-1]),
         d_theta=float(a.true_tube.d_theta[-1]),
         gamma_p=float(scenario.disturbance.position),
         gamma_theta=float(scenario.disturbance.heading),
     )
+
+
+def agent_rate(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> RateNumbers:
+    """Condition 8's numbers of agent ``a`` for the terminal gain ``k_f`` and radius ``beta`` (design.rate)."""
+    return rate_numbers(beta=beta, **_rate_args(scenario, a, k_f))
 
 
 def _rate_radius(scenario: Scenario, a: AgentTube, k_f: float) -> float:
     """The largest beta condition 8 admits for agent ``a`` and the gain ``k_f`` (inf without limits)."""
-    rb = a.spec.robot
-    return rate_radius(
-        a_max=rb.a_max,
-        alpha_max=rb.alpha_max,
-        dt=float(scenario.dt),
-        k_f=k_f,
-        ell=rb.offset,
-        omega_max=rb.omega_max,
-        d=float(a.true_tube.d_p[-1]),
-        d_theta=float(a.true_tube.d_theta[-1]),
-        gamma_p=float(scenario.disturbance.position),
-        gamma_theta=float(scenario.disturbance.heading),
-    )
+    return rate_radius(**_rate_args(scenario, a, k_f))
 
 
 def _rate_term(scenario: Scenario, a: AgentTube, k_f: float, beta: float) -> float:
