@@ -40,7 +40,7 @@ from ...agents import AgentStep
 from ...core import Polytope
 from ...design import AgentParams, Report, derive_params
 from ...scenario import Scenario
-from .common import Saturation, at_rate, substeps_for
+from .common import Saturation, at_rate, planless_step, substeps_for
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -256,20 +256,15 @@ class CbfTeam:
         steps: list[AgentStep] = []
         for i, ag in enumerate(self.base.agents):
             u, violation = out[i]
-            X = np.full((N + 1, 3), np.nan)  # no plan: the state only
-            X[0] = states[i]
-            U = np.full((N, 2), np.nan)
-            U[0] = u
             steps.append(
-                AgentStep(
-                    agent_id=ag.id,
-                    step=t,
-                    u=u,
-                    X=X,
-                    U=U,
+                planless_step(
+                    ag.id,
+                    t,
+                    states[i],
+                    u,
+                    N,
+                    ms=ms,
                     status="ok" if ok else "fallback",
-                    solve_ms=ms,
-                    iterations=0,
                     detail="" if ok else "barrier QP infeasible (a barrier is already negative): relaxed QP applied",
                     extra={"violation_before_clipping": violation, **info},
                 )

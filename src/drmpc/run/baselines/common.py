@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ...agents import AgentStep
 from ...core import head_velocity_to_input
 from ...scenario import Scenario
 
@@ -88,3 +89,15 @@ def head_velocity(theta: float, u: np.ndarray, ell: float) -> np.ndarray:
     """``B(theta) u``: the head-point velocity of input ``u`` at heading ``theta``."""
     c, s = np.cos(theta), np.sin(theta)
     return np.array([c * u[0] - ell * s * u[1], s * u[0] + ell * c * u[1]], float)
+
+
+def planless_step(
+    agent_id: str, t: int, state: np.ndarray, u: np.ndarray, N: int, *, ms: float, **fields: Any
+) -> AgentStep:
+    """The step record of a controller with no plan (a peer): the state at stage 0 and the input at stage 0,
+    NaN elsewhere; ``fields`` are the other AgentStep fields (status, detail, extra)."""
+    X = np.full((N + 1, 3), np.nan)
+    X[0] = state
+    U = np.full((N, 2), np.nan)
+    U[0] = u
+    return AgentStep(agent_id=agent_id, step=t, u=u, X=X, U=U, solve_ms=ms, iterations=0, **fields)

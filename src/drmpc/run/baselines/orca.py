@@ -38,7 +38,7 @@ from ...agents import AgentStep
 from ...design import AgentParams, Report, derive_params
 from ...errors import MissingExtra
 from ...scenario import Scenario
-from .common import Saturation, at_rate, head_velocity, substeps_for
+from .common import Saturation, at_rate, head_velocity, planless_step, substeps_for
 
 
 def import_pyrvo() -> Any:
@@ -188,20 +188,15 @@ class OrcaTeam:
         for i, ag in enumerate(self.base.agents):
             u, violation = out[i]
             self.velocities[i] = head_velocity(float(states[i, 2]), u, self.ells[i])  # what the robot does
-            X = np.full((N + 1, 3), np.nan)  # no plan: the state only
-            X[0] = states[i]
-            U = np.full((N, 2), np.nan)
-            U[0] = u
             steps.append(
-                AgentStep(
-                    agent_id=ag.id,
-                    step=t,
-                    u=u,
-                    X=X,
-                    U=U,
+                planless_step(
+                    ag.id,
+                    t,
+                    states[i],
+                    u,
+                    N,
+                    ms=ms,
                     status="ok",
-                    solve_ms=ms,
-                    iterations=0,
                     extra={"violation_before_clipping": violation, "orca_speed": float(np.hypot(*wanted[i])), "h": h},
                 )
             )
