@@ -3,7 +3,7 @@
 Tests whose outcome depends on wall-clock time (distributed launches paced by a period, solve budgets, signals
 sent at moments, Zenoh sessions) or that start processes of their own run one after another on one worker (the
 xdist group ``wallclock``), so they never compete with each other for the cores; every other test is
-deterministic in CPU time and is spread over the workers.
+deterministic in CPU time and is spread over the workers."""
 
 from __future__ import annotations
 
