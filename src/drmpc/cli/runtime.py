@@ -20,6 +20,7 @@ from typing import Any
 
 from ..errors import RuntimeFailure, ScenarioError, UsageError
 from .common import add_scenario_args, error
+from .rosside import launch_ros, ros_bridge, ros_flags
 
 
 def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -87,42 +88,6 @@ def _check_run_id(run_id: str | None) -> None:
         raise UsageError(f"--run: {exc}") from None
 
 
-# ------------------------------------------------------------------------------------------------- ROS 2
-
-
-def _ros_flags(args: argparse.Namespace) -> list[str]:
-    """``--ros [--ros-domain D] [--ros-router ENDPOINT]`` checked before anything starts, as agent arguments."""
-    import re
-
-    domain, router = args.ros_domain, args.ros_router
-    if not args.ros:
-        if domain is not None or router is not None or getattr(args, "ros_zenoh", None) is not None:
-            raise UsageError("--ros-domain/--ros-router/--ros-zenoh: add --ros (they configure the ROS 2 interface)")
-        return []
-    if domain is not None and not 0 <= domain <= 232:
-        raise UsageError(f"--ros-domain: a ROS domain id (ROS_DOMAIN_ID) is 0..232, found {domain}")
-    if router is not None and not re.fullmatch(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+", router):
-        raise UsageError(f"--ros-router: expected a Zenoh endpoint such as tcp/127.0.0.1:7447, found {router!r}")
-    out = ["--ros"]
-    if domain is not None:
-        out += ["--ros-domain", str(domain)]
-    if router is not None:
-        out += ["--ros-router", router]
-    return out
-
-
-def _ros_bridge(args: argparse.Namespace) -> Any:
-    """The agent's :class:`~drmpc.ros.RosBridge` when ``--ros`` is given, else None."""
-    if not _ros_flags(args):
-        return None
-    from ..ros import DEFAULT_ROUTER, RosBridge
-
-    config = getattr(args, "ros_zenoh", None)
-    if config is not None and not Path(config).is_file():
-        raise UsageError(f"--ros-zenoh: {config} not found (drmpc zenoh-config --tls --ros writes ros/<id>.json5)")
-    return RosBridge(args.id, domain=args.ros_domain or 0, router=args.ros_router or DEFAULT_ROUTER, config=config)
-
-
 # ------------------------------------------------------------------------------------------------- agent
 
 
@@ -155,7 +120,7 @@ def cmd_agent(args: argparse.Namespace) -> int:
         fail_steps=parse_steps(args.fail_steps) if args.fail_steps else frozenset(),
     )
     say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
-    ros = _ros_bridge(args)
+    ros = ros_bridge(args)
     bus = ZenohBus(args.run, args.zenoh, listen=args.listen, connect=args.connect)
     node = None
     try:
@@ -210,8 +175,6 @@ def _report_run(log: Any, out: Path) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from ..report import save_run
-    from ..run import launch
     from .common import load_arg
 
     sc = load_arg(args)
@@ -244,10 +207,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         hang[aid] = (_step(step, f"--hang {aid}", sc.steps), seconds)
         if hang[aid][0] == 0:
             raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
-    ros = _ros_flags(args)
-    if ros:
-        for aid in sc.agent_ids:
-            extra.setdefault(aid, []).extend(ros)
+    ros_flags(args)  # checked here; the agents' --ros arguments come with the ROS side below
     forge = {aid: _step(step, f"--forge {aid}", sc.steps) for aid, step in _pairs(args.forge, "--forge").items()}
     for aid, step in forge.items():
         if step == 0:
@@ -272,6 +232,41 @@ def cmd_launch(args: argparse.Namespace) -> int:
         f"drmpc launch: scenario '{sc.name}' ({sc.n_agents} agents, one process each, over Zenoh on this machine), "
         f"{sc.steps} steps, seed {sc.seed}"
     )
+    router = launch_ros(args, sc, out, extra)
+    live = None
+    try:
+        if args.foxglove:  # the live view of the records as they arrive; live.mcap is its by-product
+            from ..design import derive_params
+            from ..ros import LiveView
+
+            out.mkdir(parents=True, exist_ok=True)
+            live = LiveView(
+                sc, derive_params(sc)[0], host=args.foxglove_host, port=args.foxglove_port, mcap=out / "live.mcap"
+            )
+            print(f"  Foxglove: ws://{args.foxglove_host}:{live.port} (and {out / 'live.mcap'})")
+        return _launch_run(args, sc, out, extra, configs, absent, hang, kill_recorder, forge, live)
+    finally:
+        if live is not None:
+            live.close()
+        if router is not None:
+            router.close()
+
+
+def _launch_run(
+    args: argparse.Namespace,
+    sc: Any,
+    out: Path,
+    extra: dict[str, list[str]],
+    configs: dict[str, str] | None,
+    absent: frozenset[str],
+    hang: dict[str, tuple[int, float]],
+    kill_recorder: int | None,
+    forge: dict[str, int],
+    live: Any,
+) -> int:
+    from ..report import save_run
+    from ..run import launch
+
     t0 = time.perf_counter()
     log = launch(
         sc,
@@ -289,6 +284,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         hang=hang,
         kill_recorder=kill_recorder,
         forge=forge,
+        live=live,
     )
     save_run(log, out, figures=not args.no_figures)
     (out / "progress.json").unlink(missing_ok=True)
@@ -493,6 +489,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no recorder messages")
     ros_args(p)
+    p.add_argument("--foxglove", action="store_true", help="live view in Foxglove (foxglove extra), plus live.mcap")
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="the Foxglove server's address (loopback)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="the Foxglove server's port (0: any free)")
     p.set_defaults(func=_guard(cmd_launch))
 
     p = sub.add_parser("record", help="serve the initial plan and record a distributed run (zenoh extra)")

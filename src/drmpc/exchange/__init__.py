@@ -26,7 +26,7 @@ from .codec import (
 )
 from .memory import MemoryBus, MemoryHub
 from .plan import AssumedPlan, cover, reach_per_step
-from .security import MESSAGES, acl_rules, config_for, make_pki, write_configs
+from .security import MESSAGES, acl_rules, config_for, make_pki, tls_transport, write_configs
 from .zenoh import ZenohBus, make_config, require_zenoh
 
 __all__ = [
@@ -66,5 +66,6 @@ __all__ = [
     "reach_per_step",
     "record_topic",
     "require_zenoh",
+    "tls_transport",
     "write_configs",
 ]

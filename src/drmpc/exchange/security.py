@@ -218,6 +218,28 @@ def make_pki(out: Path, hosts: dict[str, str], days: int = 365) -> dict[str, dic
     return files
 
 
+def tls_transport(files: dict[str, dict[str, Path]], name: str) -> dict[str, Any]:
+    """The ``transport`` section of process ``name`` with mutual TLS (``files`` from :func:`make_pki`): only
+    the ``tls`` protocol, its key and certificate both ways, the CA as the only root, names verified. Used by
+    every configuration drmpc writes (this module's and ``drmpc.ros``'s), so certificates are made and wired
+    in one place."""
+    f = files[name]
+    return {
+        "link": {
+            "protocols": ["tls"],
+            "tls": {
+                "root_ca_certificate": str(files["ca"]["cert"]),
+                "listen_private_key": str(f["key"]),
+                "listen_certificate": str(f["cert"]),
+                "connect_private_key": str(f["key"]),
+                "connect_certificate": str(f["cert"]),
+                "enable_mtls": True,
+                "verify_name_on_connect": True,
+            },
+        }
+    }
+
+
 def config_for(
     name: str,
     endpoints: dict[str, str],
@@ -240,21 +262,7 @@ def config_for(
         "scouting": {"multicast": {"enabled": False}},
     }
     if tls_files is not None:
-        files = tls_files[name]
-        cfg["transport"] = {
-            "link": {
-                "protocols": ["tls"],
-                "tls": {
-                    "root_ca_certificate": str(tls_files["ca"]["cert"]),
-                    "listen_private_key": str(files["key"]),
-                    "listen_certificate": str(files["cert"]),
-                    "connect_private_key": str(files["key"]),
-                    "connect_certificate": str(files["cert"]),
-                    "enable_mtls": True,
-                    "verify_name_on_connect": True,
-                },
-            }
-        }
+        cfg["transport"] = tls_transport(tls_files, name)
         cfg["access_control"] = acl_rules(agent_ids, run_id)
     return cfg
 

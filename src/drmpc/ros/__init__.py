@@ -9,7 +9,7 @@ README, "ROS 2".
 """
 
 from . import messages, wire
-from .access import ros_acl, write_ros_configs
+from .access import RunRouter, ros_acl, tls_endpoint, write_ros_configs
 from .bridge import (
     DEFAULT_ROUTER,
     MAX_AGE_S,
@@ -29,6 +29,7 @@ __all__ = [
     "GoalSteer",
     "LiveView",
     "RosBridge",
+    "RunRouter",
     "announced_outlines",
     "grown_outline",
     "messages",
@@ -36,6 +37,7 @@ __all__ = [
     "require_foxglove",
     "ros_acl",
     "ros_config",
+    "tls_endpoint",
     "wire",
     "write_ros_configs",
 ]

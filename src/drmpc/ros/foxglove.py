@@ -1,5 +1,5 @@
-"""``drmpc run --foxglove``: a live view in Foxglove (``foxglove-sdk``, the ``foxglove`` extra) of the channels the
-``--ros`` interface publishes, with the MCAP as a by-product.
+"""``drmpc run|launch --foxglove``: a live view in Foxglove (``foxglove-sdk``, the ``foxglove`` extra) of the
+channels the ``--ros`` interface publishes, with the MCAP as a by-product.
 
 :class:`LiveView` serves a Foxglove WebSocket server (loopback ``127.0.0.1:8765`` unless told otherwise: open
 ``ws://127.0.0.1:8765`` in Foxglove) and, every step, logs in the frame ``map``, stamped with the run's clock
@@ -44,7 +44,8 @@ def require_foxglove() -> Any:
 
 class LiveView:
     """The fleet's channels on a Foxglove server (and an MCAP file). Call :meth:`step` with each step's
-    results (the ``progress`` callback of :func:`drmpc.run.run`), then :meth:`close`."""
+    results (the ``progress`` callback of :func:`drmpc.run.run`) or :meth:`record` with each agent's record
+    (``drmpc launch``), then :meth:`close`."""
 
     def __init__(
         self,
@@ -80,31 +81,50 @@ class LiveView:
         ch.log(m.encode(msg), log_time=int(ns))
         self.logged += 1
 
-    def step(self, t: int, steps: int, results: list[Any]) -> None:
-        """Log step t from the agents' results (``AgentStep``: the plan ``X`` starts at the measured state)."""
-        ns = int(t) * self.dt_ns
-        markers = []
-        for i, (aid, r) in enumerate(zip(self.ids, results, strict=True)):
-            p = self.params[i]
-            X = np.asarray(r.X, float)
-            x, u = X[0], np.asarray(r.u, float)
-            self._log(f"/{aid}/pose", m.pose_stamped(x[0], x[1], x[2], ns), ns)
-            self._log(f"/{aid}/plan", m.path(X, ns, self.dt_ns), ns)
-            world = p.body.transform(x[:2], float(x[2])).vertices
-            self._log(f"/{aid}/body", m.polygon_stamped(world, ns), ns)
-            self._log(f"/{aid}/cmd_vel", m.twist_stamped(u[0], u[1], ns, f"{aid}/base_link"), ns)
-            axle = x[:2] - p.ell * np.array([math.cos(x[2]), math.sin(x[2])])
-            self._log("/tf", m.tf_message(axle[0], axle[1], x[2], ns, f"{aid}/base_link"), ns)
-            V, D = self.outlines[i]
-            sets = announced_outlines(V, D, X, np.asarray(p.s, float))
-            color = PALETTE[i % len(PALETTE)]
-            markers.append(m.line_marker(f"{aid}/body", 0, [world], ns, (*color, 1.0)))
-            markers.append(m.line_marker(f"{aid}/announced", 0, list(sets), ns, (*color, 0.35)))
+    def _agent(self, i: int, X: np.ndarray, u: np.ndarray, ns: int) -> list[Any]:
+        """Log agent i's pose, plan, body, cmd_vel and tf of one step; returns its two markers."""
+        aid, p = self.ids[i], self.params[i]
+        X = np.asarray(X, float)
+        x, u = X[0], np.asarray(u, float)
+        self._log(f"/{aid}/pose", m.pose_stamped(x[0], x[1], x[2], ns), ns)
+        self._log(f"/{aid}/plan", m.path(X, ns, self.dt_ns), ns)
+        world = p.body.transform(x[:2], float(x[2])).vertices
+        self._log(f"/{aid}/body", m.polygon_stamped(world, ns), ns)
+        self._log(f"/{aid}/cmd_vel", m.twist_stamped(u[0], u[1], ns, f"{aid}/base_link"), ns)
+        axle = x[:2] - p.ell * np.array([math.cos(x[2]), math.sin(x[2])])
+        self._log("/tf", m.tf_message(axle[0], axle[1], x[2], ns, f"{aid}/base_link"), ns)
+        V, D = self.outlines[i]
+        sets = announced_outlines(V, D, X, np.asarray(p.s, float))
+        color = PALETTE[i % len(PALETTE)]
+        return [
+            m.line_marker(f"{aid}/body", 0, [world], ns, (*color, 1.0)),
+            m.line_marker(f"{aid}/announced", 0, list(sets), ns, (*color, 0.35)),
+        ]
+
+    def _obstacle_marker(self, ns: int) -> Any:
         if self._obstacles is None:
             loops = [o.polytope.vertices for o in self.sc.obstacles]
             self._obstacles = m.line_marker("obstacles", 0, loops, ns, (0.3, 0.3, 0.3, 1.0))
-        markers.append(self._obstacles)
+        return self._obstacles
+
+    def step(self, t: int, steps: int, results: list[Any]) -> None:
+        """Log step t from the agents' results (``AgentStep``: the plan ``X`` starts at the measured state),
+        with one ``/drmpc/markers`` array for the fleet."""
+        ns = int(t) * self.dt_ns
+        markers = []
+        for i, r in enumerate(results):
+            markers += self._agent(i, r.X, r.u, ns)
+        markers.append(self._obstacle_marker(ns))
         self._log("/drmpc/markers", m.marker_array(markers), ns)
+
+    def record(self, agent_id: str, t: int, tree: dict[str, Any]) -> None:
+        """Log one agent's record of step t as it arrives (``drmpc launch --foxglove``: the recorder's
+        ``on_record``; ``tree`` holds the plan ``X`` and the input ``u``). Its markers (body, announced sets,
+        obstacles) go out as one ``/drmpc/markers`` array per agent and step, as each agent's ``--ros`` bridge
+        publishes them."""
+        ns = int(t) * self.dt_ns
+        markers = self._agent(self.ids.index(agent_id), tree["X"], tree["u"], ns)
+        self._log("/drmpc/markers", m.marker_array([*markers, self._obstacle_marker(ns)]), ns)
 
     def chain(self, progress: Any) -> Any:
         """A ``progress`` callback for :func:`drmpc.run.run` (called with the number of steps done) that calls

@@ -114,6 +114,7 @@ def launch(
     hang: dict[str, tuple[int, float]] | None = None,
     kill_recorder: int | None = None,
     forge: dict[str, int] | None = None,
+    live: Any = None,
 ) -> RunLog:
     """Run ``scenario`` as one ``drmpc agent`` process per robot plus this process as the recorder, over Zenoh
     on this machine (peers, explicit loopback endpoints, multicast scouting off); returns the recorded log
@@ -133,6 +134,8 @@ def launch(
     :class:`RuntimeFailure` is raised once they are done (rebuild the folder from their logs).
     ``forge[id] = step``: once a record of step - 1 arrives, this process publishes well-formed plans under
     id's key for the next steps (:func:`forged_plans`; with access rules its own credentials forbid it).
+    ``live``: an object whose ``record(agent, step, record)`` is called with every record kept, as it arrives
+    (``drmpc launch --foxglove``: :class:`drmpc.ros.LiveView`).
     """
     from ...exchange import ZenohBus, require_zenoh
 
@@ -204,6 +207,8 @@ def launch(
         forge = dict(forge or {})
 
         def on_record(aid: str, step: int) -> None:
+            if live is not None:
+                live.record(aid, step, rec.records[aid][step])
             for victim, at in list(forge.items()):
                 if step == at - 1 and bus is not None:
                     forge.pop(victim)
