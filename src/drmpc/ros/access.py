@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exchange import MESSAGES
+from .wire import ADMIN_SPACE as ADMIN
 
 ROUTER, CLIENT = "ros-router", "ros"
 #: what an agent publishes under its own namespace, and what it subscribes to there
@@ -49,13 +50,19 @@ def ros_acl(agent_ids: Sequence[str], domain: int = 0) -> dict[str, Any]:
     """The router's ``access_control`` section (see the module docstring)."""
     d = int(domain)
     rules: list[dict[str, Any]] = [
-        {"id": "send", "permission": "allow", "flows": ["egress"], "messages": list(MESSAGES), "key_exprs": ["**"]},
+        {  # wildcards never match a chunk starting with @: the graph and the advanced publishers' keys by name
+            "id": "send",
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": list(MESSAGES),
+            "key_exprs": ["**", f"{ADMIN}/{d}/**", "**/@adv/**"],
+        },
         {
             "id": "graph",
             "permission": "allow",
             "flows": ["ingress"],
             "messages": GRAPH,
-            "key_exprs": [f"@ros2_lv/{d}/**"],
+            "key_exprs": [f"{ADMIN}/{d}/**"],
         },
         {
             "id": "ros-inputs",
@@ -69,14 +76,14 @@ def ros_acl(agent_ids: Sequence[str], domain: int = 0) -> dict[str, Any]:
             "permission": "allow",
             "flows": ["ingress"],
             "messages": GRAPH + ["declare_subscriber", "query"],  # liveliness too: advanced subscribers' tokens
-            "key_exprs": [f"{d}/**"],
+            "key_exprs": [f"{d}/**", f"{d}/**/@adv/**"],
         },
         {
             "id": "fleet-shared",
             "permission": "allow",
             "flows": ["ingress"],
             "messages": ["put", "declare_queryable", "reply", "liveliness_token"],
-            "key_exprs": [f"{d}/tf/**", f"{d}/drmpc/markers/**"],
+            "key_exprs": [f"{d}/tf/**", f"{d}/drmpc/markers/**", f"{d}/drmpc/markers/**/@adv/**"],
         },
     ]
     subjects: list[dict[str, Any]] = [{"id": CLIENT, "cert_common_names": [CLIENT]}]
@@ -104,7 +111,7 @@ def ros_acl(agent_ids: Sequence[str], domain: int = 0) -> dict[str, Any]:
                 "permission": "allow",
                 "flows": ["ingress"],
                 "messages": ["liveliness_token"],
-                "key_exprs": [f"@ros2_lv/{d}/*/*/*/*/*/%{a}/**"],
+                "key_exprs": [f"{ADMIN}/{d}/*/*/*/*/*/%{a}/**"],
             },
         ]
         subjects.append({"id": a, "cert_common_names": [a]})
