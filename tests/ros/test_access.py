@@ -1,6 +1,8 @@
 """drmpc zenoh-config --tls --ros: the ROS 2 side through a router with mutual TLS and access rules. An agent's
-pose reaches a ROS node; a pose forged under that agent's key by a ROS node or by another agent does not; a
-goal from a ROS node reaches the agent; a session without a certificate of the ROS CA cannot connect."""
+pose and its graph tokens reach a ROS node; a pose forged under that agent's key by a ROS node or by another
+agent does not, nor a token another agent declares in its namespace; a goal from a ROS node reaches the agent;
+a session without a certificate of the ROS CA cannot connect. The control (the same without the rules) lets
+every forgery through."""
 
 from __future__ import annotations
 
@@ -60,6 +62,10 @@ def test_ros_access_rules(tmp_path, rules):
         rogue = zenoh.open(zenoh.Config.from_file(str(ros / "a2.json5")))
         key = wire.data_key(0, "/a1/pose", POSE, TS.hash_rihs01(POSE))
         rogue.put(key, messages.encode(forged), attachment=wire.encode_attachment(1, time.time_ns(), bytes(16)))
+        # tokens: a2 announces a node in its own namespace (allowed) and one in a1's (refused by the rules)
+        rz = str(rogue.info.zid())
+        own = rogue.liveliness().declare_token(wire.node_token(0, rz, 0, "/a2", "drmpc"))
+        fake = rogue.liveliness().declare_token(wire.node_token(0, rz, 1, "/a1", "forged"))
         # a goal from the ROS node reaches a1 (counted on arrival)
         forger.publisher("/a1/goal_pose", POSE)(messages.pose_stamped(4.0, 4.5, 0.0, time.time_ns()))
         assert client.wait(lambda: node.ros.received["goal"] == 1, 10.0)
@@ -68,6 +74,12 @@ def test_ros_access_rules(tmp_path, rules):
         time.sleep(0.5)
         xs = sorted(s["msg"].pose.position.x for s in client.samples["/a1/pose"])
         assert xs == ([x[0], x[0]] if rules else [x[0], x[0], 9.0, 9.0]), xs  # with the rules: neither forgery
+        nodes = client.entities("NN", ever=True)
+        assert "/a1/drmpc" in nodes and "/a2/drmpc" in nodes  # the graph passes the router (its @ros2_lv keys)
+        assert ("/a1/forged" in nodes) is (not rules), sorted(nodes)
+        assert "/a1/pose" in client.entities("MP", ever=True)
+        own.undeclare()
+        fake.undeclare()
         # without a certificate of the ROS CA nothing connects
         plain = zenoh.Config()
         plain.insert_json5("mode", '"peer"')
