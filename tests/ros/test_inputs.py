@@ -17,12 +17,21 @@ pytest.importorskip("rosbags", reason='needs the ros extra: pip install "drmpc[r
 
 from rmw_listener import TS, RmwListener  # noqa: E402
 
+from builders import ROBOT  # noqa: E402
 from drmpc.core import step_np  # noqa: E402
 from drmpc.exchange import MemoryHub  # noqa: E402
 from drmpc.report import summarize  # noqa: E402
 from drmpc.ros import RosBridge  # noqa: E402
 from drmpc.run import AgentNode, Recorder, prepare_initial  # noqa: E402
-from drmpc.scenario import load_scenario  # noqa: E402
+from drmpc.scenario import (  # noqa: E402
+    AgentSpec,
+    ControllerSpec,
+    DisturbanceSpec,
+    ObstacleSpec,
+    Scenario,
+    TerminalSpec,
+    load_scenario,
+)
 
 POSE, ODOM, TWIST = "geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped"
 T_ = TS.types
@@ -53,6 +62,35 @@ def odom_msg(axle: np.ndarray, theta: float, ns: int):
         pose=T_["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
         twist=T_["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=np.zeros(36)),
     )
+
+
+def run_team(sc, router: str, helpers: list) -> tuple[list[AgentNode], object]:
+    """Every agent of ``sc`` in a thread (in-process bus, each with its ROS side on ``router``), the recorder
+    here, and the ``helpers`` (ROS 2 nodes) in threads; returns the nodes and the run's log."""
+    hub = MemoryHub()
+    rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc), run_id="ros")
+    rec.start()
+    nodes = [AgentNode(sc, a, hub.connect(a), ros=RosBridge(a, router=router)) for a in sc.agent_ids]
+    errors: list[BaseException] = []
+
+    def go(node: AgentNode) -> None:
+        try:
+            node.start()
+            node.run()
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+        finally:
+            node.close()
+
+    threads = [threading.Thread(target=go, args=(n,), daemon=True) for n in nodes]
+    threads += [threading.Thread(target=f, daemon=True) for f in helpers]
+    for th in threads:
+        th.start()
+    rec.collect(240)
+    for th in threads:
+        th.join(timeout=30)
+    assert not errors, errors
+    return nodes, rec.runlog()
 
 
 def test_goal_pose_moves_the_goal_safely_bad_ones_are_dropped_and_odometry_is_the_measured_state(ros_router):
@@ -103,31 +141,8 @@ def test_goal_pose_moves_the_goal_safely_bad_ones_are_dropped_and_odometry_is_th
         goal2(b"\x00\x00\x00\x00" + bytes(100))  # big-endian CDR header
         wrong_type(odom_msg(np.zeros(2), 0.0, now))
 
-    hub = MemoryHub()
-    rec = Recorder(sc, hub.connect("recorder"), prepare_initial(sc), run_id="ros")
-    rec.start()
-    nodes = [AgentNode(sc, a, hub.connect(a), ros=RosBridge(a, router=ros_router)) for a in sc.agent_ids]
-    errors: list[BaseException] = []
-
-    def go(node: AgentNode) -> None:
-        try:
-            node.start()
-            node.run()
-        except BaseException as exc:  # pragma: no cover - reported below
-            errors.append(exc)
-        finally:
-            node.close()
-
-    threads = [threading.Thread(target=go, args=(n,), daemon=True) for n in nodes]
-    threads += [threading.Thread(target=f, daemon=True) for f in (base, operator)]
-    for th in threads:
-        th.start()
-    rec.collect(240)
-    for th in threads:
-        th.join(timeout=30)
+    nodes, log = run_team(sc, ros_router, [base, operator])
     ros.close()
-    assert not errors, errors
-    log = rec.runlog()
     summary = summarize(log)
     assert summary["verdict"] == "safe"
     kinds = [(e["agent"], e["kind"]) for e in log.events]
@@ -160,3 +175,52 @@ def test_goal_pose_moves_the_goal_safely_bad_ones_are_dropped_and_odometry_is_th
         by = {s["seq"]: s["msg"].twist for s in ros.samples[f"/{a}/cmd_vel"]}
         got = np.array([[by[t + 1].linear.x, by[t + 1].angular.z] for t in range(sc.steps)])
         assert np.allclose(got, log.inputs[i], atol=1e-12)
+
+
+def hold_scene(steps: int) -> Scenario:
+    """Two robots with goals 12 m away (beyond the horizon's reach: the hold mode, routing on by auto)."""
+    return Scenario(
+        name="hold-ros",
+        dt=0.2,
+        horizon=20,
+        steps=steps,
+        seed=3,
+        workspace=(-8.0, 8.0, -8.0, 8.0),
+        disturbance=DisturbanceSpec(position=0.0016667, heading=0.00066667),
+        robot=ROBOT,
+        agents=(
+            AgentSpec(id="a", start=(-6.0, 0.0, 0.0), goal=(6.0, 0.0), robot=ROBOT),
+            AgentSpec(id="b", start=(0.0, -6.0, 1.5708), goal=(0.0, 6.0), robot=ROBOT),
+        ),
+        obstacles=(ObstacleSpec(id="pillar", vertices=((2.5, 1.0), (3.5, 1.0), (3.5, 2.0), (2.5, 2.0))),),
+        controller=ControllerSpec(terminal=TerminalSpec(mode="hold"), solve_budget=None),
+    )
+
+
+def test_in_the_hold_mode_a_goal_over_ros_moves_the_reference_and_the_run_stays_safe(ros_router):
+    sc = hold_scene(steps=25)
+    new_goal = np.array([-3.0, -4.0])  # a starts at (-6, 0) heading east to (6, 0): this one is to its right
+    ros = RmwListener(ros_router)
+    ros.subscribe("/a/pose", POSE)
+    goal = ros.publisher("/a/goal_pose", POSE)
+
+    def operator() -> None:
+        ros.wait(lambda: len(ros.samples["/a/pose"]) >= 2, 60)
+        goal(pose_msg(*new_goal, time.time_ns()))
+
+    nodes, log = run_team(sc, ros_router, [operator])
+    ros.close()
+    a = nodes[0].agent
+    assert a.hold_mode and a.router is not None
+    kinds = [(e["kind"], e["step"]) for e in log.events if e["agent"] == "a"]
+    t_goal = next(t for k, t in kinds if k == "ros_goal")
+    assert [t for k, t in kinds if k == "goal_applied"] == [t_goal], kinds  # at once: the candidate ignores goals
+    assert np.array_equal(a.p.goal, new_goal) and np.array_equal(a.router.goal, new_goal)
+    route = a.router.route  # the route to the new goal: the cost's reference follows it
+    assert route is not None and np.allclose(route.at(route.length), new_goal, atol=1e-9)
+    summary = summarize(log)
+    assert summary["verdict"] == "safe" and summary["fallbacks"] == 0, summary
+    # a turned toward the new goal: closer to it at the end than when it came, and off its old course, right
+    x = log.states[0]
+    assert np.linalg.norm(x[-1, :2] - new_goal) < np.linalg.norm(x[t_goal, :2] - new_goal) - 0.3, x[-1]
+    assert x[-1, 1] < x[t_goal, 1] - 0.1, x[-1]

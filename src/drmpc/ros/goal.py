@@ -17,6 +17,12 @@ as it can prove safe:
    holds with the moved goal (conditions 1-4 do not depend on where the goal is; 5 was just checked);
 3. if none passes, the goal stays where it is this step (``goal_blocked``) and is tried again next step.
 
+In the hold terminal mode the terminal centre is the plan's own hold point h, not the goal, so the candidate
+does not depend on the goal and the first fraction passes: the goal (with routing on, the route to it) is
+only the cost reference from that step on, and safety and recursive feasibility hold as in theory.md §8
+whatever it is. Condition 5 is still asked of a requested goal (conservative there: the goal's region is where
+the robot comes to rest).
+
 The applied plan never leaves the compatibility bound of the plan the neighbours were told, so a goal
 change never surprises them. Known gap: condition 5 against a neighbour's terminal region uses that
 neighbour's scenario goal; two neighbours re-targeted at once are each checked against the other's old goal.
@@ -78,6 +84,18 @@ class GoalSteer:
         self.target = goal.copy()
         return None
 
+    def retarget_route(self, goal: np.ndarray, x: np.ndarray) -> None:
+        """With routing on (``controller.route``; ``auto`` turns it on in the hold mode for a far goal) the cost
+        tracks the route's carrot, and the route was planned to the old goal: plan it anew from the robot to
+        ``goal`` (:class:`drmpc.agents.Router`; when none exists the reference is the goal itself and the router
+        tries again each step). The constraints never use the reference, so this changes no guarantee."""
+        router = getattr(self.agent, "router", None)
+        if router is None:
+            return
+        router.goal = np.asarray(goal, float).copy()
+        router.route = None
+        router.plan(np.asarray(x, float)[:2], reason="goal from ROS")
+
     # ------------------------------------------------------------------------------------- each step
     def step(self, measured: np.ndarray, plans: dict[str, Any]) -> dict[str, Any] | None:
         """Before the solve: move the goal as far toward the target as is verified safe (see above).
@@ -102,6 +120,7 @@ class GoalSteer:
                 reached = lam == 1.0
                 if reached:
                     self.target = None
+                self.retarget_route(g, x)
                 return {"kind": "goal_applied" if reached else "goal_moved", "goal": g, "fraction": lam}
             a.p = old
         return {"kind": "goal_blocked", "goal": g0}
