@@ -28,6 +28,7 @@ from rmw_listener import TS, RmwListener, dds_name  # noqa: E402
 from drmpc.cli import main  # noqa: E402
 from drmpc.log import read_plans_csv, read_trajectory_csv  # noqa: E402
 from drmpc.ros import messages, wire  # noqa: E402
+from drmpc.ros.xxh3 import gid as xxh3_gid  # noqa: E402
 from drmpc.run.distributed.launch import free_ports  # noqa: E402
 
 zenoh = pytest.importorskip("zenoh")
@@ -79,6 +80,7 @@ def test_launch_paper_ros_is_seen_by_an_rmw_zenoh_subscriber(tmp_path):
     assert not ros.rejected_tokens
     assert sum(ros.no_attachment.values()) == 0 and sum(ros.bad_attachment.values()) == 0
     gids = set()
+    tokens = {e["topic"]: key for key, e in ros.seen.items() if e["kind"] == "MP"}
     for i, a in enumerate(ids):
         for topic, kind in ((f"/{a}/pose", POSE), (f"/{a}/plan", PATH), (f"/{a}/cmd_vel", TWIST)):
             # the graph (tokens) names the topic with the DDS type and rosbags' hash; its data key is ours
@@ -89,7 +91,8 @@ def test_launch_paper_ros_is_seen_by_an_rmw_zenoh_subscriber(tmp_path):
             assert f"{ent['domain']}/{ent['topic'].strip('/')}/{ent['type']}/{ent['hash']}" == ros.keys[topic]
             got = ros.samples[topic]
             assert sorted(s["seq"] for s in got) == list(range(1, T + 1)), topic  # every step, seq from 1
-            assert len({s["gid"] for s in got}) == 1
+            # one GID per publisher: rmw_zenoh's, the XXH3-128 of its token (what the graph reports as endpoint_gid)
+            assert {s["gid"] for s in got} == {xxh3_gid(tokens[topic])}, topic
             gids |= {s["gid"] for s in got}
         by = {s["seq"]: s["msg"] for s in ros.samples[f"/{a}/pose"]}
         for t in range(T):

@@ -16,16 +16,17 @@ rmw_zenoh's design document (``docs/design.md``) and sources (``liveliness_utils
   publisher), int64 source time in ns, the length 16 as one LEB128 byte (``0x10``), the 16-byte GID.
   rmw_zenoh's subscriber drops a sample without one.
 
-rmw_zenoh derives an entity's GID from an XXH3-128 hash of its token; any 16 bytes unique per publisher
-serve a subscriber (it only copies them into ``message_info.publisher_gid``), so :func:`entity_gid` uses
-BLAKE2b-128 of the token (no extra dependency).
+An entity's GID is rmw_zenoh's: the XXH3-128 hash of its token (:mod:`drmpc.ros.xxh3`). A subscriber copies
+the attachment's GID into ``message_info.publisher_gid`` and tracks sequence gaps per GID; the graph reports
+the hash of the token as ``endpoint_gid``; with the same hash the two agree, as for a publisher on rmw_zenoh.
 """
 
 from __future__ import annotations
 
-import hashlib
 import struct
 from dataclasses import dataclass
+
+from .xxh3 import gid
 
 #: the hermetic admin space of rmw_zenoh's liveliness tokens
 ADMIN_SPACE = "@ros2_lv"
@@ -111,8 +112,8 @@ def entity_token(
 
 
 def entity_gid(token: str) -> bytes:
-    """16 bytes naming the entity of ``token`` (see the module docstring)."""
-    return hashlib.blake2b(token.encode(), digest_size=GID_SIZE).digest()
+    """The GID of the entity of ``token``, as rmw_zenoh computes it (see the module docstring)."""
+    return gid(token)
 
 
 def encode_attachment(sequence: int, source_ns: int, gid: bytes) -> bytes:
