@@ -131,10 +131,17 @@ def test_launch_ros_under_the_runs_tls_with_foxglove(tmp_path):
     runner.start()
     ros_dir = out / "ros"
     t_end = time.time() + 60
-    while not (ros_dir / "a2.key").is_file() and runner.is_alive() and time.time() < t_end:
+    # the launcher writes the keys, then the configurations (the agents' last), deletes the CA's key, then listens
+    while not ((ros_dir / "a4.json5").is_file() and not (ros_dir / "ca.key").exists()) and time.time() < t_end:
         time.sleep(0.05)
     assert (ros_dir / "client.json5").is_file() and not (ros_dir / "ca.key").exists()  # nothing more is signed
-    ros = RmwListener(None, config=str(ros_dir / "client.json5"))  # the operator's ROS 2 node
+    ros = None
+    while ros is None and time.time() < t_end:  # a Zenoh client fails to open until its router listens
+        try:
+            ros = RmwListener(None, config=str(ros_dir / "client.json5"))  # the operator's ROS 2 node
+        except zenoh.ZError:
+            time.sleep(0.1)
+    assert ros is not None and runner.is_alive()
     rogue = zenoh.open(zenoh.Config.from_file(str(ros_dir / "a2.json5")))  # agent a2's credentials
     forged = 0
     try:
