@@ -125,3 +125,16 @@ def test_the_server_advertises_the_ros_channels_on_loopback():
         assert ch.get("schemaEncoding") == "ros2msg"
     finally:
         view.close()
+
+
+def test_a_record_the_view_cannot_show_is_counted_and_does_not_raise():
+    sc = replace(load_scenario("paper"), steps=1)
+    view = LiveView(sc, derive_params(sc)[0], port=0)
+    try:
+        view.record("a1", 0, {"X": np.zeros((3, 3)), "u": [0.0]})  # a 1-element input: cmd_vel cannot be built
+        assert view.failed == 1 and view.first_failure.startswith("a1@0: ")
+        before = view.logged
+        view.record("a1", 0, {"X": np.zeros((sc.horizon + 1, 3)), "u": [0.1, 0.0]})
+        assert view.failed == 1 and view.logged - before == 6  # pose, plan, body, cmd_vel, tf, markers
+    finally:
+        view.close()

@@ -248,6 +248,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+            if live.failed:
+                print(f"  Foxglove: {live.failed} records not shown (first: {live.first_failure})")
         if router is not None:
             router.close()
 

@@ -68,6 +68,8 @@ class LiveView:
         self.channels: dict[str, Any] = {}
         self.outlines = [mitre_directions(p.body.vertices) for p in params]
         self.logged = 0
+        self.failed = 0  # records :meth:`record` could not log (it never raises into the recorder)
+        self.first_failure: str | None = None
         self._obstacles = None
 
     def _log(self, topic: str, msg: Any, ns: int) -> None:
@@ -123,8 +125,12 @@ class LiveView:
         obstacles) go out as one ``/drmpc/markers`` array per agent and step, as each agent's ``--ros`` bridge
         publishes them."""
         ns = int(t) * self.dt_ns
-        markers = self._agent(self.ids.index(agent_id), tree["X"], tree["u"], ns)
-        self._log("/drmpc/markers", m.marker_array([*markers, self._obstacle_marker(ns)]), ns)
+        try:
+            markers = self._agent(self.ids.index(agent_id), tree["X"], tree["u"], ns)
+            self._log("/drmpc/markers", m.marker_array([*markers, self._obstacle_marker(ns)]), ns)
+        except Exception as exc:  # noqa: BLE001 - the view never stops the run: counted, the first one kept
+            self.failed += 1
+            self.first_failure = self.first_failure or f"{agent_id}@{t}: {type(exc).__name__}: {exc}"
 
     def chain(self, progress: Any) -> Any:
         """A ``progress`` callback for :func:`drmpc.run.run` (called with the number of steps done) that calls
