@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from builders import make_scenario, random_convex
-from drmpc.core import point_polygon_distance, polygon_distance
+from drmpc.core import point_polygon_distance, polygon_distance, step_np
 from drmpc.design import (
     HOLD_PAD,
     closest_point,
@@ -28,6 +28,7 @@ from drmpc.design import (
     hold_rows,
     hold_size,
     hold_step,
+    kappa_np,
     obstacle_clearance,
     obstacle_row,
     pack_rows,
@@ -35,6 +36,8 @@ from drmpc.design import (
     spread_row,
     start_clearance,
 )
+from drmpc.design.hold import HOLD_TAIL, tail_radius
+from drmpc.design.params import agent_tubes
 from drmpc.scenario import ObstacleSpec, TerminalSpec
 
 coord = st.floats(-5.0, 5.0, allow_nan=False)
@@ -244,3 +247,39 @@ def test_an_obstacle_on_the_start_is_refused():
     sc, params, report = _hold_params(obstacles=obstacles)
     bad = [c for c in report.failed() if c.id == "5h"]
     assert [c.agent for c in bad] == ["a1"] and "obstacle near" in bad[0].detail
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds)
+def test_the_tail_radius_lets_the_tail_advance_and_keeps_the_hold_step(seed):
+    """theory.md §8, "The tail's speed": with the hold mode's eps_p(N) >= tail_radius, a new last head point
+    within eps_p(N) of the candidate's exact kappa step (from any stage-N state within beta + d of h, any
+    heading) can lie dt HOLD_TAIL v_max ahead of the old one when h is ahead, and a new hold point within
+    beta of it is within Delta_i (hold_step) of h: the culling argument holds at the faster tail. And s(N) is
+    m(1) + sum e(l) with the larger e(N) (the margins the neighbours use grow with it)."""
+    sc, params, _ = _hold_params()
+    p = params[0]
+    dt = sc.dt
+    d = float(agent_tubes(sc, "robust")[0].true_tube.d_p[-1])  # the candidate's deviation at stage N
+    assert p.eps_p[-1] >= tail_radius(p.v_max, p.k_f, p.beta, d, dt) - 1e-12
+    assert p.eps_p[-1] > p.eps_p[-2]  # the tail radius is stage N's only
+    e = np.asarray(p.eps_p, float) + p.rho * np.asarray(p.eps_theta, float)
+    e[0] = 0.0
+    assert p.s[-1] == pytest.approx(p.m[1] + float(np.sum(e[1:])), abs=1e-9)
+    rng = np.random.default_rng(seed)
+    h = rng.uniform(-3, 3, 2)
+    t = _unit(rng)  # direction of travel
+    # the old last state: beta + d behind h along t, heading along t (h ahead): the fastest kappa step
+    X = np.array([*(h - (p.beta + d) * t), float(np.arctan2(t[1], t[0]))])
+    Xk = step_np(p.model, X, kappa_np(X, h, p.k_f, p.ell), p.ell, dt)
+    ahead = float((Xk[:2] - X[:2]) @ t) + p.eps_p[-1]  # the farthest compatible new tail along t
+    assert ahead >= dt * HOLD_TAIL * p.v_max - 1e-9
+    assert ahead <= dt * p.v_max + 1e-9  # and an input in U reaches it: dt v_max per step at most
+    # any state within beta + d of h, any heading: kappa step, then a compatible tail, then a hold point
+    for _ in range(20):
+        X = np.array([*(h + (p.beta + d) * np.sqrt(rng.uniform()) * _unit(rng)), rng.uniform(-np.pi, np.pi)])
+        Xk = step_np(p.model, X, kappa_np(X, h, p.k_f, p.ell), p.ell, dt)
+        assert np.linalg.norm(Xk[:2] - h) <= p.beta + 1e-9  # condition 2: the candidate's tail is in the disc
+        tail = Xk[:2] + p.eps_p[-1] * np.sqrt(rng.uniform()) * _unit(rng)
+        h_new = tail + p.beta * np.sqrt(rng.uniform()) * _unit(rng)
+        assert np.linalg.norm(h_new - h) <= hold_step(p) + 1e-9

@@ -10,7 +10,9 @@ hold points h_hat so that the candidate (h = h_hat) satisfies it and all agents 
 * :func:`spread_row`: the row against a neighbour known only to hold within a disc (late or lost);
 * :func:`obstacle_row`: the supporting half-plane at the closest point of the obstacle;
 * :func:`hold_rows`: all of them for one agent, culled exactly (a row whose slack at h_hat exceeds
-  :func:`hold_step` cannot bind) and padded to a fixed count with inert rows 0 . h >= -1.
+  :func:`hold_step` cannot bind) and padded to a fixed count with inert rows 0 . h >= -1;
+* :func:`tail_radius`: the stage-N compatibility radius that lets a hold plan's tail advance at
+  ``HOLD_TAIL`` x v_max instead of kappa's admissible speed (docs/theory.md §8, "The tail's speed").
 
 Pure numpy; nothing here solves anything.
 """
@@ -31,6 +33,9 @@ HOLD_PAD = 1e-4
 STEP_TOL = 1e-6
 #: hold-row counts a shape is built for (the smallest that fits is used)
 HOLD_SIZES = (4, 8, 16, 32, 64, 128)
+#: the hold mode's auto eps_p(N) lets the plan's tail advance at this fraction of v_max per second
+#: (:func:`tail_radius`); kappa alone moves it at k_f (beta + d) <= c_adm = min(v_max, ell omega_max)
+HOLD_TAIL = 0.8
 
 
 def hold_radius(p: AgentParams) -> float:
@@ -62,6 +67,15 @@ def hold_step(p: AgentParams) -> float:
     h_i (terminal row) and within eps_p(N) of the announced one (compatibility), which is within beta_i of
     h_hat_i (condition 2, nominal kappa step), so ||h_i - h_hat_i|| <= 2 beta_i + eps_p(N)."""
     return 2.0 * float(p.beta) + float(p.eps_p[-1]) + STEP_TOL
+
+
+def tail_radius(v_max: float, k_f: float, beta: float, d: float, dt: float, tail: float = HOLD_TAIL) -> float:
+    """The stage-N compatibility radius eps_p(N) the hold mode asks for (at least; condition 1's need may be
+    larger): dt (tail v_max - k_f (beta + d)), 0 when kappa alone is that fast. The new plan's last head point
+    may then lie eps_p(N) beyond the candidate's kappa step, which moves at most dt k_f (beta + d): the tail
+    advances up to dt tail v_max per step. Condition 1 asks only eps_p(N) >= its need, so any larger radius
+    keeps every guarantee; what it costs is s(N) (one e(N) more, so D_ij and Delta_i grow by the same)."""
+    return float(max(0.0, float(dt) * (float(tail) * float(v_max) - float(k_f) * (float(beta) + float(d)))))
 
 
 def closest_point(x: np.ndarray, V: np.ndarray) -> tuple[float, np.ndarray]:

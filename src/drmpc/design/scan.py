@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..scenario import Scenario, neighbour_graph
+from .hold import tail_radius
 from .params import (
     BETA_MIN_ROUNDS,
     FIXED_POINT_ROUNDS,
@@ -238,6 +239,8 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
                     if not b >= low:
                         b, src = (low, "hold") if low <= cap else (cap, "admissibility")
             e = compatibility(comp, compatibility_min(a, float(k_f), b, dt))
+            if comp.auto:  # the tail's speed (design.hold.tail_radius); given numbers win
+                e[0][-1] = max(float(e[0][-1]), tail_radius(a.spec.robot.v_max, float(k_f), b, d, dt))
             per_kind.append(TerminalChoice(float(k_f), b, e[0], e[1], src, float(k_f)))
         choices = [per_kind[w] for w in which]
         miss, what = choice_miss(scenario, reps, per_kind)
