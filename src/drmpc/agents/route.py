@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..core import Polytope
-from ..design import AgentParams
+from ..design import AgentParams, closest_point, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
 from .roadmap import Route, blocked, grown_set, plan_route, route_levels
@@ -70,6 +70,16 @@ GOAL_ZONE = 0.3
 JITTER = 30.0
 #: the carrot's line-of-sight test samples the route this many times over L
 SIGHT_SAMPLES = 48
+#: yielding: a meeting with a neighbour earlier in the agent list is a stretch of YIELD_WINDOW metres of each
+#: route ahead (from the plans' ends) coming within D_ij + YIELD_PAD; the yield point is searched on
+#: YIELD_RINGS x YIELD_RAYS points about the plan's end; the yield ends when the neighbour's plan end is
+#: YIELD_PASS x D_ij past the point of its route nearest the yield point, or after YIELD_SECONDS
+YIELD_WINDOW = 0.5
+YIELD_PAD = 0.1
+YIELD_RINGS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+YIELD_RAYS = 24
+YIELD_PASS = 0.25
+YIELD_SECONDS = 20.0
 
 
 @dataclass(frozen=True)
@@ -129,6 +139,16 @@ class _Neighbour:
     velocity: np.ndarray  # of its announced head point over the first step
 
 
+@dataclass
+class _Yield:
+    """A yield in progress: to neighbour ``jid``, at ``point`` (None: wait where the plan ends, ``anchor``)."""
+
+    jid: str
+    point: np.ndarray | None
+    anchor: np.ndarray  # the point whose nearest point on j's route j must pass
+    until: int  # last step of the yield
+
+
 class ProgressMonitor:
     """Stall detection: over every ``window`` steps the distance to go must drop by ``min_progress``."""
 
@@ -179,6 +199,17 @@ class Router:
         self.stalls = 0
         self.replans = 0
         self.last: dict[str, Any] = {}
+        # yielding (priority): the others' goals, route radii and hold distances, their routes as seen from here
+        self.R_obs = obstacle_clearance(p, self.d_min)
+        self.box = hold_box(p, scenario.workspace)
+        self.D = {q.id: hold_distance(p, q, self.d_min) for q in params if q.id != p.id}
+        self.goal_of = {q.id: np.asarray(q.goal, float) for q in params}
+        self.levels_of = {q.id: route_levels(q, self.d_min) for q in params}
+        self.others: dict[str, list[Any]] = {}  # id -> [Route, arc length of its plan's end]
+        self.yielding: _Yield | None = None
+        self.yield_steps = max(1, int(np.ceil(YIELD_SECONDS / self.dt - 1e-9)))
+        self.yields = 0
+        self.passed: dict[str, int] = {}  # the step each neighbour passed this yielding agent
         self.plan(np.asarray(p.start[:2], float), reason="start")
 
     # ---------------------------------------------------------------------------------------------- route
@@ -310,6 +341,126 @@ class Router:
                     return q
         return None
 
+    # ------------------------------------------------------------------------------------------ yielding
+    def other_route(self, jid: str, lead: np.ndarray) -> tuple[Route, float] | None:
+        """Neighbour ``jid``'s route as this agent sees it (planned with its radii from its plan's end ``lead``
+        to its goal; planned again when the plan's end is more than ``OFF_ROUTE`` growth radii off it) and the
+        arc length of ``lead`` on it (never backwards)."""
+        entry = self.others.get(jid)
+        if entry is not None:
+            R, s0 = entry
+            s, dist = R.project(lead, s0, s0 + 2 * self.cfg.lookahead)
+            if dist <= OFF_ROUTE * R.inflation:
+                entry[1] = max(s0, s)
+                return R, entry[1]
+        R = plan_route(lead, self.goal_of[jid], self.obstacles, self.levels_of[jid], self.workspace)
+        if R is None:
+            return None
+        self.others[jid] = [R, 0.0]
+        return R, 0.0
+
+    def meets(self, mine: Route, s_i: float, other: Route, s_j: float, D: float) -> bool:
+        """True when the next ``YIELD_WINDOW`` metres of the two routes (from the plans' ends) come within
+        D + ``YIELD_PAD`` of each other: the hold points would meet there."""
+        q = mine.points_at(np.linspace(s_i, s_i + YIELD_WINDOW, 13))
+        return any(other.distance_to(y, s_j, s_j + YIELD_WINDOW) < D + YIELD_PAD for y in q)
+
+    def yield_point(
+        self,
+        lead: np.ndarray,
+        heading: np.ndarray,
+        avoid: list[tuple[Route, float, float]],
+        others: list[tuple[np.ndarray, float]],
+        polys: list[Polytope],
+        mine: Route | None = None,
+    ) -> np.ndarray | None:
+        """The yield point: the nearest point to ``lead`` (rings of ``YIELD_RINGS``, the right of ``heading``
+        first within a ring) that a hold point may take (inside the hold box, R_obs + pad from every obstacle,
+        in sight of ``lead``), D + pad from the rest of every route in ``avoid`` (route, arc length, D) and D
+        from the other neighbours' plan ends ``others`` (point, D); within a ring the point farthest along the
+        own route ``mine`` wins, then the one nearest the right of ``heading``; None when there is none."""
+        x0, x1, y0, y1 = self.box
+        right = float(np.arctan2(heading[1], heading[0])) - np.pi / 2
+        for r in YIELD_RINGS:
+            best: tuple[float, np.ndarray] | None = None
+            for k in range(YIELD_RAYS if r > 0 else 1):
+                a = 2 * np.pi * k / YIELD_RAYS
+                q = lead + r * np.array([np.cos(a), np.sin(a)])
+                if not (x0 <= q[0] <= x1 and y0 <= q[1] <= y1):
+                    continue
+                if any(closest_point(q, O.vertices)[0] < self.R_obs + YIELD_PAD for O in self.obstacles):
+                    continue
+                if any(R.distance_to(q, s_j) < D + YIELD_PAD for R, s_j, D in avoid):
+                    continue
+                if any(float(np.linalg.norm(q - c)) < D for c, D in others):
+                    continue
+                if r > 0 and blocked(lead, q, polys)[0]:
+                    continue
+                # most progress along the own route first, then the right-hand side
+                score = -(mine.project(q)[0] if mine is not None else 0.0) + 0.2 * (1.0 - float(np.cos(a - right)))
+                if best is None or score < best[0]:
+                    best = (score, q)
+            if best is not None:
+                return best[1]
+        return None
+
+    def yield_reference(
+        self, t: int, x: np.ndarray, lead: np.ndarray, s_lead: float, plans: dict[str, AssumedPlan], polys: list
+    ) -> np.ndarray | None:
+        """Priority with yielding: the reference while this agent yields to a neighbour earlier in the agent
+        list whose route it meets (the module docstring), else None."""
+        leads = {
+            jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id and jid in self.D
+        }
+        y = self.yielding
+        if y is not None:
+            got = self.other_route(y.jid, leads[y.jid]) if y.jid in leads else None
+            done = got is None or t > y.until
+            if got is not None and not done:
+                R_j, s_j = got
+                s_star = R_j.project(y.anchor)[0]
+                done = s_j >= min(s_star + YIELD_PASS * self.D[y.jid], R_j.length - 1e-9)
+            if not done:
+                q = y.point if y.point is not None else y.anchor
+                self.last.update(mode="yield", ref=q.copy(), to=y.jid)
+                self.monitor.reset()
+                return q.copy()
+            self.yielding = None
+            self.passed[y.jid] = t
+            self._event("yield_end", f"{y.jid} passed" if t <= y.until else f"{y.jid}: time out")
+            self.plan(x, reason="after yielding")
+            self.monitor.reset()
+            return None
+        R = self.route
+        assert R is not None
+        meet = []
+        for jid, lj in sorted(leads.items(), key=lambda kv: self.rank.get(kv[0], 0)):
+            if self.rank.get(jid, len(self.rank)) >= self.index:
+                continue
+            if t - self.passed.get(jid, -self.yield_steps) < self.yield_steps:
+                continue  # it passed this agent a moment ago: do not yield to it again at once
+            if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
+                continue  # it holds at its goal: a still neighbour, the route goes around it
+            got = self.other_route(jid, lj)
+            if got is not None and self.meets(R, s_lead, got[0], got[1], self.D[jid]):
+                meet.append((jid, got))
+        if not meet:
+            return None
+        avoid = [(g[0], g[1], self.D[jid]) for jid, g in meet]
+        others = [(c, self.D[jid]) for jid, c in leads.items() if jid not in {m[0] for m in meet}]
+        ahead = R.at(min(s_lead + 0.5, R.length)) - R.at(s_lead)
+        heading = ahead if float(np.linalg.norm(ahead)) > 1e-9 else self.goal - x
+        q = self.yield_point(lead, heading, avoid, others, polys, R)
+        jid = meet[0][0]
+        self.yielding = _Yield(jid, q, (q if q is not None else lead).copy(), t + self.yield_steps)
+        self.yields += 1
+        where = f"yield point {np.round(q, 3).tolist()}" if q is not None else "waits (no free yield point)"
+        self._event("yield", f"to {jid}: {where}")
+        ref = q if q is not None else lead
+        self.last.update(mode="yield", ref=ref.copy(), to=jid)
+        self.monitor.reset()
+        return ref.copy()
+
     # ---------------------------------------------------------------------------------------- each step
     def reference(
         self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan], lead: np.ndarray | None = None
@@ -318,7 +469,9 @@ class Router:
         head point the robot's own plan ends at; when given, the progress monitor watches it instead of the
         robot (in the hold mode the plan's end leads and the robot follows it a horizon later, so a robot that
         starts from rest is not stalled while its plan moves on)."""
-        x = np.asarray(measured, float)[:2]
+        robot = np.asarray(measured, float)[:2]
+        # the plan's end leads in the hold mode: the route, the carrot's sight and the rules work from it
+        x = robot if lead is None else np.asarray(lead, float)[:2]
         self.last = {"t": int(t)}
         if self.route is None and not self.plan(x, reason="retry"):
             self.last["mode"] = "goal"
@@ -355,13 +508,23 @@ class Router:
             assert R is not None
         ref = self.carrot(x, polys)
         self.last.update(s_proj=self.s_proj, s_carrot=self.s_carrot, carrot=ref.copy())
-        ref = self.bias(x, ref, nbrs, polys)
+        head = x
+        s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
+        yielded = self.yield_reference(t, x, head, s_lead, plans, polys)
+        if yielded is not None:
+            return yielded
+        if self.route is not R:  # the yield ended and the route was planned again from here
+            R = self.route
+            assert R is not None
+            ref = self.carrot(x, polys)
+            s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
+        ref = self.bias(x, ref, [nb for nb in nbrs if self.rank.get(nb.id, -1) < self.index], polys)
         if lead is None:
             self.monitor.record(self.to_go(x))
         else:
-            s_lead, d_lead = R.project(np.asarray(lead, float)[:2], self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
             self.monitor.record(R.length - s_lead + d_lead)
-        if float(np.linalg.norm(x - self.goal)) > self.cfg.goal_zone and self.monitor.stalled():
+        far = min(float(np.linalg.norm(robot - self.goal)), float(np.linalg.norm(head - self.goal)))
+        if far > self.cfg.goal_zone and self.monitor.stalled():
             self.stalls += 1
             progress = f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
             self.monitor.reset()
