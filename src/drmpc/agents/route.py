@@ -41,9 +41,18 @@ from typing import Any
 import numpy as np
 
 from ..core import Polytope
-from ..design import AgentParams, closest_point, hold_box, hold_distance, obstacle_clearance
+from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
+from .meeting import (
+    crossing,
+    find_hub,
+    free_hold_point,
+    hub_radius,
+    meets,
+    roundabout,
+    yield_point,
+)
 from .roadmap import Route, blocked, grown_set, plan_route, route_levels
 
 #: lookahead L as a fraction of the horizon's reach N delta s_bar
@@ -70,15 +79,11 @@ GOAL_ZONE = 0.3
 JITTER = 30.0
 #: the carrot's line-of-sight test samples the route this many times over L
 SIGHT_SAMPLES = 48
-#: yielding: a meeting with a neighbour earlier in the agent list is a stretch of YIELD_WINDOW metres of each
-#: route ahead (from the plans' ends) coming within D_ij + YIELD_PAD; the yield point is searched on
-#: YIELD_RINGS x YIELD_RAYS points about the plan's end; the yield ends when the neighbour's plan end is
-#: YIELD_PASS x D_ij past the point of its route nearest the yield point, or after YIELD_SECONDS
-YIELD_WINDOW = 0.5
-YIELD_PAD = 0.1
-YIELD_RINGS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
-YIELD_RAYS = 24
+#: a yield ends when the neighbour's plan end is YIELD_PASS x D_ij past the point of its route nearest the
+#: yield point, or after YIELD_SECONDS (the geometry of meetings: :mod:`drmpc.agents.meeting`)
 YIELD_PASS = 0.25
+#: the carrot's lookahead (m) while on a roundabout's ring
+HUB_LOOKAHEAD = 1.0
 YIELD_SECONDS = 20.0
 
 
@@ -210,6 +215,10 @@ class Router:
         self.yield_steps = max(1, int(np.ceil(YIELD_SECONDS / self.dt - 1e-9)))
         self.yields = 0
         self.passed: dict[str, int] = {}  # the step each neighbour passed this yielding agent
+        #: the roundabout this agent drives around: (centre, radius, arc length where it leaves the ring)
+        self.hub: tuple[np.ndarray, float, float] | None = None
+        self.hub_checked = -(10**9)  # the step of the last hub search
+        self.hubs = 0
         self.plan(np.asarray(p.start[:2], float), reason="start")
 
     # ---------------------------------------------------------------------------------------------- route
@@ -224,7 +233,61 @@ class Router:
             self._event("route_replan", f"{reason}: {route.length:.2f} m at growth {route.inflation:.3f} m")
         self.route = route
         self.s_proj = self.s_carrot = 0.0
+        self.hub = None
         return True
+
+    def free_hold(self, q: np.ndarray) -> bool:
+        """q may be a hold point of this agent (hold box, R_obs from every obstacle)."""
+        return free_hold_point(q, self.box, self.obstacles, self.R_obs)
+
+    def hub_route(self, x: np.ndarray, centre: np.ndarray, radius: float) -> bool:
+        """Take the roundabout about ``centre`` (:func:`drmpc.agents.meeting.roundabout`) from x, when every
+        corner of its ring may hold a hold point and every leg is in sight; True when taken."""
+        pts = roundabout(x, self.goal, centre, radius)
+        ring = pts[1:-1]
+        if not all(self.free_hold(q) for q in ring):
+            return False
+        polys = self.sight_polys(x)
+        if bool(np.any(blocked(pts[:-1], pts[1:], polys))):
+            return False
+        route = Route(points=pts, inflation=self.cfg.levels[0], level=0)
+        self.route = route
+        self.s_proj = self.s_carrot = 0.0
+        self.hub = (np.asarray(centre, float).copy(), float(radius), float(route.arc[-2]))
+        return True
+
+    def find_hub(self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray]) -> None:
+        """The roundabout rule (module docstring): every ``window`` steps, the crossings of the neighbours'
+        routes with this one's; a group of them within a hold distance of each other (3 agents or more) is a
+        hub, driven around counter-clockwise on the ring where they all fit."""
+        if self.hub is not None or self.yielding is not None or t - self.hub_checked < self.cfg.window:
+            return
+        self.hub_checked = t
+        R = self.route
+        assert R is not None
+        points = {}
+        for jid, lj in leads.items():
+            if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
+                continue
+            got = self.other_route(jid, lj)
+            if got is None:
+                continue
+            c = crossing(R, s_lead, got[0], got[1], self.D[jid])
+            if c is not None:
+                points[jid] = c
+        if not points:
+            return
+        found = find_hub(points, max(self.D[j] for j in points))
+        if found is None:
+            return
+        centre, group = found
+        radius = max(hub_radius(len(group) + 1, max(self.D[j] for j in group)), 0.0)
+        if self.hub_route(x, centre, radius):
+            self.hubs += 1
+            self._event(
+                "hub",
+                f"roundabout about {np.round(centre, 3).tolist()} radius {radius:.2f} m with {', '.join(group)}",
+            )
 
     def _event(self, kind: str, detail: str) -> None:
         self.events.append({"kind": kind, "detail": detail})
@@ -254,8 +317,12 @@ class Router:
     # ------------------------------------------------------------------------------------------- carrot
     def carrot(self, x: np.ndarray, polys: list[Polytope]) -> np.ndarray:
         """Advance the carrot's arc length (never backwards) and return the carrot (the goal when the rest
-        of the route is within L and in sight)."""
-        R, L = self.route, self.cfg.lookahead
+        of the route is within L and in sight). On a roundabout's ring L is ``HUB_LOOKAHEAD``: a carrot far
+        along the ring would pull the hold point inside it, onto its neighbours."""
+        R = self.route
+        L = self.cfg.lookahead
+        if self.hub is not None and self.s_proj < self.hub[2]:
+            L = min(L, HUB_LOOKAHEAD)
         assert R is not None
         target = min(R.length, self.s_proj + L)
         s = np.linspace(self.s_proj, target, SIGHT_SAMPLES + 1)
@@ -359,59 +426,11 @@ class Router:
         self.others[jid] = [R, 0.0]
         return R, 0.0
 
-    def meets(self, mine: Route, s_i: float, other: Route, s_j: float, D: float) -> bool:
-        """True when the next ``YIELD_WINDOW`` metres of the two routes (from the plans' ends) come within
-        D + ``YIELD_PAD`` of each other: the hold points would meet there."""
-        q = mine.points_at(np.linspace(s_i, s_i + YIELD_WINDOW, 13))
-        return any(other.distance_to(y, s_j, s_j + YIELD_WINDOW) < D + YIELD_PAD for y in q)
-
-    def yield_point(
-        self,
-        lead: np.ndarray,
-        heading: np.ndarray,
-        avoid: list[tuple[Route, float, float]],
-        others: list[tuple[np.ndarray, float]],
-        polys: list[Polytope],
-        mine: Route | None = None,
-    ) -> np.ndarray | None:
-        """The yield point: the nearest point to ``lead`` (rings of ``YIELD_RINGS``, the right of ``heading``
-        first within a ring) that a hold point may take (inside the hold box, R_obs + pad from every obstacle,
-        in sight of ``lead``), D + pad from the rest of every route in ``avoid`` (route, arc length, D) and D
-        from the other neighbours' plan ends ``others`` (point, D); within a ring the point farthest along the
-        own route ``mine`` wins, then the one nearest the right of ``heading``; None when there is none."""
-        x0, x1, y0, y1 = self.box
-        right = float(np.arctan2(heading[1], heading[0])) - np.pi / 2
-        for r in YIELD_RINGS:
-            best: tuple[float, np.ndarray] | None = None
-            for k in range(YIELD_RAYS if r > 0 else 1):
-                a = 2 * np.pi * k / YIELD_RAYS
-                q = lead + r * np.array([np.cos(a), np.sin(a)])
-                if not (x0 <= q[0] <= x1 and y0 <= q[1] <= y1):
-                    continue
-                if any(closest_point(q, O.vertices)[0] < self.R_obs + YIELD_PAD for O in self.obstacles):
-                    continue
-                if any(R.distance_to(q, s_j) < D + YIELD_PAD for R, s_j, D in avoid):
-                    continue
-                if any(float(np.linalg.norm(q - c)) < D for c, D in others):
-                    continue
-                if r > 0 and blocked(lead, q, polys)[0]:
-                    continue
-                # most progress along the own route first, then the right-hand side
-                score = -(mine.project(q)[0] if mine is not None else 0.0) + 0.2 * (1.0 - float(np.cos(a - right)))
-                if best is None or score < best[0]:
-                    best = (score, q)
-            if best is not None:
-                return best[1]
-        return None
-
     def yield_reference(
-        self, t: int, x: np.ndarray, lead: np.ndarray, s_lead: float, plans: dict[str, AssumedPlan], polys: list
+        self, t: int, x: np.ndarray, lead: np.ndarray, s_lead: float, leads: dict[str, np.ndarray], polys: list
     ) -> np.ndarray | None:
         """Priority with yielding: the reference while this agent yields to a neighbour earlier in the agent
-        list whose route it meets (the module docstring), else None."""
-        leads = {
-            jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id and jid in self.D
-        }
+        list whose route it meets (the module docstring), else None. ``leads``: the neighbours' plan ends."""
         y = self.yielding
         if y is not None:
             got = self.other_route(y.jid, leads[y.jid]) if y.jid in leads else None
@@ -442,7 +461,7 @@ class Router:
             if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
                 continue  # it holds at its goal: a still neighbour, the route goes around it
             got = self.other_route(jid, lj)
-            if got is not None and self.meets(R, s_lead, got[0], got[1], self.D[jid]):
+            if got is not None and meets(R, s_lead, got[0], got[1], self.D[jid]):
                 meet.append((jid, got))
         if not meet:
             return None
@@ -450,7 +469,7 @@ class Router:
         others = [(c, self.D[jid]) for jid, c in leads.items() if jid not in {m[0] for m in meet}]
         ahead = R.at(min(s_lead + 0.5, R.length)) - R.at(s_lead)
         heading = ahead if float(np.linalg.norm(ahead)) > 1e-9 else self.goal - x
-        q = self.yield_point(lead, heading, avoid, others, polys, R)
+        q = yield_point(lead, heading, avoid, others, self.free_hold, polys, R)
         jid = meet[0][0]
         self.yielding = _Yield(jid, q, (q if q is not None else lead).copy(), t + self.yield_steps)
         self.yields += 1
@@ -488,7 +507,14 @@ class Router:
         R = self.route
         assert R is not None
         s, dist = R.project(x, self.s_proj, self.s_proj + self.cfg.lookahead)
-        if dist > OFF_ROUTE * R.inflation and self.plan(x, reason=f"off route by {dist:.2f} m"):
+        if dist > OFF_ROUTE * R.inflation and self.hub is not None:
+            c, r, _ = self.hub
+            if not self.hub_route(x, c, r):
+                self.plan(x, reason=f"off the roundabout by {dist:.2f} m")
+            R = self.route
+            assert R is not None
+            s, dist = R.project(x)
+        elif dist > OFF_ROUTE * R.inflation and self.plan(x, reason=f"off route by {dist:.2f} m"):
             R = self.route
             assert R is not None
             s, dist = R.project(x)
@@ -501,7 +527,7 @@ class Router:
             if nb.still and R.distance_to(nb.position, self.s_proj, ahead_hi) < nb.radius + R.inflation
         ]
         self.blocked_for = self.blocked_for + 1 if sitting else 0
-        if self.blocked_for >= self.cfg.block_steps:
+        if self.blocked_for >= self.cfg.block_steps and self.hub is None:
             self.blocked_for = 0
             self.plan(x, "blocked by a neighbour", tuple((nb.position, nb.radius) for nb in sitting))
             R = self.route
@@ -510,7 +536,14 @@ class Router:
         self.last.update(s_proj=self.s_proj, s_carrot=self.s_carrot, carrot=ref.copy())
         head = x
         s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
-        yielded = self.yield_reference(t, x, head, s_lead, plans, polys)
+        leads = {
+            jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id and jid in self.D
+        }
+        self.find_hub(t, x, s_lead, leads)
+        if self.hub is not None and self.s_proj >= self.hub[2]:
+            self.hub = None  # off the ring: the rest of the route leads to the goal
+            self.hub_checked = t
+        yielded = None if self.hub is not None else self.yield_reference(t, x, head, s_lead, leads, polys)
         if yielded is not None:
             return yielded
         if self.route is not R:  # the yield ended and the route was planned again from here
@@ -518,7 +551,8 @@ class Router:
             assert R is not None
             ref = self.carrot(x, polys)
             s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
-        ref = self.bias(x, ref, [nb for nb in nbrs if self.rank.get(nb.id, -1) < self.index], polys)
+        if self.hub is None:  # on a roundabout the ring is the rotational convention
+            ref = self.bias(x, ref, [nb for nb in nbrs if self.rank.get(nb.id, -1) < self.index], polys)
         if lead is None:
             self.monitor.record(self.to_go(x))
         else:
