@@ -132,13 +132,17 @@ def test_a_neighbour_sitting_on_the_route_makes_a_new_route_around_it_after_the_
 
 
 def test_the_right_hand_rule_turns_the_reference_to_the_right_of_a_neighbour_ahead():
+    """The rule acts on a neighbour earlier in the agent list (a later one yields instead): a4 facing a1, which
+    holds at its goal 1.5 m ahead (so a4 does not yield to it), turns right; a1 facing a4 does not turn."""
     sc = make_scenario(obstacles=(), workspace=(-10.0, 15.0, -10.0, 15.0), controller=ControllerSpec(route="on"))
     params = derive_params(sc)[0]
-    r = Router(sc, params, 0)
-    x = params[0].start[:2]
-    to_goal = params[0].goal - x
+    me = 3
+    x = params[me].start[:2]
+    to_goal = params[me].goal - x
     ahead = x + 1.5 * to_goal / np.linalg.norm(to_goal)
-    ref = r.reference(0, params[0].start, {"a3": _still_plan("a3", ahead)})
+    params = [dataclasses.replace(params[0], goal=ahead), *params[1:]]
+    r = Router(sc, params, me)
+    ref = r.reference(0, params[me].start, {"a1": _still_plan("a1", ahead)})
     d = ref - x
     cross = to_goal[0] * d[1] - to_goal[1] * d[0]
     assert cross < 0  # to the right of the line to the goal
@@ -146,14 +150,21 @@ def test_the_right_hand_rule_turns_the_reference_to_the_right_of_a_neighbour_ahe
     turn = np.degrees(np.arccos(d @ to_goal / np.linalg.norm(d) / np.linalg.norm(to_goal)))
     assert 0.0 < turn <= BIAS_MAX + 1e-9 and r.last["bias"] == pytest.approx(turn)
     # a neighbour ahead that drives away along the same direction is left alone
-    away = _still_plan("a3", ahead)
+    away = _still_plan("a1", ahead)
     away.states[:, :2] += np.outer(np.arange(away.states.shape[0]), to_goal / np.linalg.norm(to_goal)) * 0.5
-    r_away = Router(sc, params, 0)
-    assert np.allclose(r_away.reference(0, params[0].start, {"a3": away}), params[0].goal)
+    r_away = Router(sc, params, me)
+    assert np.allclose(r_away.reference(0, params[me].start, {"a1": away}), params[me].goal)
     # nobody ahead: the goal
-    r2 = Router(sc, params, 0)
     behind = x - 1.5 * to_goal / np.linalg.norm(to_goal)
-    assert np.allclose(r2.reference(0, params[0].start, {"a3": _still_plan("a3", behind)}), params[0].goal)
+    r2 = Router(sc, [dataclasses.replace(params[0], goal=behind), *params[1:]], me)
+    assert np.allclose(r2.reference(0, params[me].start, {"a1": _still_plan("a1", behind)}), params[me].goal)
+    # a later neighbour ahead: no turn (it yields)
+    x0 = params[0].start[:2]
+    g0 = np.array([4.5, 4.5])
+    first = [dataclasses.replace(params[0], goal=g0), *params[1:3], dataclasses.replace(params[3], goal=g0 - 0.1)]
+    r3 = Router(sc, first, 0)
+    near = x0 + 1.5 * (g0 - x0) / np.linalg.norm(g0 - x0)
+    assert np.allclose(r3.reference(0, params[0].start, {"a4": _still_plan("a4", near)}), g0)
 
 
 def test_progress_monitor_fires_on_a_stall_and_not_on_progress():
@@ -218,11 +229,12 @@ def test_the_agent_hook_returns_the_goal_without_routing_and_the_carrot_with_it(
 
 
 def test_a_stall_with_a_neighbour_ahead_is_yielded_by_the_later_agent_only():
-    """Priority with yielding: a1 (first in the list) keeps its way when stalled facing a2; a2 facing a1 steps
-    aside."""
+    """Priority with yielding: a1 (first in the list) keeps its way when stalled facing a2; a2 facing a1 (on
+    a1's route) yields at once: its reference is a yield point off a1's route by D + pad, held until a1 passed."""
     sc = make_scenario(obstacles=(), workspace=(-10.0, 15.0, -10.0, 15.0), controller=ControllerSpec(route="on"))
     params = derive_params(sc)[0]
     modes = {}
+    routers = {}
     for me, other in ((0, 1), (1, 0)):
         r = Router(sc, params, me)
         x = params[me].start[:2]
@@ -230,6 +242,13 @@ def test_a_stall_with_a_neighbour_ahead_is_yielded_by_the_later_agent_only():
         plans = {params[other].id: _still_plan(params[other].id, x + 1.0 * to_goal)}
         for t in range(r.cfg.window + 1):
             r.reference(t, params[me].start, plans)
-        modes[me] = (r.last["mode"], [e["detail"] for e in r.pop_events() if e["kind"] == "stall"])
-    assert modes[0][0] == "route" and "keeps its way" in modes[0][1][0]
-    assert modes[1][0] == "side" and "side waypoint" in modes[1][1][0]
+        modes[me] = (r.last["mode"], [e for e in r.pop_events() if e["kind"] in ("stall", "yield")])
+        routers[me] = (r, plans)
+    assert modes[0][0] == "route" and "keeps its way" in modes[0][1][0]["detail"]
+    assert modes[1][0] == "yield" and modes[1][1][0]["kind"] == "yield" and "to a1" in modes[1][1][0]["detail"]
+    assert len(modes[1][1]) == 1  # one yield, held (no stall while yielding)
+    # D_ij = 4.4 m here (dt 0.6 s): no point of the rings (up to 3 m) is that far off a1's route, so a2 waits
+    # where its plan ends (the yield point's own geometry: tests/agents/test_meeting.py)
+    r, plans = routers[1]
+    assert r.D["a1"] > 3.0 + 1.0 and "waits" in modes[1][1][0]["detail"]
+    assert np.allclose(r.last["ref"], params[1].start[:2])
