@@ -1,4 +1,5 @@
-"""Hold mode in closed loop (docs/theory.md §8): far goals, adversarial disturbance inside W.
+"""Hold mode in closed loop (docs/theory.md §8): far goals, adversarial disturbance inside W; with routing where
+the robots meet (yielding, a roundabout: docs/formulation.md §9.1).
 
 At every step and for every agent the shifted candidate is checked with exact geometry, independently of the
 optimiser and of the slot culling: every stage against every obstacle and every neighbour's announced plan
@@ -17,7 +18,7 @@ import pytest
 from builders import ROBOT
 from drmpc.agents import Agent
 from drmpc.core import point_polygon_distance, polygon_distance, stagewise
-from drmpc.design import hold_box, hold_distance, obstacle_clearance
+from drmpc.design import hold_box, hold_distance, obstacle_clearance, terminal_contraction
 from drmpc.report import summarize
 from drmpc.run import prepare, run
 from drmpc.scenario import (
@@ -31,7 +32,7 @@ from drmpc.scenario import (
 )
 
 
-def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="auto") -> Scenario:
+def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="auto", route="off") -> Scenario:
     return Scenario(
         name="hold-far",
         dt=0.2,
@@ -45,8 +46,9 @@ def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="aut
         obstacles=tuple(ObstacleSpec(id=o, vertices=v) for o, v in obstacles),
         plant=PlantSpec(draw="adversarial"),
         # no wall-clock budget: these runs assert feasibility (0 fallbacks), which must not depend on the load;
-        # no route: they test the terminal ingredient itself (the route's stall waypoints are tested on their own)
-        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None, route="off"),
+        # route: off unless a test asks (the meetings' rules resolve symmetric crossings, which without them
+        # stall at hold-disc spacing, where IPOPT reaches its iteration limit: a safe fallback, not 0 of them)
+        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None, route=route),
     )
 
 
@@ -115,12 +117,17 @@ def _assert_hold_run(summary: dict, seen: list, ctrl) -> None:
 
 
 def test_two_robots_with_goals_12_m_away_hold_mode_safe_without_fallbacks(monkeypatch):
-    sc = _scene([("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (0.0, -6.0, 1.5708), (0.0, 6.0))], [PILLAR], steps=90)
+    sc = _scene(
+        [("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (0.0, -6.0, 1.5708), (0.0, 6.0))], [PILLAR], steps=90, route="on"
+    )
     summary, seen, ctrl = _run_checked(sc, monkeypatch)
     _assert_hold_run(summary, seen, ctrl)
-    # progress is measured, not proven: after 18 s both have covered over 4 of the 12 m (c_adm = 0.3 m/s)
-    for ag in ctrl.agents:
-        assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 8.0, (ag.id, ag.Xhat[0])
+    # progress is measured, not proven: after 18 s a (first in the list) is within 1 m of its goal 12 m away
+    # (the tail runs at 0.8 v_max), b, which yielded to it at the crossing, has covered over 4 of its 12 m
+    a, b = ctrl.agents
+    assert np.linalg.norm(a.Xhat[0, :2] - a.p.goal) < 1.0, a.Xhat[0]
+    assert np.linalg.norm(b.Xhat[0, :2] - b.p.goal) < 8.0, b.Xhat[0]
+    assert b.router is not None and b.router.yields >= 1 and a.router is not None and a.router.yields == 0
 
 
 def test_four_robot_crossing_with_far_goals_hold_mode_safe_without_fallbacks(monkeypatch):
@@ -130,9 +137,13 @@ def test_four_robot_crossing_with_far_goals_hold_mode_safe_without_fallbacks(mon
         ("n", (0.0, 6.0, -1.5708), (0.3, -6.0)),
         ("s", (0.0, -6.0, 1.5708), (-0.3, 6.0)),
     ]
-    sc = _scene(agents, [], steps=110)
+    sc = _scene(agents, [], steps=110, route="on")
     summary, seen, ctrl = _run_checked(sc, monkeypatch)
     _assert_hold_run(summary, seen, ctrl)
+    # the four meet at the centre: they take the roundabout and all arrive (without the rules: a 4-way stall)
+    for ag in ctrl.agents:
+        assert ag.router is not None and ag.router.hubs >= 1
+        assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 0.1, (ag.id, ag.Xhat[0])
     # the hold points really interact: at some steps neighbour hold rows survived the culling
     assert max(s[3] for s in seen) >= 1
 
@@ -174,6 +185,12 @@ def test_a_run_of_fallbacks_comes_to_rest_in_the_hold_disc(monkeypatch):
     states = np.asarray(log.states, float)
     held = np.linalg.norm(states[0, 15 + sc.horizon :, :2] - a.h, axis=1)
     assert held.size and np.all(held <= a.p.beta + d + 1e-9), held.max()
-    # and it has stopped: the last steps move less than a millimetre per step beyond the disturbance
+    # and it has stopped: about h, e+ = (I - dt k_f S) e + w with ||S|| <= 1 and ||e+|| <= rho_kappa ||e|| + gamma,
+    # so once the start has died out ||e|| <= gamma / (1 - rho_kappa) and a step moves at most
+    # dt k_f gamma / (1 - rho_kappa) + gamma (3.4 mm here; an adversarial w keeps it circling that close);
+    # 0.1 mm for what is left of the start (rho_kappa^25 of beta: 1e-7 m)
+    g = sc.disturbance.position
+    rho = terminal_contraction(a.p.model, sc.dt, a.p.k_f, a.p.ell, a.p.omega_max, a.p.beta + d)
+    bound = sc.dt * a.p.k_f * g / (1.0 - rho) + g + 1e-4
     step_len = np.linalg.norm(np.diff(states[0, -5:, :2], axis=0), axis=1)
-    assert np.all(step_len <= 1e-3 + sc.disturbance.position), step_len
+    assert np.all(step_len <= bound), (step_len, bound)
