@@ -25,8 +25,18 @@
   side waypoint for one window: one clearance to the right of the direction to the carrot, turned by a seeded
   angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides in 45 degree
   steps, then at half the distance, when that one is not free; then the route is planned again from where
-  the robot is. Priority with yielding: a stalled robot with neighbours ahead (within ``BIAS_RANGE``
-  clearances) that all come later in the scenario's agent list keeps its way instead (they yield).
+  the robot is. A stalled robot with neighbours ahead (within ``BIAS_RANGE`` clearances) that all come later
+  in the scenario's agent list keeps its way instead (they yield);
+* **the plan's end leads**: with ``lead`` (the plan's last head point, hold mode) the route, the carrot's
+  sight, the side waypoints and the rules below work from it (the robot follows it a horizon later);
+* **priority with yielding**: when the next metres of this route and of the route of a neighbour earlier in
+  the agent list (as seen from here, from its plan's end) come within D_ij, the reference is a yield point
+  off that route (:func:`drmpc.agents.meeting.yield_point`) until the neighbour has passed; the right-hand
+  rule acts only on earlier neighbours;
+* **roundabouts**: when three or more routes cross at one place (:func:`drmpc.agents.meeting.find_hub`),
+  the route goes counter-clockwise around it on the ring where all their hold points fit with a gap
+  (the ring turns as one; carrot lookahead ``HUB_LOOKAHEAD`` there). docs/formulation.md §9.1 has the
+  numbers.
 
 Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
 and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
