@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drmpc.agents.meeting import (
-    HUB_PAD,
+    HUB_GAPS,
     crossing,
     find_hub,
     free_hold_point,
@@ -28,16 +28,16 @@ def _route(*pts) -> Route:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(3, 40), st.floats(0.5, 3.0), st.floats(0.0, 2 * np.pi))
-def test_the_ring_fits_n_hold_points_and_the_half_gap_rows_let_it_turn(n, D, a0):
-    """n hold points equally spaced on the hub's ring are D + 2 HUB_PAD sin(pi/n) apart; turning them all by
-    the step the formulation states (|dh| cos(pi/n - phi/2) = gap/2) meets every agent's half-gap row against
-    every other (so simultaneous updates can make it), and a turn 10 % larger breaks one."""
-    R = hub_radius(n, D)
+@given(st.integers(3, 40), st.floats(0.5, 3.0), st.floats(0.0, 2 * np.pi), st.sampled_from(HUB_GAPS))
+def test_the_ring_fits_n_hold_points_and_the_half_gap_rows_let_it_turn(n, D, a0, g):
+    """n hold points equally spaced on the hub's ring are D + gap apart; turning them all by the step the
+    formulation states (|dh| cos(pi/n - phi/2) = gap/2) meets every agent's half-gap row against every other
+    (so simultaneous updates can make it), and a turn 10 % larger breaks one."""
+    R = hub_radius(n, D, g)
     ang = a0 + 2 * np.pi * np.arange(n) / n
     H = R * np.column_stack([np.cos(ang), np.sin(ang)])
     chord = float(np.linalg.norm(H[1] - H[0]))
-    assert chord == pytest.approx(D + 2 * HUB_PAD * np.sin(np.pi / n), rel=1e-9)
+    assert chord == pytest.approx(D + g, rel=1e-9)
     gap = chord - D - 1e-4  # pair_row's pad
 
     def turned(phi: float) -> np.ndarray:

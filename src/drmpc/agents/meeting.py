@@ -29,9 +29,10 @@ YIELD_RINGS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 YIELD_RAYS = 24
 #: a hub needs this many agents (the own one included) whose routes cross within a hold distance
 HUB_MIN = 3
-#: the ring's radius is D_max / (2 sin(pi / n)) + HUB_PAD: neighbouring hold points about 2 HUB_PAD sin(pi / n)
-#: more than D apart, so the half-gap rows let the ring turn (by about that gap / 2 per step)
-HUB_PAD = 0.4
+#: the ring's radius is (D_max + gap) / (2 sin(pi / n)): neighbouring hold points gap more than D apart, so the
+#: half-gap rows let the ring turn by about gap / 2 per step whatever n; gaps tried in order (the first ring that
+#: fits the workspace and the obstacles is taken)
+HUB_GAPS = (0.3, 0.15, 0.075)
 #: routes are sampled every HUB_STEP metres to find crossings; the ring's polyline has a corner every HUB_ARC
 HUB_STEP = 0.25
 HUB_ARC = np.deg2rad(10.0)
@@ -126,10 +127,9 @@ def find_hub(points: dict[str, np.ndarray], reach: float) -> tuple[np.ndarray, t
     return np.mean([points[b] for b in group], axis=0), group
 
 
-def hub_radius(n: int, D_max: float) -> float:
-    """The ring on which n hold points fit with neighbouring ones D_max + a little apart:
-    D_max / (2 sin(pi / n)) + ``HUB_PAD``."""
-    return float(D_max / (2.0 * np.sin(np.pi / max(n, 3))) + HUB_PAD)
+def hub_radius(n: int, D_max: float, gap: float = HUB_GAPS[0]) -> float:
+    """The ring on which n equally spaced hold points are D_max + gap apart: (D_max + gap) / (2 sin(pi / n))."""
+    return float((D_max + gap) / (2.0 * np.sin(np.pi / max(n, 3))))
 
 
 def roundabout(x: np.ndarray, goal: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:

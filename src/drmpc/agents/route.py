@@ -55,6 +55,7 @@ from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
 from .meeting import (
+    HUB_GAPS,
     crossing,
     find_hub,
     free_hold_point,
@@ -291,13 +292,16 @@ class Router:
         if found is None:
             return
         centre, group = found
-        radius = max(hub_radius(len(group) + 1, max(self.D[j] for j in group)), 0.0)
-        if self.hub_route(x, centre, radius):
-            self.hubs += 1
-            self._event(
-                "hub",
-                f"roundabout about {np.round(centre, 3).tolist()} radius {radius:.2f} m with {', '.join(group)}",
-            )
+        for gap in HUB_GAPS:
+            radius = hub_radius(len(group) + 1, max(self.D[j] for j in group), gap)
+            if self.hub_route(x, centre, radius):
+                break
+        else:
+            return
+        self.hubs += 1
+        self._event(
+            "hub", f"roundabout about {np.round(centre, 3).tolist()} radius {radius:.2f} m with {', '.join(group)}"
+        )
 
     def _event(self, kind: str, detail: str) -> None:
         self.events.append({"kind": kind, "detail": detail})
