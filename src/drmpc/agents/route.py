@@ -25,8 +25,18 @@
   side waypoint for one window: one clearance to the right of the direction to the carrot, turned by a seeded
   angle within +-``JITTER`` (seed: the scenario seed and the agent's index), or other sides in 45 degree
   steps, then at half the distance, when that one is not free; then the route is planned again from where
-  the robot is. Priority with yielding: a stalled robot with neighbours ahead (within ``BIAS_RANGE``
-  clearances) that all come later in the scenario's agent list keeps its way instead (they yield).
+  the robot is. A stalled robot with neighbours ahead (within ``BIAS_RANGE`` clearances) that all come later
+  in the scenario's agent list keeps its way instead (they yield);
+* **the plan's end leads**: with ``lead`` (the plan's last head point, hold mode) the route, the carrot's
+  sight, the side waypoints and the rules below work from it (the robot follows it a horizon later);
+* **priority with yielding**: when the next metres of this route and of the route of a neighbour earlier in
+  the agent list (as seen from here, from its plan's end) come within D_ij, the reference is a yield point
+  off that route (:func:`drmpc.agents.meeting.yield_point`) until the neighbour has passed; the right-hand
+  rule acts only on earlier neighbours;
+* **roundabouts**: when three or more routes cross at one place (:func:`drmpc.agents.meeting.find_hub`),
+  the route goes counter-clockwise around it on the ring where all their hold points fit with a gap
+  (the ring turns as one; carrot lookahead ``HUB_LOOKAHEAD`` there). docs/formulation.md §9.1 has the
+  numbers.
 
 Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
 and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
@@ -41,9 +51,19 @@ from typing import Any
 import numpy as np
 
 from ..core import Polytope
-from ..design import AgentParams
+from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
+from .meeting import (
+    HUB_GAPS,
+    crossing,
+    find_hub,
+    free_hold_point,
+    hub_radius,
+    meets,
+    roundabout,
+    yield_point,
+)
 from .roadmap import Route, blocked, grown_set, plan_route, route_levels
 
 #: lookahead L as a fraction of the horizon's reach N delta s_bar
@@ -70,6 +90,13 @@ GOAL_ZONE = 0.3
 JITTER = 30.0
 #: the carrot's line-of-sight test samples the route this many times over L
 SIGHT_SAMPLES = 48
+#: a yield ends when the neighbour's plan end is YIELD_PASS x D_ij past the point of its route nearest the
+#: yield point (0: once it has passed it; measured on doorway, 0.25 resumed 2 steps later), or after
+#: YIELD_SECONDS (the geometry of meetings: :mod:`drmpc.agents.meeting`)
+YIELD_PASS = 0.0
+#: the carrot's lookahead (m) while on a roundabout's ring
+HUB_LOOKAHEAD = 1.0
+YIELD_SECONDS = 20.0
 
 
 @dataclass(frozen=True)
@@ -129,6 +156,16 @@ class _Neighbour:
     velocity: np.ndarray  # of its announced head point over the first step
 
 
+@dataclass
+class _Yield:
+    """A yield in progress: to neighbour ``jid``, at ``point`` (None: wait where the plan ends, ``anchor``)."""
+
+    jid: str
+    point: np.ndarray | None
+    anchor: np.ndarray  # the point whose nearest point on j's route j must pass
+    until: int  # last step of the yield
+
+
 class ProgressMonitor:
     """Stall detection: over every ``window`` steps the distance to go must drop by ``min_progress``."""
 
@@ -179,6 +216,21 @@ class Router:
         self.stalls = 0
         self.replans = 0
         self.last: dict[str, Any] = {}
+        # yielding (priority): the others' goals, route radii and hold distances, their routes as seen from here
+        self.R_obs = obstacle_clearance(p, self.d_min)
+        self.box = hold_box(p, scenario.workspace)
+        self.D = {q.id: hold_distance(p, q, self.d_min) for q in params if q.id != p.id}
+        self.goal_of = {q.id: np.asarray(q.goal, float) for q in params}
+        self.levels_of = {q.id: route_levels(q, self.d_min) for q in params}
+        self.others: dict[str, list[Any]] = {}  # id -> [Route, arc length of its plan's end]
+        self.yielding: _Yield | None = None
+        self.yield_steps = max(1, int(np.ceil(YIELD_SECONDS / self.dt - 1e-9)))
+        self.yields = 0
+        self.passed: dict[str, int] = {}  # the step each neighbour passed this yielding agent
+        #: the roundabout this agent drives around: (centre, radius, arc length where it leaves the ring)
+        self.hub: tuple[np.ndarray, float, float] | None = None
+        self.hub_checked = -(10**9)  # the step of the last hub search
+        self.hubs = 0
         self.plan(np.asarray(p.start[:2], float), reason="start")
 
     # ---------------------------------------------------------------------------------------------- route
@@ -193,7 +245,64 @@ class Router:
             self._event("route_replan", f"{reason}: {route.length:.2f} m at growth {route.inflation:.3f} m")
         self.route = route
         self.s_proj = self.s_carrot = 0.0
+        self.hub = None
         return True
+
+    def free_hold(self, q: np.ndarray) -> bool:
+        """q may be a hold point of this agent (hold box, R_obs from every obstacle)."""
+        return free_hold_point(q, self.box, self.obstacles, self.R_obs)
+
+    def hub_route(self, x: np.ndarray, centre: np.ndarray, radius: float) -> bool:
+        """Take the roundabout about ``centre`` (:func:`drmpc.agents.meeting.roundabout`) from x, when every
+        corner of its ring may hold a hold point and every leg is in sight; True when taken."""
+        pts = roundabout(x, self.goal, centre, radius)
+        ring = pts[1:-1]
+        if not all(self.free_hold(q) for q in ring):
+            return False
+        polys = self.sight_polys(x)
+        if bool(np.any(blocked(pts[:-1], pts[1:], polys))):
+            return False
+        route = Route(points=pts, inflation=self.cfg.levels[0], level=0)
+        self.route = route
+        self.s_proj = self.s_carrot = 0.0
+        self.hub = (np.asarray(centre, float).copy(), float(radius), float(route.arc[-2]))
+        return True
+
+    def find_hub(self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray]) -> None:
+        """The roundabout rule (module docstring): every ``window`` steps, the crossings of the neighbours'
+        routes with this one's; a group of them within a hold distance of each other (3 agents or more) is a
+        hub, driven around counter-clockwise on the ring where they all fit."""
+        if self.hub is not None or self.yielding is not None or t - self.hub_checked < self.cfg.window:
+            return
+        self.hub_checked = t
+        R = self.route
+        assert R is not None
+        points = {}
+        for jid, lj in leads.items():
+            if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
+                continue
+            got = self.other_route(jid, lj)
+            if got is None:
+                continue
+            c = crossing(R, s_lead, got[0], got[1], self.D[jid])
+            if c is not None:
+                points[jid] = c
+        if not points:
+            return
+        found = find_hub(points, max(self.D[j] for j in points))
+        if found is None:
+            return
+        centre, group = found
+        for gap in HUB_GAPS:
+            radius = hub_radius(len(group) + 1, max(self.D[j] for j in group), gap)
+            if self.hub_route(x, centre, radius):
+                break
+        else:
+            return
+        self.hubs += 1
+        self._event(
+            "hub", f"roundabout about {np.round(centre, 3).tolist()} radius {radius:.2f} m with {', '.join(group)}"
+        )
 
     def _event(self, kind: str, detail: str) -> None:
         self.events.append({"kind": kind, "detail": detail})
@@ -223,8 +332,12 @@ class Router:
     # ------------------------------------------------------------------------------------------- carrot
     def carrot(self, x: np.ndarray, polys: list[Polytope]) -> np.ndarray:
         """Advance the carrot's arc length (never backwards) and return the carrot (the goal when the rest
-        of the route is within L and in sight)."""
-        R, L = self.route, self.cfg.lookahead
+        of the route is within L and in sight). On a roundabout's ring L is ``HUB_LOOKAHEAD``: a carrot far
+        along the ring would pull the hold point inside it, onto its neighbours."""
+        R = self.route
+        L = self.cfg.lookahead
+        if self.hub is not None and self.s_proj < self.hub[2]:
+            L = min(L, HUB_LOOKAHEAD)
         assert R is not None
         target = min(R.length, self.s_proj + L)
         s = np.linspace(self.s_proj, target, SIGHT_SAMPLES + 1)
@@ -310,6 +423,78 @@ class Router:
                     return q
         return None
 
+    # ------------------------------------------------------------------------------------------ yielding
+    def other_route(self, jid: str, lead: np.ndarray) -> tuple[Route, float] | None:
+        """Neighbour ``jid``'s route as this agent sees it (planned with its radii from its plan's end ``lead``
+        to its goal; planned again when the plan's end is more than ``OFF_ROUTE`` growth radii off it) and the
+        arc length of ``lead`` on it (never backwards)."""
+        entry = self.others.get(jid)
+        if entry is not None:
+            R, s0 = entry
+            s, dist = R.project(lead, s0, s0 + 2 * self.cfg.lookahead)
+            if dist <= OFF_ROUTE * R.inflation:
+                entry[1] = max(s0, s)
+                return R, entry[1]
+        R = plan_route(lead, self.goal_of[jid], self.obstacles, self.levels_of[jid], self.workspace)
+        if R is None:
+            return None
+        self.others[jid] = [R, 0.0]
+        return R, 0.0
+
+    def yield_reference(
+        self, t: int, x: np.ndarray, lead: np.ndarray, s_lead: float, leads: dict[str, np.ndarray], polys: list
+    ) -> np.ndarray | None:
+        """Priority with yielding: the reference while this agent yields to a neighbour earlier in the agent
+        list whose route it meets (the module docstring), else None. ``leads``: the neighbours' plan ends."""
+        y = self.yielding
+        if y is not None:
+            got = self.other_route(y.jid, leads[y.jid]) if y.jid in leads else None
+            done = got is None or t > y.until
+            if got is not None and not done:
+                R_j, s_j = got
+                s_star = R_j.project(y.anchor)[0]
+                done = s_j >= min(s_star + YIELD_PASS * self.D[y.jid], R_j.length - 1e-9)
+            if not done:
+                q = y.point if y.point is not None else y.anchor
+                self.last.update(mode="yield", ref=q.copy(), to=y.jid)
+                self.monitor.reset()
+                return q.copy()
+            self.yielding = None
+            self.passed[y.jid] = t
+            self._event("yield_end", f"{y.jid} passed" if t <= y.until else f"{y.jid}: time out")
+            self.plan(x, reason="after yielding")
+            self.monitor.reset()
+            return None
+        R = self.route
+        assert R is not None
+        meet = []
+        for jid, lj in sorted(leads.items(), key=lambda kv: self.rank.get(kv[0], 0)):
+            if self.rank.get(jid, len(self.rank)) >= self.index:
+                continue
+            if t - self.passed.get(jid, -self.yield_steps) < self.yield_steps:
+                continue  # it passed this agent a moment ago: do not yield to it again at once
+            if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
+                continue  # it holds at its goal: a still neighbour, the route goes around it
+            got = self.other_route(jid, lj)
+            if got is not None and meets(R, s_lead, got[0], got[1], self.D[jid]):
+                meet.append((jid, got))
+        if not meet:
+            return None
+        avoid = [(g[0], g[1], self.D[jid]) for jid, g in meet]
+        others = [(c, self.D[jid]) for jid, c in leads.items() if jid not in {m[0] for m in meet}]
+        ahead = R.at(min(s_lead + 0.5, R.length)) - R.at(s_lead)
+        heading = ahead if float(np.linalg.norm(ahead)) > 1e-9 else self.goal - x
+        q = yield_point(lead, heading, avoid, others, self.free_hold, polys, R)
+        jid = meet[0][0]
+        self.yielding = _Yield(jid, q, (q if q is not None else lead).copy(), t + self.yield_steps)
+        self.yields += 1
+        where = f"yield point {np.round(q, 3).tolist()}" if q is not None else "waits (no free yield point)"
+        self._event("yield", f"to {jid}: {where}")
+        ref = q if q is not None else lead
+        self.last.update(mode="yield", ref=ref.copy(), to=jid)
+        self.monitor.reset()
+        return ref.copy()
+
     # ---------------------------------------------------------------------------------------- each step
     def reference(
         self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan], lead: np.ndarray | None = None
@@ -318,7 +503,9 @@ class Router:
         head point the robot's own plan ends at; when given, the progress monitor watches it instead of the
         robot (in the hold mode the plan's end leads and the robot follows it a horizon later, so a robot that
         starts from rest is not stalled while its plan moves on)."""
-        x = np.asarray(measured, float)[:2]
+        robot = np.asarray(measured, float)[:2]
+        # the plan's end leads in the hold mode: the route, the carrot's sight and the rules work from it
+        x = robot if lead is None else np.asarray(lead, float)[:2]
         self.last = {"t": int(t)}
         if self.route is None and not self.plan(x, reason="retry"):
             self.last["mode"] = "goal"
@@ -335,7 +522,14 @@ class Router:
         R = self.route
         assert R is not None
         s, dist = R.project(x, self.s_proj, self.s_proj + self.cfg.lookahead)
-        if dist > OFF_ROUTE * R.inflation and self.plan(x, reason=f"off route by {dist:.2f} m"):
+        if dist > OFF_ROUTE * R.inflation and self.hub is not None:
+            c, r, _ = self.hub
+            if not self.hub_route(x, c, r):
+                self.plan(x, reason=f"off the roundabout by {dist:.2f} m")
+            R = self.route
+            assert R is not None
+            s, dist = R.project(x)
+        elif dist > OFF_ROUTE * R.inflation and self.plan(x, reason=f"off route by {dist:.2f} m"):
             R = self.route
             assert R is not None
             s, dist = R.project(x)
@@ -348,20 +542,38 @@ class Router:
             if nb.still and R.distance_to(nb.position, self.s_proj, ahead_hi) < nb.radius + R.inflation
         ]
         self.blocked_for = self.blocked_for + 1 if sitting else 0
-        if self.blocked_for >= self.cfg.block_steps:
+        if self.blocked_for >= self.cfg.block_steps and self.hub is None:
             self.blocked_for = 0
             self.plan(x, "blocked by a neighbour", tuple((nb.position, nb.radius) for nb in sitting))
             R = self.route
             assert R is not None
         ref = self.carrot(x, polys)
         self.last.update(s_proj=self.s_proj, s_carrot=self.s_carrot, carrot=ref.copy())
-        ref = self.bias(x, ref, nbrs, polys)
+        head = x
+        s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
+        leads = {
+            jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id and jid in self.D
+        }
+        self.find_hub(t, x, s_lead, leads)
+        if self.hub is not None and self.s_proj >= self.hub[2]:
+            self.hub = None  # off the ring: the rest of the route leads to the goal
+            self.hub_checked = t
+        yielded = None if self.hub is not None else self.yield_reference(t, x, head, s_lead, leads, polys)
+        if yielded is not None:
+            return yielded
+        if self.route is not R:  # the yield ended and the route was planned again from here
+            R = self.route
+            assert R is not None
+            ref = self.carrot(x, polys)
+            s_lead, d_lead = R.project(head, self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
+        if self.hub is None:  # on a roundabout the ring is the rotational convention
+            ref = self.bias(x, ref, [nb for nb in nbrs if self.rank.get(nb.id, -1) < self.index], polys)
         if lead is None:
             self.monitor.record(self.to_go(x))
         else:
-            s_lead, d_lead = R.project(np.asarray(lead, float)[:2], self.s_proj, self.s_proj + 2 * self.cfg.lookahead)
             self.monitor.record(R.length - s_lead + d_lead)
-        if float(np.linalg.norm(x - self.goal)) > self.cfg.goal_zone and self.monitor.stalled():
+        far = min(float(np.linalg.norm(robot - self.goal)), float(np.linalg.norm(head - self.goal)))
+        if far > self.cfg.goal_zone and self.monitor.stalled():
             self.stalls += 1
             progress = f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
             self.monitor.reset()
