@@ -269,22 +269,36 @@ def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
     assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
 
 
-def test_an_absent_agent_with_a_partial_start_is_a_parked_obstacle(spawn, tmp_path):
-    """network.start: partial (here from --start partial): a2 never starts; after first_deadline the others
-    start and avoid it parked at its start (a4's goal: a4 brakes short of it). Exit 0, safe by the verdict and
-    the geometry check, a2 held at its start in the folder, every other agent's neighbour_missing event in
-    summary.json."""
+def test_an_absent_agent_with_a_partial_start_is_parked_and_the_others_reach_their_goals(spawn, tmp_path):
+    """network.start: partial (here from --start partial): a2 never starts; after first_deadline the recorder
+    parks it at its start and makes the initial plan around it (docs/formulation.md §4.5). a4's goal is a2's
+    start, so a4 is parked too and the summary says why (goal_blocked, agent_parked); a1 and a3 reach their
+    goals' terminal sets. Exit 0, safe by the verdict and the geometry check, a2 and a4 held exactly at their
+    starts in the folder, every event in summary.json."""
     sc = scenario_file(tmp_path, "partial", first_deadline=4.0)
-    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=8)
+    steps = 14
+    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=steps)
     folder = tmp_path / "partial"
     s = summary(folder)
     missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")
-    assert missing == [("a1", "a2"), ("a3", "a2"), ("a4", "a2")], out
+    assert missing == [("a1", "a2"), ("a1", "a4"), ("a3", "a2"), ("a3", "a4"), ("a4", "a2")], out
+    kinds = {(e["agent"], e["kind"]) for e in s["events"]}
+    assert {("recorder", "partial_start"), ("a4", "goal_blocked"), ("a4", "agent_parked"), ("a2", "drill_absent")} <= kinds
+    blocked = next(e for e in s["events"] if e["kind"] == "goal_blocked")
+    assert "its goal is 0 m from the start of a2" in blocked["detail"]
     assert s["meta"]["network"]["lost_agents"] == ["a2"]
-    X = read_trajectory_csv(folder / "trajectory.csv")["states"]
-    assert X.shape[1] == 9 and np.all(X[1] == np.asarray(load_scenario("paper").agents[1].start_array))
-    ok, smallest = geometry_safe(folder)
-    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
+    paper = load_scenario("paper")
+    traj = read_trajectory_csv(folder / "trajectory.csv")
+    X = traj["states"]
+    assert X.shape[1] == steps + 1
+    for i in (1, 3):  # never commanded: exactly at the start
+        assert np.all(X[i] == np.asarray(paper.agents[i].start_array)), i
+    assert (traj["status"][3] == "stopped").all() and np.all(traj["inputs"][3] == 0.0)
+    dist = s["metrics"]["final_goal_distance"]
+    for aid in ("a1", "a3"):  # inside their terminal sets
+        assert dist[aid] <= s["params"]["agents"][aid]["beta"], (aid, dist[aid])
+    assert_safe(folder)
+    assert code == 0, out
 
 
 def test_sigterm_writes_the_folder_and_exits_130(spawn, tmp_path):

@@ -507,8 +507,10 @@ class Inbox:
         )
 
     def park(self, name: str, start: np.ndarray, why: str) -> None:
-        """Neighbour ``name`` never started (``network.start: partial``): from step 0 on an obstacle parked at its
-        start pose (its robot never got a command), grown by the disturbance only (:meth:`stop_set`)."""
+        """Neighbour ``name`` never started (``network.start: partial``): from step 0 on a static obstacle parked at
+        its start pose (its robot never gets a command, so it does not move), its body grown by the constant margin
+        w_j, one step's disturbance on its body (:meth:`stop_set`; the initial plan was made around the same set,
+        :func:`~drmpc.run.distributed.initial.plan_around_parked`)."""
         nb = self.nb[name]
         N = nb.seed.N if nb.seed is not None else self.check.horizon
         body = nb.seed.body if nb.seed is not None else self.check.bodies[name]
@@ -530,8 +532,8 @@ class Inbox:
         it within ``stop_steps``; untrusted (its robot may still be moving): from base's stage 0 with no cap.
         Grown by the wall-clock time since ``base`` came when that is more steps than t - base.step."""
         elapsed = nb.since(base, now) / self.dt if self.dt else None
-        if nb.parked:  # never started: at its start pose, only the disturbance moves it (stop_steps = 0)
-            return base.reachable(t, 0.0, nb.m1, 0, nb.w, elapsed=elapsed)
+        if nb.parked:  # never started: static at its start pose, margin w_j (docs/formulation.md §4.5)
+            return base.reachable(t, 0.0, nb.w, 0, 0.0)
         if not nb.capped:
             return base.reachable(t, nb.reach, nb.m1, None, nb.w, elapsed=elapsed)
         return base.reachable(t, nb.reach, nb.m1, self.stop_steps, nb.w, along=HOLD_ALONG, elapsed=elapsed)

@@ -3,16 +3,25 @@
 Every agent starts from these bit-identical numbers, also across machines: the INITIAL message
 (:func:`initial_message`) carries every agent's t = 0 plan, the receiver's own inputs and warm start, and the
 wall-clock start time.
+
+With ``network.start: partial`` a robot not up by the end of the start barrier is *parked*: a static obstacle,
+its body at its start pose grown by its margin w_j (one step's disturbance on its body), for the whole run (docs/formulation.md §4.5).
+:func:`plan_around_parked` then re-plans the initial plan of the others around the parked robots before release
+(their old plan is kept where it already keeps clear, with its warm start); an agent whose goal's terminal set
+cannot keep clear of a parked robot, or that finds no plan around them, is parked too (it does not start) and
+the reason is said.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ...agents import warm_to_tree
+import numpy as np
+
+from ...agents import TRIES, ranked_guesses, warm_to_tree
 from ...design import AgentParams, Report, require_guarantees
-from ...exchange import INITIAL, encode_tree
+from ...exchange import INITIAL, AssumedPlan, encode_tree
 from ...scenario import Scenario
 from ..team import DistributedTeam
 
@@ -24,6 +33,8 @@ class Prepared:
     init: Any  # drmpc.agents.initial.InitialPlan
     method: str
     build_s: float
+    agents: list[Any] | None = None  # the team's drmpc.agents.Agent objects (to re-plan a partial start)
+    parked: dict[str, str] = field(default_factory=dict)  # agent id -> why it is parked (network.start: partial)
 
 
 def prepare_initial(scenario: Scenario, method: str | None = None, *, force: bool = False) -> Prepared:
@@ -34,7 +45,121 @@ def prepare_initial(scenario: Scenario, method: str | None = None, *, force: boo
     require_guarantees(scenario, method, team.report, force=force)
     init = team.plan_initial()
     require_guarantees(scenario, method, team.report, force=force, field="controller.initial_plan")
-    return Prepared(team.params, team.report, init, method, team.build_s)
+    return Prepared(team.params, team.report, init, method, team.build_s, agents=team.agents)
+
+
+def partial_tree(prepared: Prepared) -> dict[str, Any]:
+    """The parked agents of a partial start as an INITIAL message says them: ``{"parked": {id: reason}}``."""
+    return {"parked": dict(prepared.parked)}
+
+
+def parked_plan(scenario: Scenario, p: AgentParams) -> AssumedPlan:
+    """A parked robot as every other agent avoids it (docs/formulation.md §4.5): its body at its start pose for
+    every stage, with the constant margin :func:`parked_margin` (a robot that never gets a command does not move)."""
+    start = np.asarray(scenario.agents[list(scenario.agent_ids).index(p.id)].start_array, float)
+    N = scenario.horizon
+    r = parked_margin(scenario, p)
+    return AssumedPlan(p.id, 0, np.repeat(start[None, :], N + 1, axis=0), np.full(N + 1, r), p.body, start[:2], r)
+
+
+def parked_margin(scenario: Scenario, p: AgentParams) -> float:
+    """The margin of a parked robot's set: w_j = gamma_p + rho_j gamma_theta, one step's disturbance on its body
+    (docs/formulation.md §4.5: a parked robot stands at its start pose to within that; it never moves, so none
+    of the inter-sample or tube margins of a moving robot apply)."""
+    dist = scenario.disturbance
+    return float(dist.position + p.rho * dist.heading)
+
+
+def goal_blocked(scenario: Scenario, params: list[AgentParams], i: int, j: int) -> str | None:
+    """Why agent i's terminal set cannot keep clear of the parked robot j (None: it can, by a disc bound).
+
+    At the end of a plan i's head point is within beta_i of its goal, so its body is inside the disc of radius
+    beta_i + rho_i about the goal; j's body is inside the disc of radius rho_j about j's start head point. Row
+    (i, j) at stage N needs a distance d_min + m_i(N) + w_j between the bodies, so the goal is clear when
+    ||g_i - p_j|| >= beta_i + rho_i + rho_j + d_min + m_i(N) + w_j. Below that the goal may be
+    unreachable: agent i is parked too (conservative)."""
+    pi, pj = params[i], params[j]
+    start_j = np.asarray(scenario.agents[j].start_array[:2], float)
+    dist = float(np.linalg.norm(np.asarray(pi.goal, float) - start_j))
+    need = pi.beta + pi.rho + pj.rho + scenario.controller.d_min + float(pi.m[-1]) + parked_margin(scenario, pj)
+    if dist >= need:
+        return None
+    return (
+        f"its goal is {dist:.3g} m from the start of {pj.id}, which is parked there; its terminal set needs "
+        f"{need:.3g} m (beta + both bodies' radii + d_min + the margins)"
+    )
+
+
+def plan_around_parked(scenario: Scenario, prepared: Prepared, missing: list[str]) -> Prepared:
+    """The initial plan of a partial start: ``missing`` robots parked at their starts (static obstacles with
+    margin w_j, :func:`parked_plan`) and every other agent's plan checked, in priority order, against them and
+    the earlier agents' plans in exact geometry (each agent's own rows, compatibility aside: the t = 0 problem).
+    An agent whose joint plan passes keeps it and its warm start; otherwise it solves its own t = 0 problem
+    around them from that plan. An agent whose goal is blocked (:func:`goal_blocked`) or that finds no passing
+    plan is parked too and everything is checked again. Returns the new :class:`Prepared` (``parked``: every
+    parked agent with its reason)."""
+    if prepared.agents is None:
+        raise ValueError("plan_around_parked needs the team's agents (from prepare_initial)")
+    ids = list(scenario.agent_ids)
+    params, init, agents = prepared.params, prepared.init, prepared.agents
+    N, d_min = scenario.horizon, float(scenario.controller.d_min)
+    parked = {a: "it was not up when the run started (network.start: partial)" for a in missing}
+    for round_ in range(len(ids) + 1):
+        for i, aid in enumerate(ids):
+            if aid in parked:
+                continue
+            for j in [ids.index(b) for b in parked]:
+                why = goal_blocked(scenario, params, i, j)
+                if why is not None:
+                    parked[aid] = why
+                    break
+        X, U = np.array(init.X, float), np.array(init.U, float)
+        warm = [dict(w) for w in init.warm]
+        plans: dict[str, AssumedPlan] = {}
+        for aid in parked:
+            j = ids.index(aid)
+            plans[aid] = parked_plan(scenario, params[j])
+            X[j], U[j], warm[j] = plans[aid].states, np.zeros((N, 2)), {}
+        failed: tuple[str, str] | None = None
+        changed = []
+        for i, aid in enumerate(ids):
+            if aid in parked:
+                continue
+            ag = agents[i]
+            ag.initialise(init.X[i], init.U[i], **(init.warm[i] or {}))
+            inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(init.X[i], init.U[i]))
+            chk = ag.check_plan(init.X[i], init.U[i], plans, inp["table"], compat=False, rows=inp["hold_rows"])
+            if not chk.ok:
+                others = [(params[ids.index(b)], plans[b].states) for b in plans]
+                obstacles = [o.polytope for o in scenario.obstacles]
+                guesses = ranked_guesses(ag.p, others, obstacles, N, scenario.dt, scenario.workspace, d_min)
+                why = ""
+                for Xg, Ug in [(init.X[i], init.U[i]), *guesses[:TRIES]]:
+                    ag.initialise(Xg, Ug)
+                    inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(Xg, Ug))
+                    res = inp["solver"].solve(**inp["args"])
+                    if not res.ok:
+                        why = why or res.status
+                        continue
+                    Xi, Ui = inp["problem"].unpack(res.w)
+                    chk = ag.check_plan(Xi, Ui, plans, inp["table"], compat=False, rows=inp["hold_rows"])
+                    if chk.ok:
+                        break
+                    why = why or chk.describe()
+                if not chk.ok:
+                    failed = (aid, f"no initial plan around the parked robots ({why})")
+                    break
+                X[i], U[i], warm[i] = Xi, Ui, {}
+                changed.append(aid)
+            plans[aid] = AssumedPlan(aid, 0, X[i].copy(), params[i].s.copy(), params[i].body)
+        if failed is None:
+            break
+        parked[failed[0]] = failed[1]
+    else:  # pragma: no cover - every round parks one more agent, so at most len(ids) rounds fail
+        raise RuntimeError("plan_around_parked did not converge")
+    status = f"{init.status}; parked {sorted(parked)}, re-planned {changed or 'none'} ({round_ + 1} rounds)"
+    new = replace(init, X=X, U=U, warm=warm, method=f"{init.method}, around parked robots", status=status)
+    return replace(prepared, init=new, parked=dict(parked))
 
 
 def own_start(prepared: Prepared, i: int) -> dict[str, Any]:
@@ -64,5 +189,6 @@ def initial_message(
         "missing": list(missing),
         "method": prepared.method,
         "status": str(prepared.init.status),
+        **partial_tree(prepared),
     }
     return encode_tree(INITIAL, scenario.fingerprint(), "recorder", 0, tree)

@@ -119,6 +119,7 @@ class AgentNode:
         self.plan_bytes = 0
         self.bad_record = bad_record
         self.stopped: str | None = None  # why the robot was stopped (wall-clock honesty), None while it runs
+        self.parked = False  # network.start: partial - this robot does not start (it never gets a command)
         self.team_step: dict[str, int] = {}  # the newest step each neighbour announced a plan for (headers)
         self._rec_file = None
         if log_dir is not None:
@@ -159,10 +160,22 @@ class AgentNode:
         self.inbox.seed(X, self.params, at=self.start_time)
         if self.id in tree.get("missing", []):
             raise RuntimeFailure(f"{self.id} joined after the run had started without it")
-        for name in tree.get("missing", []):  # network.start: partial - never started: parked at its start
+        parked = dict(tree.get("parked") or {})
+        for name in tree.get("missing", []):
+            parked.setdefault(str(name), "it was not up when the run started (network.start: partial)")
+        for name, why in parked.items():  # network.start: partial - never started: parked at its start
             if name in self.inbox.nb:
                 start = np.asarray(self.scenario.agents[self.inbox.nb[name].index].start_array, float)
-                self.inbox.park(name, start, "it was not up when the run started (network.start: partial)")
+                self.inbox.park(name, start, str(why))
+        if self.id in parked:  # up, but its goal is blocked by a parked robot (or no plan around them): parked too
+            self.parked = True
+            self.stopped = f"parked at its start: {parked[self.id]}"
+            self.event(
+                0,
+                "agent_parked",
+                f"{parked[self.id]}: the robot does not start (it gets no command and stays at its start pose, "
+                "where every neighbour avoids it parked); its goal is not reached",
+            )
 
     def fetch_initial(self, timeout: float) -> dict[str, Any]:
         """Ask the recorder for this agent's INITIAL message until it answers (the start barrier)."""
@@ -363,7 +376,7 @@ class AgentNode:
         payload = encode_tree(RECORD, self.fingerprint, self.id, t, record)
         if self._rec_file is not None:
             append_record(self._rec_file, payload)
-        if self.stopped is None:
+        if self.stopped is None or self.parked:
             self.bus.publish(record_topic(self.id), payload)
 
     def _publish_bad_record(self, t: int, record: dict[str, Any]) -> None:
@@ -390,7 +403,10 @@ class AgentNode:
     def _stopped_step(self, t: int, t_begin: float, x: np.ndarray, wait_ms: float = 0.0) -> np.ndarray:
         """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
         u = np.zeros(2)
-        x_next, w = self.plant.step(self.index, x, u)
+        if self.parked:  # never commanded: it stands at its start pose (docs/formulation.md §4.5)
+            x_next, w = np.array(x, float), np.zeros(3)
+        else:
+            x_next, w = self.plant.step(self.index, x, u)
         if self.ros is not None:
             self.ros.publish_step(t, x, u, np.repeat(np.asarray(x, float)[None, :], self.scenario.horizon + 1, axis=0))
         step_ms = (time.time() - t_begin) * 1e3

@@ -33,7 +33,7 @@ from ...core import describe, write_text_atomic
 from ...exchange import RECORD, CodecError, PlanBus, decode_header, decode_tree
 from ...log import RunLog
 from ...scenario import Scenario
-from .initial import Prepared, initial_message
+from .initial import Prepared, initial_message, plan_around_parked
 
 #: the statuses an agent may report for a step
 STATUSES = ("ok", "fallback", "stopped")
@@ -189,9 +189,11 @@ class Recorder:
         self.t_ready = time.time()
 
     # ------------------------------------------------------------------------------------ start barrier
-    def _barrier(self) -> None:
+    def _barrier(self, replan: bool = False) -> None:
         """Release when every agent is up; when one is still missing ``first_deadline`` seconds after the first
-        came up, abort (``network.start: all``) or release the others with it missing (``partial``) (lock held)."""
+        came up, abort (``network.start: all``) or, with ``partial`` and ``replan`` (the collecting thread, never
+        a bus callback), re-plan the initial plan around the missing robots parked at their starts
+        (:func:`~drmpc.run.distributed.initial.plan_around_parked`) and release the others (lock held)."""
         if self.released is not None or self.aborted:
             return
         missing = [a for a in self.ids if not self.alive.get(a)]
@@ -200,20 +202,30 @@ class Recorder:
                 return  # the barrier's clock starts when the first agent is up
             self.t_first = time.time()
         waited = time.time() - self.t_first
+        period = self.scenario.network.period
         if not missing:
             self.released = time.time()
-            period = self.scenario.network.period
             self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
         elif waited >= self.scenario.network.first_deadline and self.scenario.network.start == "partial":
-            # network.start: partial - the agents that are up start; the missing ones are parked obstacles
+            if not replan:
+                return
+            # network.start: partial - the missing robots are parked; the others' initial plan is made around them
+            t_plan = time.perf_counter()
+            self.prepared = plan_around_parked(self.scenario, self.prepared, missing)
+            plan_s = time.perf_counter() - t_plan
             self.missing = missing
             self.released = time.time()
-            period = self.scenario.network.period
             self.start_time = self.released + (min(1.0, 5 * period) if period is not None else 0.0)
-            self.log(
-                f"recorder: {', '.join(missing)} not up after {waited:.1f} s; the others start (network.start: "
-                "partial), each missing robot a parked obstacle at its start"
+            blocked = {a: why for a, why in self.prepared.parked.items() if a not in missing}
+            detail = (
+                f"{', '.join(missing)} not up after {waited:.1f} s (network.start: partial): parked at their starts; "
+                f"initial plan made around them in {plan_s:.2f} s ({self.prepared.init.status})"
             )
+            self.notes.append({"step": 0, "agent": "recorder", "kind": "partial_start", "detail": detail})
+            for a, why in blocked.items():
+                ev = {"step": 0, "agent": a, "kind": "goal_blocked", "detail": f"{a} does not start: {why}"}
+                self.notes.append(ev)
+            self.log(f"recorder: {detail}" + "".join(f"; {a} does not start: {why}" for a, why in blocked.items()))
         elif waited >= self.scenario.network.first_deadline:
             self.aborted = missing
             self.log(f"recorder: {', '.join(missing)} not up after {waited:.1f} s; nobody starts")
@@ -245,7 +257,7 @@ class Recorder:
             with self._lock:
                 was = self.alive.get(name)
                 self.alive[name] = bool(alive)
-                self._barrier()
+                self._barrier(replan=True)
             if was and not alive and name not in self.final:
                 self.lost[name] = t_recv
                 self.ever_lost[name] = self._done(name)
@@ -379,7 +391,7 @@ class Recorder:
                 self._handle(self.inbox.get(timeout=0.1))
             except queue.Empty:
                 with self._lock:
-                    self._barrier()
+                    self._barrier(replan=True)
             if self.finished():
                 # anything still on its way (a finished agent's final record may trail its liveliness)
                 t_grace = time.time() + (1.0 if self.lost_agents else 0.2)
