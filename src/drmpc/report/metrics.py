@@ -25,6 +25,7 @@ from ..core import Polytope, plain, signed_distance, stats_of
 from ..design import rate_limits, rate_violations
 from .batch import batch_signed_distance, pad_polygons, place_polygons
 from .intersample import continuous_distances, continuous_minima, event_counts, intersample_info
+from .timealigned import time_aligned
 from .timing import solve_time_stats
 
 if TYPE_CHECKING:
@@ -391,7 +392,10 @@ def summarize(
     iterations = {"median": float(np.median(it)), "max": int(it.max())} if it.size else {"median": None, "max": None}
 
     sampled_safe = collisions == 0 and safe_viol == 0 and max_sv <= state_tol
-    verdict = "safe" if sampled_safe and not cont_unsafe else "unsafe"
+    # a distributed run: the same on states aligned by wall-clock time (drmpc.report.timealigned)
+    aligned = time_aligned(log, distance_tol=distance_tol)
+    aligned_unsafe = bool(aligned.get("checked")) and aligned.get("verdict") == "unsafe"
+    verdict = "safe" if sampled_safe and not cont_unsafe and not aligned_unsafe else "unsafe"
     report = log.report if isinstance(log.report, dict) else {}
     plant = log.meta.get("plant") if isinstance(log.meta, dict) else None
     plant_flags = None
@@ -446,6 +450,7 @@ def summarize(
         "fallbacks": int(np.sum(status == "fallback")),
         "interrupted": bool(log.interrupted),
         "tolerances": {"distance": distance_tol, "input": input_tol, "state": state_tol},
+        "time_aligned": aligned,
         "verdict": verdict,
         "guarantees_hold": report.get("all_pass"),
         "plant_collision_flags": plant_flags,

@@ -1,6 +1,7 @@
 """The safety promises of docs/formulation.md §8 checked on a :class:`RunLog`, with the step each first breaks.
 
-Safety means: no collision, every distance at least d_min, every head point inside the workspace, every input
+Safety means: no collision, every distance at least d_min (by step index and, in a distributed run, on the
+states aligned by wall-clock time), every head point inside the workspace, every input
 inside its bound, and no solve that *needs* the fallback (recursive feasibility; an injected failure is not a
 break). The distances are the exact polygon distances of :mod:`drmpc.report.metrics`, never the optimiser's
 constraints, so the check is independent of what the controller solved.
@@ -17,6 +18,7 @@ import numpy as np
 
 from . import metrics
 from .intersample import continuous_distances
+from .timealigned import time_aligned
 
 if TYPE_CHECKING:
     from ..log import RunLog
@@ -103,6 +105,23 @@ def _distance_breaks(log: RunLog, breaks: FirstBreaks, distance_tol: float) -> N
                     breaks.hit("d_min", t, f"{ids[i]}-{obs_ids[m]} distance {d:.4g} m < d_min {dmin:g} {between}")
 
 
+def _aligned_breaks(log: RunLog, breaks: FirstBreaks, distance_tol: float) -> dict[str, Any]:
+    """A distributed run: collisions and d_min violations on the states aligned by wall-clock time
+    (:mod:`drmpc.report.timealigned`), found at the earlier of the two agents' steps."""
+    aligned = time_aligned(log, distance_tol=distance_tol)
+    first = aligned.get("first")
+    if first:
+        a, b = first["agents"]
+        sa, sb = first["steps"]
+        what = "overlap" if first["metric"] == "collision" else f"distance {first['distance']:.4g} m < d_min"
+        breaks.hit(
+            first["metric"],
+            min(sa, sb),
+            f"{a} (step {sa}) and {b} (step {sb}) at the same wall-clock time {first['time']:.3f} s: {what}",
+        )
+    return aligned
+
+
 def _bound_breaks(log: RunLog, breaks: FirstBreaks, input_tol: float, state_tol: float) -> None:
     """Head points outside the workspace (> state_tol) and inputs beyond their bounds (> input_tol)."""
     ids = list(log.scenario.agent_ids)
@@ -140,11 +159,13 @@ def check_safety(
     """The safety promises on a run: ``{"first_break": {metric: {"step", "detail"}}, "first": the earliest
     break of :data:`SAFETY` or None, "counts": {"injected": n, "infeasible": n}}``.
 
-    Distances use the exact polygon distances of :mod:`drmpc.report.metrics`.
+    Distances use the exact polygon distances of :mod:`drmpc.report.metrics`; a distributed run's states are
+    also compared at the same wall-clock time (``"time_aligned"``, :func:`drmpc.report.timealigned.time_aligned`).
     """
     rec = FirstBreaks()
     _distance_breaks(log, rec, distance_tol)
+    aligned = _aligned_breaks(log, rec, distance_tol)
     _bound_breaks(log, rec, input_tol, state_tol)
     counts = _fallback_breaks(log, rec)
     found = rec.ordered(SAFETY)
-    return {"first_break": found, "first": earliest_break(found, SAFETY), "counts": counts}
+    return {"first_break": found, "first": earliest_break(found, SAFETY), "counts": counts, "time_aligned": aligned}

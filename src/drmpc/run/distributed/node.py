@@ -310,6 +310,7 @@ class AgentNode:
             self.wait_ms.append(wait_ms)
             record = {
                 "step": t,
+                "time": t_begin - self.start_time,  # wall-clock time of x, seconds after the start
                 "x": x,
                 "u": res.u,
                 "w": w,
@@ -340,8 +341,10 @@ class AgentNode:
                 + (f", not fresh: {late}" if late else "")
             )
             x = x_next
+        t_last = self.start_time + (self.steps - 1) * (net.period or 0.0)
         final = {
             "step": self.steps,
+            "time": max(time.time(), t_last + (net.period or 0.0)) - self.start_time,  # when x(T) holds
             "x": x,
             "done": True,
             "events": self._new_events,
@@ -414,6 +417,7 @@ class AgentNode:
         self.wait_ms.append(wait_ms)
         record = {
             "step": t,
+            "time": t_begin - float(self.start_time or t_begin),
             "x": x,
             "u": u,
             "w": w,

@@ -104,6 +104,9 @@ def check_record(tree: dict[str, Any], step: int, steps: int, horizon: int) -> s
         return f"events/counters are not plain finite JSON ({exc})"
     if tree.get("step") != step:
         return f"step {tree.get('step')!r} in a message of step {step}"
+    tm = tree.get("time")  # wall-clock time of the state (seconds after the start); older agents send none
+    if tm is not None and (isinstance(tm, bool) or not isinstance(tm, (int, float)) or not np.isfinite(tm)):
+        return f"time: expected a finite number of seconds, found {tm!r}"
     if tree.get("done"):
         if step != steps:
             return f"final record of step {step}, expected {steps}"
@@ -438,6 +441,9 @@ class Recorder:
                 "wait_ms": describe(wait_ms),
                 "plan_bytes": (fin or recs.get(last) or {}).get("plan_bytes"),
             }
+            times = [recs[t].get("time") if t in recs else None for t in range(T)]
+            times.append(fin.get("time") if fin is not None else None)
+            net.setdefault("times", {})[aid] = [None if v is None else float(v) for v in times]
             if aid in lost:
                 events.append(
                     {
