@@ -214,16 +214,23 @@ def test_an_agent_nobody_hears_runs_on_and_the_run_is_safe():
 
 
 def test_a_partial_start_parks_the_missing_robot_and_the_others_keep_clear():
-    """network.start: partial and a2 never starts: after first_deadline the others start, a2 is an obstacle
-    parked at its start (a4's goal in `paper`, so a4 drives at it and must brake), and the run is safe."""
+    """network.start: partial and a2 never starts: after first_deadline the recorder parks a2 at its start and
+    makes the initial plan around it (docs/formulation.md §4.4); a4's goal is a2's start, so a4 is parked too
+    (it does not start, and says why); a1 and a3 start, nobody brakes or falls back, and the run is safe."""
     sc = load_scenario("paper")
     sc = replace(sc, steps=6, network=replace(sc.network, deadline=0.3, first_deadline=2.0, start="partial"))
     log, nodes = team(sc, absent=("a2",))
     missing = [(e["agent"], e["neighbour"]) for e in log.events if e["kind"] == "neighbour_missing"]
-    assert sorted(missing) == [("a1", "a2"), ("a3", "a2"), ("a4", "a2")]
+    assert sorted(missing) == [("a1", "a2"), ("a1", "a4"), ("a3", "a2"), ("a3", "a4"), ("a4", "a2")]
+    kinds = {(e["agent"], e["kind"]) for e in log.events}
+    assert {("a4", "goal_blocked"), ("a4", "agent_parked"), ("recorder", "partial_start")} <= kinds
+    assert not {k for _, k in kinds} & {"brake", "brake_infeasible", "fallback"}, kinds
     assert log.meta["network"]["lost_agents"] == ["a2"]
-    assert np.all(log.states[1] == np.asarray(sc.agents[1].start_array))  # held at its start
-    assert summarize(log)["verdict"] == "safe"
+    for i in (1, 3):  # never commanded: exactly at the start
+        assert np.all(log.states[i] == np.asarray(sc.agents[i].start_array))
+    s = summarize(log)
+    assert s["verdict"] == "safe" and s["time_aligned"]["checked"] and s["time_aligned"]["verdict"] == "safe"
     assert smallest_distance(sc, log.states) >= sc.controller.d_min
     for node in nodes:
-        assert node.inbox.nb["a2"].parked
+        if node.id != "a4":
+            assert node.inbox.nb["a2"].parked and node.inbox.nb["a4"].parked

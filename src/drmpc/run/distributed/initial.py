@@ -90,21 +90,12 @@ def goal_blocked(scenario: Scenario, params: list[AgentParams], i: int, j: int) 
     )
 
 
-def plan_around_parked(scenario: Scenario, prepared: Prepared, missing: list[str]) -> Prepared:
-    """The initial plan of a partial start: ``missing`` robots parked at their starts (static obstacles with
-    margin w_j, :func:`parked_plan`) and every other agent's plan checked, in priority order, against them and
-    the earlier agents' plans in exact geometry (each agent's own rows, compatibility aside: the t = 0 problem).
-    An agent whose joint plan passes keeps it and its warm start; otherwise it solves its own t = 0 problem
-    around them from that plan. An agent whose goal is blocked (:func:`goal_blocked`) or that finds no passing
-    plan is parked too and everything is checked again. Returns the new :class:`Prepared` (``parked``: every
-    parked agent with its reason)."""
-    if prepared.agents is None:
-        raise ValueError("plan_around_parked needs the team's agents (from prepare_initial)")
+def _block_goals(scenario: Scenario, params: list[AgentParams], parked: dict[str, str]) -> None:
+    """Park every agent whose goal a parked robot blocks (:func:`goal_blocked`), until none is added."""
     ids = list(scenario.agent_ids)
-    params, init, agents = prepared.params, prepared.init, prepared.agents
-    N, d_min = scenario.horizon, float(scenario.controller.d_min)
-    parked = {a: "it was not up when the run started (network.start: partial)" for a in missing}
-    for round_ in range(len(ids) + 1):
+    grew = True
+    while grew:  # a parked agent may block another's goal in turn
+        grew = False
         for i, aid in enumerate(ids):
             if aid in parked:
                 continue
@@ -112,52 +103,91 @@ def plan_around_parked(scenario: Scenario, prepared: Prepared, missing: list[str
                 why = goal_blocked(scenario, params, i, j)
                 if why is not None:
                     parked[aid] = why
+                    grew = True
                     break
-        X, U = np.array(init.X, float), np.array(init.U, float)
-        warm = [dict(w) for w in init.warm]
-        plans: dict[str, AssumedPlan] = {}
-        for aid in parked:
-            j = ids.index(aid)
-            plans[aid] = parked_plan(scenario, params[j])
-            X[j], U[j], warm[j] = plans[aid].states, np.zeros((N, 2)), {}
-        failed: tuple[str, str] | None = None
-        changed = []
-        for i, aid in enumerate(ids):
-            if aid in parked:
-                continue
-            ag = agents[i]
-            ag.initialise(init.X[i], init.U[i], **(init.warm[i] or {}))
-            inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(init.X[i], init.U[i]))
-            chk = ag.check_plan(init.X[i], init.U[i], plans, inp["table"], compat=False, rows=inp["hold_rows"])
-            if not chk.ok:
-                others = [(params[ids.index(b)], plans[b].states) for b in plans]
-                obstacles = [o.polytope for o in scenario.obstacles]
-                guesses = ranked_guesses(ag.p, others, obstacles, N, scenario.dt, scenario.workspace, d_min)
-                why = ""
-                for Xg, Ug in [(init.X[i], init.U[i]), *guesses[:TRIES]]:
-                    ag.initialise(Xg, Ug)
-                    inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(Xg, Ug))
-                    res = inp["solver"].solve(**inp["args"])
-                    if not res.ok:
-                        why = why or res.status
-                        continue
-                    Xi, Ui = inp["problem"].unpack(res.w)
-                    chk = ag.check_plan(Xi, Ui, plans, inp["table"], compat=False, rows=inp["hold_rows"])
-                    if chk.ok:
-                        break
-                    why = why or chk.describe()
-                if not chk.ok:
+
+
+def _plan_one(scenario: Scenario, prepared: Prepared, i: int, plans: dict[str, AssumedPlan]) -> tuple[Any, str]:
+    """Agent i's t = 0 plan against ``plans`` (parked sets, earlier agents' plans), checked in exact geometry:
+    ``((X, U, warm), "")`` with its joint plan and warm start when that passes, else the first passing solve from
+    the joint plan or a ranked guess (warm start ``{}``); ``(None, why)`` when none passes."""
+    ids = list(scenario.agent_ids)
+    params, init = prepared.params, prepared.init
+    assert prepared.agents is not None
+    ag = prepared.agents[i]
+    ag.initialise(init.X[i], init.U[i], **(init.warm[i] or {}))
+    inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(init.X[i], init.U[i]))
+    if ag.check_plan(init.X[i], init.U[i], plans, inp["table"], compat=False, rows=inp["hold_rows"]).ok:
+        return (init.X[i], init.U[i], dict(init.warm[i])), ""
+    N, d_min = scenario.horizon, float(scenario.controller.d_min)
+    others = [(params[ids.index(b)], plans[b].states) for b in plans]
+    obstacles = [o.polytope for o in scenario.obstacles]
+    guesses = ranked_guesses(ag.p, others, obstacles, N, scenario.dt, scenario.workspace, d_min)
+    why = ""
+    for Xg, Ug in [(init.X[i], init.U[i]), *guesses[:TRIES]]:
+        ag.initialise(Xg, Ug)
+        inp = ag.build_inputs(ag.p.start, plans, compat=False, guess=(Xg, Ug))
+        res = inp["solver"].solve(**inp["args"])
+        if not res.ok:
+            why = why or res.status
+            continue
+        Xi, Ui = inp["problem"].unpack(res.w)
+        chk = ag.check_plan(Xi, Ui, plans, inp["table"], compat=False, rows=inp["hold_rows"])
+        if chk.ok:
+            return (Xi, Ui, {}), ""
+        why = why or chk.describe()
+    return None, why
+
+
+def plan_around_parked(scenario: Scenario, prepared: Prepared, missing: list[str]) -> Prepared:
+    """The initial plan of a partial start: ``missing`` robots parked at their starts (static obstacles with
+    margin w_j, :func:`parked_plan`) and every other agent's plan checked, in priority order, against them and
+    the earlier agents' plans in exact geometry (each agent's own rows, compatibility aside: the t = 0 problem).
+    An agent whose joint plan passes keeps it and its warm start; otherwise it solves its own t = 0 problem
+    around them (:func:`_plan_one`). When an agent finds no passing plan the pass is tried again with it first
+    (each agent first at most once); when no order passes, the agent that failed first is parked. An agent whose
+    goal is blocked (:func:`goal_blocked`) is parked too; after each parking everything is checked again.
+    Returns the new :class:`Prepared` (``parked``: every parked agent with its reason)."""
+    if prepared.agents is None:
+        raise ValueError("plan_around_parked needs the team's agents (from prepare_initial)")
+    ids = list(scenario.agent_ids)
+    params, init = prepared.params, prepared.init
+    N = scenario.horizon
+    parked = {a: "it was not up when the run started (network.start: partial)" for a in missing}
+    passes = 0
+    while True:
+        _block_goals(scenario, params, parked)
+        order = [a for a in ids if a not in parked]
+        first_failure: tuple[str, str] | None = None
+        tried: set[str] = set()
+        while True:
+            passes += 1
+            X, U = np.array(init.X, float), np.array(init.U, float)
+            warm = [dict(w) for w in init.warm]
+            plans = {a: parked_plan(scenario, params[ids.index(a)]) for a in parked}
+            for a in parked:
+                j = ids.index(a)
+                X[j], U[j], warm[j] = plans[a].states, np.zeros((N, 2)), {}
+            changed, failed = [], None
+            for aid in order:
+                i = ids.index(aid)
+                got, why = _plan_one(scenario, prepared, i, plans)
+                if got is None:
                     failed = (aid, f"no initial plan around the parked robots ({why})")
                     break
-                X[i], U[i], warm[i] = Xi, Ui, {}
-                changed.append(aid)
-            plans[aid] = AssumedPlan(aid, 0, X[i].copy(), params[i].s.copy(), params[i].body)
+                X[i], U[i], warm[i] = got
+                if got[2] == {} and init.warm[i] != {} or not np.array_equal(got[0], init.X[i]):
+                    changed.append(aid)
+                plans[aid] = AssumedPlan(aid, 0, X[i].copy(), params[i].s.copy(), params[i].body)
+            if failed is None or failed[0] in tried:
+                break
+            first_failure = first_failure or failed
+            tried.add(failed[0])
+            order = [failed[0], *[a for a in order if a != failed[0]]]
         if failed is None:
             break
-        parked[failed[0]] = failed[1]
-    else:  # pragma: no cover - every round parks one more agent, so at most len(ids) rounds fail
-        raise RuntimeError("plan_around_parked did not converge")
-    status = f"{init.status}; parked {sorted(parked)}, re-planned {changed or 'none'} ({round_ + 1} rounds)"
+        parked[(first_failure or failed)[0]] = (first_failure or failed)[1]
+    status = f"{init.status}; parked {sorted(parked)}, re-planned {changed or 'none'} ({passes} passes)"
     new = replace(init, X=X, U=U, warm=warm, method=f"{init.method}, around parked robots", status=status)
     return replace(prepared, init=new, parked=dict(parked))
 
