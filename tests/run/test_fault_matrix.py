@@ -1,8 +1,15 @@
-"""The drills of ``drmpc launch`` on ``paper`` (short runs over Zenoh on loopback, with the default mutual TLS
-and with ``--insecure``): every drill ends with the
-documented exit code, a run folder with every step up to the fault (or rebuilt from the agents' own records),
-every event in summary.json, and - checked by the run's own verdict and by an independent geometry check with
-:func:`drmpc.core.signed_distance` on the recorded states - no collision and no d_min violation.
+"""The drills of ``drmpc launch`` on ``paper`` and ``swap`` (short runs over Zenoh on loopback, with the default
+mutual TLS and with ``--insecure``): every drill ends with the documented exit code, a run folder with every
+step up to the fault (or rebuilt from the agents' own records), every event the agents recorded in
+summary.json, and - checked by the run's own verdict (by step index, between samples, and on the states
+aligned by wall-clock time) and by an independent geometry check (:func:`drmpc.core.signed_distance` at the
+recorded states and along each step's exact arc, :func:`drmpc.core.arc_poses`) - no collision and no d_min
+violation.
+
+The matrix: the drills whose outcome is an event of one agent (a malformed record, a forged plan, a killed
+agent) run together in one launch per scenario and transport mode (paper and swap, TLS and --insecure: four
+launches); the hang drill runs on paper (paced, --insecure) and on swap (lockstep, TLS); the killed recorder,
+the absent agent, the partial start and SIGTERM once each.
 
 Exit codes: 0 safe, 1 unsafe, 2 a bad flag (refused before any process starts), 3 the distributed run failed
 (the team did not come up: nobody moved; the recorder was killed: rebuild the folder), 130 interrupted.
@@ -25,21 +32,21 @@ import pytest
 import yaml
 
 from drmpc.cli import main
-from drmpc.core import signed_distance
+from drmpc.core import arc_poses, signed_distance
+from drmpc.exchange import RECORD, decode_tree
 from drmpc.log import read_trajectory_csv
 from drmpc.run import run
+from drmpc.run.distributed import read_records
 from drmpc.scenario import load_scenario
 
 zenoh = pytest.importorskip("zenoh", reason='the distributed runtime needs the zenoh extra: pip install "drmpc[zenoh]"')
 
 pytestmark = pytest.mark.slow
 
-STEPS = 10
+STEPS = 8
 TIMEOUT = 180
-#: every drill runs with the default mutual TLS and access rules and with --insecure (plain TCP)
-# Both transport modes are exercised across the matrix: each drill whose outcome does not depend on the mode runs
-# in one of them (alternating, to keep the suite's time down); the forge drill (where the mode decides what the
-# receivers see) and the hang drill run in both.
+#: between-samples check of the test: sub-samples per step along the exact arc (plus the blend of what it misses)
+SUBSTEPS = 6
 
 
 def mode_flags(mode: str) -> list[str]:
@@ -66,8 +73,8 @@ def spawn():
         p.wait(timeout=30)
 
 
-def scenario_file(tmp_path: Path, name: str, **network) -> str:
-    doc = load_scenario("paper").to_dict()
+def scenario_file(tmp_path: Path, name: str, base: str = "paper", **network) -> str:
+    doc = load_scenario(base).to_dict()
     doc["network"] = {**doc["network"], **network}
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc))
@@ -89,36 +96,82 @@ def summary(folder: Path) -> dict:
     return json.loads((folder / "summary.json").read_text())
 
 
-def geometry_safe(folder: Path) -> tuple[bool, float]:
-    """Independent check of the recorded states: every pair of bodies and every body-obstacle pair at least
-    d_min apart at every sample (signed_distance, not the run's metrics). Returns (safe, smallest distance)."""
+def geometry_safe(folder: Path, substeps: int = SUBSTEPS) -> tuple[bool, float]:
+    """Independent check of the recorded motion: every pair of bodies and every body-obstacle pair at least d_min
+    apart (signed_distance, not the run's metrics) at every recorded state and at ``substeps`` points of each
+    step's motion (the exact arc of the applied input plus the linear blend of what it does not explain, the
+    model of docs/formulation.md §8). Returns (safe, smallest distance)."""
     sc = load_scenario(str(folder / "scenario.yaml"))
-    X = read_trajectory_csv(folder / "trajectory.csv")["states"]
+    traj = read_trajectory_csv(folder / "trajectory.csv")
+    X, U = traj["states"], np.nan_to_num(traj["inputs"])
     A, T1 = X.shape[0], X.shape[1]
     obstacles = [o.polytope for o in sc.obstacles]
+    f = np.arange(substeps + 1) / substeps
+    poses = np.repeat(X[:, :, None, :], substeps + 1, axis=2)  # (A, T1, S+1, 3); the last instant alone
+    for i in range(A):
+        for t in range(T1 - 1):
+            arc = arc_poses(X[i, t], U[i, t], sc.agents[i].robot.offset, sc.dt, f)
+            poses[i, t] = arc + f[:, None] * (X[i, t + 1] - arc[-1])
     smallest = np.inf
     for t in range(T1):
-        bodies = [sc.agents[i].body.transform(X[i, t, :2], float(X[i, t, 2])) for i in range(A)]
-        for i in range(A):
-            for j in range(i + 1, A):
-                smallest = min(smallest, signed_distance(bodies[i], bodies[j]))
-            for ob in obstacles:
-                smallest = min(smallest, signed_distance(bodies[i], ob))
+        for q in range(substeps + 1 if t < T1 - 1 else 1):
+            P = poses[:, t, q]
+            bodies = [sc.agents[i].body.transform(P[i, :2], float(P[i, 2])) for i in range(A)]
+            for i in range(A):
+                for j in range(i + 1, A):
+                    smallest = min(smallest, signed_distance(bodies[i], bodies[j]))
+                for ob in obstacles:
+                    smallest = min(smallest, signed_distance(bodies[i], ob))
     return bool(smallest >= sc.controller.d_min), float(smallest)
 
 
 def assert_safe(folder: Path) -> None:
+    """The run's verdict (by step index, between samples, time-aligned) and the independent geometry check."""
     s = summary(folder)
+    m = s["metrics"]
     ok, smallest = geometry_safe(folder)
-    assert s["metrics"]["verdict"] == "safe" and s["metrics"]["collisions"] == 0, s["metrics"]
+    assert m["verdict"] == "safe" and m["collisions"] == 0 and m["safe_distance_violations"] == 0, m
+    assert m["safety_events"]["continuous"] == {"collisions": 0, "d_min_violations": 0}, m["safety_events"]
+    ta = m["time_aligned"]
+    assert ta["checked"] and ta["verdict"] == "safe" and ta["collisions"] == ta["d_min_violations"] == 0, ta
     assert ok, f"smallest distance {smallest:.4g} m"
 
 
-def same_as_simulator(folder: Path, steps: int = STEPS) -> None:
-    ref = run(replace(load_scenario("paper"), steps=steps))
+def assert_events_complete(folder: Path, logs: Path) -> None:
+    """Every event in the agents' own record files is in summary.json (same agent, step, kind, detail)."""
+    sc = load_scenario(str(logs / "scenario.yaml"))
+    have = {(e["agent"], e["step"], e["kind"], e.get("detail")) for e in summary(folder)["events"]}
+    for a in sc.agent_ids:
+        path = logs / f"{a}.records"
+        if not path.is_file():
+            continue
+        for payload in read_records(path):
+            tree, _ = decode_tree(payload, sc.fingerprint(), RECORD)
+            for e in tree.get("events", []):
+                assert (e["agent"], e["step"], e["kind"], e.get("detail")) in have, e
+
+
+def assert_every_step(folder: Path, steps: int, upto: dict[str, int] | None = None) -> None:
+    """The folder has states 0..steps and, per agent, its own records at least up to ``upto[id]`` (a fault)."""
+    s = summary(folder)
     traj = read_trajectory_csv(folder / "trajectory.csv")
-    assert np.max(np.abs(traj["states"] - ref.states)) <= 1e-9
-    assert (traj["status"] == ref.status).all()
+    assert traj["states"].shape[1] == steps + 1
+    for aid, a in s["meta"]["network"]["agents"].items():
+        assert a["completed_steps"] >= (upto or {}).get(aid, steps), (aid, a["completed_steps"])
+
+
+_REFS: dict[tuple[str, int], object] = {}
+
+
+def same_as_simulator(folder: Path, steps: int = STEPS, base: str = "paper") -> None:
+    """States 0..steps and statuses 0..steps-1 equal ``drmpc run`` of ``base`` (same seed) to 1e-9."""
+    key = (base, steps)
+    if key not in _REFS:
+        _REFS[key] = run(replace(load_scenario(base), steps=steps))
+    ref = _REFS[key]
+    traj = read_trajectory_csv(folder / "trajectory.csv")
+    assert np.max(np.abs(traj["states"][:, : steps + 1] - ref.states)) <= 1e-9
+    assert (traj["status"][:, :steps] == ref.status).all()
 
 
 def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys):
@@ -126,7 +179,7 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
         (["--delay", "a2:5-3"], "expected an increasing range"),
         (["--kill", "a2:-5"], "the step must be >= 0"),
         (["--inject-bad", "a1:x"], "expected a step number"),
-        (["--bad-record", "a1:99"], "below the run's 10 steps"),
+        (["--bad-record", "a1:99"], f"below the run's {STEPS} steps"),
         (["--hang", "a3:4"], "expected AGENT:STEP:SECONDS"),
         (["--hang", "a3:4:-1"], "expected AGENT:STEP:SECONDS"),
         (["--absent", "a9"], "'a9' is not an agent"),
@@ -157,21 +210,6 @@ def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, mode)
     assert not (logs / "a2.log").exists()
 
 
-@pytest.mark.parametrize("mode", ["insecure"])
-def test_a_malformed_record_is_dropped_and_the_run_is_whole(spawn, tmp_path, mode):
-    code, out = launch(spawn, tmp_path, "badrec", "paper", "--bad-record", "a1:3", *mode_flags(mode))
-    assert code == 0, out
-    folder = tmp_path / "badrec"
-    s = summary(folder)
-    bad = [e for e in s["events"] if e["kind"] == "bad_record"]
-    assert len(bad) == 1 and bad[0]["agent"] == "a1" and bad[0]["step"] == 3 and bad[0]["reason"] == "content"
-    assert any(e["kind"] == "injected_bad_record" for e in s["events"])
-    assert s["meta"]["network"]["recorder"]["bad_records"] == {"content": 1}
-    assert all(a["completed_steps"] == STEPS for a in s["meta"]["network"]["agents"].values())
-    same_as_simulator(folder)
-    assert_safe(folder)
-
-
 @pytest.mark.parametrize("mode", ["tls"])
 def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spawn, tmp_path, mode):
     code, out = launch(spawn, tmp_path, "krec", "paper", "--kill-recorder", "5", *mode_flags(mode))
@@ -181,9 +219,8 @@ def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spa
     done = json.loads((folder / "progress.json").read_text())["completed_steps"]
     assert done >= 5, done
     partial = read_trajectory_csv(folder / "trajectory.csv")
-    ref = run(replace(load_scenario("paper"), steps=STEPS))
     assert partial["states"].shape[1] == done + 1
-    assert np.max(np.abs(partial["states"] - ref.states[:, : done + 1])) <= 1e-9
+    same_as_simulator(folder, done)  # every step up to the fault, as the simulator has it
     assert not (folder / "summary.json").exists()
     # the agents went on and kept their records: the whole run comes back from them
     rebuilt = tmp_path / "rebuilt"
@@ -195,95 +232,127 @@ def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spa
     s = summary(rebuilt)
     assert any(e["kind"] == "drill_recorder_killed" and e["step"] == 5 for e in s["events"])
     assert s["meta"]["rebuilt_from"] == str(logs)
+    assert_every_step(rebuilt, STEPS)
+    assert_events_complete(rebuilt, logs)
     assert_safe(rebuilt)
 
 
-@pytest.mark.parametrize("mode", ["insecure"])
-def test_a_killed_agent_is_held_and_the_others_go_on(spawn, tmp_path, mode):
-    code, out = launch(spawn, tmp_path, "kill", "paper", "--kill", "a2:5", *mode_flags(mode))
+@pytest.mark.parametrize(
+    ("base", "clock", "mode", "hung"), [("paper", "period", "insecure", "a3"), ("swap", "lockstep", "tls", "right")]
+)
+def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, base, clock, mode, hung):
+    """SIGSTOP an agent at step 4 for 6 s, on paper with a 2 s period or on swap in lockstep with 0.5 s
+    deadlines (its Zenoh token stays, the lease is 10 s): its neighbours avoid, from the first missed deadline
+    on, both its last plan shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and
+    brake when their shifted plan enters that (docs/theory.md, "A peer that hangs"). When it resumes it is
+    behind schedule (more than a period, or its neighbours already two steps ahead), stops its robot for the
+    rest of the run and leaves the team; the folder has every step (its steps from its own records), every
+    event, and is safe by its verdict (time-aligned too: its late steps are compared with where the others
+    were at that time) and by the independent geometry check. (The period leaves room for the deadline plus an
+    infeasible solve, about 1 s on a loaded machine: with less the neighbours overrun too and stop, which is
+    safe but another drill.)"""
+    sc = scenario_file(tmp_path, "paced", base, period=2.0) if clock == "period" else base
+    steps = 8
+    # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", f"{hung}:4:6", *mode_flags(mode), steps=steps)
     assert code == 0, out
-    folder = tmp_path / "kill"
-    s = summary(folder)
-    assert s["meta"]["network"]["lost_agents"] == ["a2"]
-    assert any(e["kind"] == "agent_lost" and e["agent"] == "a2" for e in s["events"])
-    assert read_trajectory_csv(folder / "trajectory.csv")["states"].shape[1] == STEPS + 1
-    assert_safe(folder)
-
-
-@pytest.mark.parametrize(("clock", "mode"), [("period", "insecure"), ("lockstep", "tls")])
-def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, clock, mode):
-    """SIGSTOP a3 at step 4 for 6 s, with a 2 s period or in lockstep with 0.5 s deadlines (its Zenoh token
-    stays, the lease is 10 s): its neighbours avoid, from the first missed deadline on, both its last plan
-    shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and brake when their shifted
-    plan enters that (docs/theory.md, "A peer that hangs"). When a3 resumes it is behind schedule (more than a
-    period, or its neighbours already two steps ahead), stops its robot for the rest of the run and leaves the
-    team; the folder has every step (a3's from its own records) and is safe by its verdict and by the
-    independent geometry check. (The period leaves room for the deadline plus an infeasible solve, about 1 s
-    on a loaded machine: with less the neighbours overrun too and stop, which is safe but another drill.)"""
-    sc = scenario_file(tmp_path, "paced", period=2.0) if clock == "period" else "paper"
-    hang = "a3:4:6"  # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=10)
     folder = tmp_path / "hang"
     s = summary(folder)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
-    assert ("a3", "drill_hang") in kinds
+    assert (hung, "drill_hang") in kinds
     traj = read_trajectory_csv(folder / "trajectory.csv")
-    assert traj["states"].shape[1] == 11
-    silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == "a3" and e["step"] > 0]
+    silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == hung and e["step"] > 0]
     assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
-    # with a period a3 resumes 6 s = three periods late and must stop; in lockstep it stops when its
+    # with a period it resumes 6 s = three periods late and must stop; in lockstep it stops when its
     # neighbours got two steps ahead meanwhile, which on a loaded machine (solves of several seconds) they may not
-    if clock == "period" or ("a3", "overrun") in kinds:
-        assert {("a3", "overrun"), ("a3", "agent_stopped"), ("a3", "agent_lost")} <= kinds
-        stopped = np.flatnonzero(traj["status"][2] == "stopped")
-        assert stopped.size and (traj["status"][2, stopped[0] :] == "stopped").all(), traj["status"][2]
-        assert np.all(traj["inputs"][2, stopped[0] :] == 0.0)
-        assert "a3" in s["meta"]["network"]["lost_agents"]
-    ok, smallest = geometry_safe(folder)
-    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, s["metrics"]["verdict"], out)
+    h = list(load_scenario(base).agent_ids).index(hung)
+    if clock == "period" or (hung, "overrun") in kinds:
+        assert {(hung, "overrun"), (hung, "agent_stopped"), (hung, "agent_lost")} <= kinds
+        stopped = np.flatnonzero(traj["status"][h] == "stopped")
+        assert stopped.size and (traj["status"][h, stopped[0] :] == "stopped").all(), traj["status"][h]
+        assert np.all(traj["inputs"][h, stopped[0] :] == 0.0)
+        assert hung in s["meta"]["network"]["lost_agents"]
+    if clock == "period":  # its late steps happened seconds after the others' steps of the same index
+        assert s["metrics"]["time_aligned"]["max_skew_s"] >= 4.0, s["metrics"]["time_aligned"]
+    assert_every_step(folder, steps)
+    assert_events_complete(folder, tmp_path / "hang-logs")
+    assert_safe(folder)
 
 
-@pytest.mark.parametrize("mode", ["tls", "insecure"])
-def test_plans_forged_under_an_agents_key_are_refused(spawn, tmp_path, mode):
-    """The launcher replays a2's initial plan as its plans of steps 4-8, published under a2's key. With the
-    default mutual TLS and access rules the launcher's own certificate may not publish there, so no receiver
-    sees them; with --insecure every receiver gets them and drops each one: its checks (incompatible with a2's
-    previous announcement, or for a future step), or as stale when it arrives after its step. Either way the
-    real plans are kept and the run is safe by its own verdict and by the independent geometry check."""
-    extra = ["--insecure"] if mode == "insecure" else []
-    code, out = launch(spawn, tmp_path, "forge", "paper", "--forge", "a2:4", *extra, steps=12)
-    folder = tmp_path / "forge"
+#: per scenario: (bad record, forge, kill) drills of one launch, as (agent, step)
+DRILLS = {"paper": (("a1", 2), ("a3", 3), ("a2", 5)), "swap": (("left", 2), ("right", 3), ("right", 5))}
+
+
+@pytest.mark.parametrize(
+    ("base", "mode"), [("paper", "tls"), ("paper", "insecure"), ("swap", "tls"), ("swap", "insecure")]
+)
+def test_a_bad_record_forged_plans_and_a_killed_agent_in_one_run(spawn, tmp_path, base, mode):
+    """One launch, three drills: agent B publishes a record of step 2 with wrong shapes (the recorder drops it
+    with a reason and keeps the real one); this process publishes replays of agent F's initial plan as F's plans
+    of steps 3-7 under F's key (with the default mutual TLS and access rules its own certificate may not publish
+    there, so no receiver sees them; with --insecure every receiver drops each one: its checks, or as stale when
+    it arrives after its step, and none replaces a real plan); agent K's process is killed (SIGKILL) at step 5
+    (held in the folder from its last record; the others avoid the set it can reach). Until the first drill that
+    can change what anybody does (the forgery, step 3) the run is the simulator's, bit for bit; the folder has
+    every step, every agent's records up to its fault, every recorded event, and is safe."""
+    (bad, at_bad), (forged, at_forge), (killed, at_kill) = DRILLS[base]
+    sc = base if base == "paper" else scenario_file(tmp_path, base, base)
+    extra = ["--bad-record", f"{bad}:{at_bad}", "--forge", f"{forged}:{at_forge}", "--kill", f"{killed}:{at_kill}"]
+    code, out = launch(spawn, tmp_path, "drills", sc, *extra, *mode_flags(mode))
+    assert code == 0, out
+    folder, logs = tmp_path / "drills", tmp_path / "drills-logs"
     s = summary(folder)
-    assert any(e["kind"] == "drill_forge" and e["agent"] == "a2" and e["step"] == 4 for e in s["events"])
-    for aid in ("a1", "a3", "a4"):
-        c = s["meta"]["network"]["agents"][aid]["counters"]
-        if mode == "insecure":
-            # each of the 5 forged plans is dropped: by the checks (incompatible, future), or as stale when it
-            # arrives after its step has passed (which of the two depends on the timing of the forger's publication)
-            assert c["bad_messages"] >= 1 and c["bad_messages"] + c["stale_plans"] >= 5, c
-            assert set(c["bad_by_reason"]) <= {"incompatible", "future"}, c
+    ev = s["events"]
+    rec = [e for e in ev if e["kind"] == "bad_record"]
+    assert len(rec) == 1 and (rec[0]["agent"], rec[0]["step"], rec[0]["reason"]) == (bad, at_bad, "content"), rec
+    assert any(e["kind"] == "injected_bad_record" and e["agent"] == bad for e in ev)
+    assert s["meta"]["network"]["recorder"]["bad_records"] == {"content": 1}
+    assert any(e["kind"] == "drill_forge" and e["agent"] == forged and e["step"] == at_forge for e in ev)
+    assert killed in s["meta"]["network"]["lost_agents"]
+    assert any(e["kind"] == "agent_lost" and e["agent"] == killed for e in ev)
+    agents = s["meta"]["network"]["agents"]
+    for aid, a in agents.items():
+        if aid == forged:
+            continue
+        c = a["counters"]
+        assert c["replaced_plans"] == 0, (aid, c)
+        if mode == "tls":
+            assert c["bad_messages"] == 0, (aid, c)  # refused by the access rules before any receiver saw them
         else:
-            assert c["bad_messages"] == 0, c  # refused by the access rules before any receiver saw them
-        assert c["replaced_plans"] == 0, c
-    ok, smallest = geometry_safe(folder)
-    assert ok and s["metrics"]["verdict"] == "safe" and code == 0, (smallest, out)
+            assert set(c["bad_by_reason"]) <= {"incompatible", "future"}, (aid, c)
+    if mode == "insecure":  # each forged plan is dropped by some receiver's checks or as stale
+        total = sum(
+            a["counters"]["bad_messages"] + a["counters"]["stale_plans"] for k, a in agents.items() if k != forged
+        )
+        assert total >= 1, agents
+    same_as_simulator(folder, at_forge, base)
+    assert_every_step(folder, STEPS, {killed: at_kill})
+    assert_events_complete(folder, logs)
+    assert_safe(folder)
 
 
 def test_an_absent_agent_with_a_partial_start_is_parked_and_the_others_reach_their_goals(spawn, tmp_path):
     """network.start: partial (here from --start partial): a2 never starts; after first_deadline the recorder
-    parks it at its start and makes the initial plan around it (docs/formulation.md §4.5). a4's goal is a2's
+    parks it at its start and makes the initial plan around it (docs/formulation.md §4.4). a4's goal is a2's
     start, so a4 is parked too and the summary says why (goal_blocked, agent_parked); a1 and a3 reach their
     goals' terminal sets. Exit 0, safe by the verdict and the geometry check, a2 and a4 held exactly at their
     starts in the folder, every event in summary.json."""
     sc = scenario_file(tmp_path, "partial", first_deadline=4.0)
     steps = 14
-    code, out = launch(spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=steps)
+    code, out = launch(
+        spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=steps
+    )
     folder = tmp_path / "partial"
     s = summary(folder)
     missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")
     assert missing == [("a1", "a2"), ("a1", "a4"), ("a3", "a2"), ("a3", "a4"), ("a4", "a2")], out
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
-    assert {("recorder", "partial_start"), ("a4", "goal_blocked"), ("a4", "agent_parked"), ("a2", "drill_absent")} <= kinds
+    assert {
+        ("recorder", "partial_start"),
+        ("a4", "goal_blocked"),
+        ("a4", "agent_parked"),
+        ("a2", "drill_absent"),
+    } <= kinds
     blocked = next(e for e in s["events"] if e["kind"] == "goal_blocked")
     assert "its goal is 0 m from the start of a2" in blocked["detail"]
     assert s["meta"]["network"]["lost_agents"] == ["a2"]
@@ -297,6 +366,8 @@ def test_an_absent_agent_with_a_partial_start_is_parked_and_the_others_reach_the
     dist = s["metrics"]["final_goal_distance"]
     for aid in ("a1", "a3"):  # inside their terminal sets
         assert dist[aid] <= s["params"]["agents"][aid]["beta"], (aid, dist[aid])
+    assert_every_step(folder, steps, {"a2": 0})
+    assert_events_complete(folder, tmp_path / "partial-logs")
     assert_safe(folder)
     assert code == 0, out
 

@@ -6,7 +6,7 @@ step k late, when the others are at later steps. Each agent's records carry the 
 (``meta["network"]["times"][id]``: seconds after the run's start, one per state 0..T, ``None`` where no record
 came); this module compares every pair of robots where they were *at the same wall-clock time*.
 
-Time law (docs/formulation.md §4.5, "Time-aligned safety"): agent i is at its recorded state x_i(k) at its
+Time law (docs/formulation.md §4.4, "Time-aligned safety"): agent i is at its recorded state x_i(k) at its
 recorded time tau_i(k), and between tau_i(k) and tau_i(k+1) it moves along the motion of its step k (the model
 of :mod:`drmpc.report.intersample`: the exact arc of its input plus the blend of the disturbance) with the
 fraction f = (tau - tau_i(k)) / (tau_i(k+1) - tau_i(k)); before its first time it is at x_i(0), after its last
@@ -151,7 +151,7 @@ def time_aligned(log: RunLog, *, substeps: int = SUBSTEPS, distance_tol: float =
                 dip = (M[i] + M[j]) / 2.0
                 lb = np.minimum(np.minimum(d[:-1], d[1:]), (d[:-1] + d[1:]) / 2.0 - dip)
                 best["lb"] = min(best["lb"], float(lb.min()))
-                close = (np.minimum(d[:-1], d[1:]) <= dmin + FAR)
+                close = np.minimum(d[:-1], d[1:]) <= dmin + FAR
                 if close.any():
                     best["bound"] = max(best["bound"], float(dip[close].max()))
             coll = d[near] <= 0.0

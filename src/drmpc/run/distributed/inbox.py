@@ -532,7 +532,7 @@ class Inbox:
         it within ``stop_steps``; untrusted (its robot may still be moving): from base's stage 0 with no cap.
         Grown by the wall-clock time since ``base`` came when that is more steps than t - base.step."""
         elapsed = nb.since(base, now) / self.dt if self.dt else None
-        if nb.parked:  # never started: static at its start pose, margin w_j (docs/formulation.md §4.5)
+        if nb.parked:  # never started: static at its start pose, margin w_j (docs/formulation.md §4.4)
             return base.reachable(t, 0.0, nb.w, 0, 0.0)
         if not nb.capped:
             return base.reachable(t, nb.reach, nb.m1, None, nb.w, elapsed=elapsed)

@@ -5,7 +5,8 @@ Every agent starts from these bit-identical numbers, also across machines: the I
 wall-clock start time.
 
 With ``network.start: partial`` a robot not up by the end of the start barrier is *parked*: a static obstacle,
-its body at its start pose grown by its margin w_j (one step's disturbance on its body), for the whole run (docs/formulation.md §4.5).
+its body at its start pose grown by its margin w_j (one step's disturbance on its body), for the whole run
+(docs/formulation.md §4.4).
 :func:`plan_around_parked` then re-plans the initial plan of the others around the parked robots before release
 (their old plan is kept where it already keeps clear, with its warm start); an agent whose goal's terminal set
 cannot keep clear of a parked robot, or that finds no plan around them, is parked too (it does not start) and
@@ -54,7 +55,7 @@ def partial_tree(prepared: Prepared) -> dict[str, Any]:
 
 
 def parked_plan(scenario: Scenario, p: AgentParams) -> AssumedPlan:
-    """A parked robot as every other agent avoids it (docs/formulation.md §4.5): its body at its start pose for
+    """A parked robot as every other agent avoids it (docs/formulation.md §4.4): its body at its start pose for
     every stage, with the constant margin :func:`parked_margin` (a robot that never gets a command does not move)."""
     start = np.asarray(scenario.agents[list(scenario.agent_ids).index(p.id)].start_array, float)
     N = scenario.horizon
@@ -64,7 +65,7 @@ def parked_plan(scenario: Scenario, p: AgentParams) -> AssumedPlan:
 
 def parked_margin(scenario: Scenario, p: AgentParams) -> float:
     """The margin of a parked robot's set: w_j = gamma_p + rho_j gamma_theta, one step's disturbance on its body
-    (docs/formulation.md §4.5: a parked robot stands at its start pose to within that; it never moves, so none
+    (docs/formulation.md §4.4: a parked robot stands at its start pose to within that; it never moves, so none
     of the inter-sample or tube margins of a moving robot apply)."""
     dist = scenario.disturbance
     return float(dist.position + p.rho * dist.heading)

@@ -406,7 +406,7 @@ class AgentNode:
     def _stopped_step(self, t: int, t_begin: float, x: np.ndarray, wait_ms: float = 0.0) -> np.ndarray:
         """One step of a stopped robot: zero input, the plant's disturbance, a record with status ``stopped``."""
         u = np.zeros(2)
-        if self.parked:  # never commanded: it stands at its start pose (docs/formulation.md §4.5)
+        if self.parked:  # never commanded: it stands at its start pose (docs/formulation.md §4.4)
             x_next, w = np.array(x, float), np.zeros(3)
         else:
             x_next, w = self.plant.step(self.index, x, u)
