@@ -63,7 +63,7 @@ def independent_worst(ag: Agent, Xb: np.ndarray, m: int, plans, stops) -> float:
     worst = -np.inf
     for k in range(1, N + 1):
         own = ag.p.body.transform(Xb[k, :2], float(Xb[k, 2]))
-        mk = float(ag.m[k]) if k <= m else float(ag.m[N])
+        mk = float(ag.m[k]) if k <= m else standing_margin(ag, m)
         for aid, plan in plans.items():
             if aid == ag.id:
                 continue
@@ -81,6 +81,34 @@ def independent_worst(ag: Agent, Xb: np.ndarray, m: int, plans, stops) -> float:
         for o in ag.scenario.obstacles:
             worst = max(worst, d_min + mk - signed_distance(own, o.polytope))
     return worst
+
+
+def standing_margin(ag: Agent, m: int) -> float:
+    """The own margin of a pose held from stage m: the tube's deviation there (no inter-sample sweep) plus one
+    step's disturbance on the body for each of the N - m + 1 steps to the horizon's end, capped by m(N)."""
+    dist = ag.scenario.disturbance
+    w = dist.position + ag.p.rho * dist.heading
+    e = ag.p.tube.r_p[m] + ag.p.rho * ag.p.tube.r_theta[m]
+    return min(float(e + (ag.N - m + 1) * w), float(ag.m[ag.N]))
+
+
+def test_a_standing_body_moves_only_by_the_disturbance(paper):
+    """The argument for the held pose's margin: with zero input the model keeps the state, so after n steps of
+    disturbances in W every body point is within n (gamma_p + rho gamma_theta) of where it stood."""
+    sc, prep = paper
+    ag = agent_at_start(sc, prep)
+    rng = np.random.default_rng(sc.seed)
+    dist = sc.disturbance
+    x0 = np.array(prep.init.X[0][3])
+    V0 = ag.p.body.transform(x0[:2], float(x0[2])).vertices
+    x = x0.copy()
+    for n in range(1, sc.horizon + 2):
+        x = step_np(ag.model, x, np.zeros(2), ag.p.ell, sc.dt)
+        a = rng.uniform(0, 2 * np.pi)
+        x = x + np.array([dist.position * np.cos(a), dist.position * np.sin(a), dist.heading * rng.choice([-1, 1])])
+        V = ag.p.body.transform(x[:2], float(x[2])).vertices
+        assert np.max(np.linalg.norm(V - V0, axis=1)) <= n * (dist.position + ag.p.rho * dist.heading) + 1e-12
+    assert standing_margin(ag, 1) < float(ag.m[1])  # far smaller than a moving pose's (no sweep sigma)
 
 
 def sc_dmin(ag: Agent) -> float:

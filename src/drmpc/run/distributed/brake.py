@@ -8,8 +8,9 @@ steps, then stand (zero input; the model then keeps the state exactly), for the 
 robot always completes the step it announced, assumption T of docs/theory.md) whose plan keeps, in exact
 geometry (signed distances of the un-grown bodies, margins added to d_min), d_min + m_i(k) + s_j(l) from every
 set a neighbour j can be in (:class:`BrakeRows`: a live one may brake as well, a silent or lost one is in its
-stop set) and d_min + m_i(k) from every obstacle. When none does, the one with the smallest worst violation is
-applied (nothing is certified) and reported.
+stop set) and d_min + m_i(k) from every obstacle; the held pose with the smaller own margin of a standing
+robot (:func:`hold_margins`: no inter-sample sweep, only the disturbance). When none does, the one with the
+smallest worst violation is applied (nothing is certified) and reported.
 
 Cheap: a braking plan's stage k is either the candidate's stage k (k <= m) or its stage m, so every row is one
 of at most N^2 pose-stage pairs per neighbour, each computed once.
@@ -86,6 +87,7 @@ class BrakeRows:
         self.N = N = int(agent.N)
         self.d_min = float(agent.scenario.controller.d_min)
         self.m = np.asarray(agent.m, float)
+        self.hold = hold_margins(agent)
         body = agent.p.body
         own = [body.transform(np.asarray(x[:2], float), float(x[2])) for x in np.asarray(X, float)]
         self.others: list[tuple[str, bool, np.ndarray, np.ndarray]] = []  # id, is a stop set, s(l), D[p, l]
@@ -133,9 +135,9 @@ class BrakeRows:
         return name, float(worst)
 
     def held(self, m: int) -> tuple[str, float]:
-        """The worst row of the own pose of stage m held from time t + m on (own margin m(N))."""
+        """The worst row of the own pose of stage m held from time t + m on (own margin :func:`hold_margins`)."""
         name, worst = "none", -np.inf
-        mN = self.d_min + float(self.m[self.N])
+        mN = self.d_min + float(self.hold[m])
         for aid, stop, s, D in self.others:
             ls = range(max(m, 1), self.N + 1) if stop else range(1, self.N + 1)
             for l in ls:
@@ -147,6 +149,24 @@ class BrakeRows:
             if v > worst:
                 name, worst = f"avoid obstacle {oid}[held from k={m}]", v
         return name, float(worst)
+
+
+def hold_margins(agent: Agent) -> np.ndarray:
+    """``(N+1,)``: the own margin of a pose held from stage m on, for m = 0..N: e(m) + (N - m + 1) w.
+
+    e(m) = r_p(m) + rho r_theta(m) is the tube's bound on the body's deviation from the plan at stage m (the
+    disc margin m(m) without the inter-sample margin sigma); a robot standing with zero input does not sweep
+    (the model keeps the state exactly), only the disturbance moves each body point by at most
+    w = gamma_p + rho gamma_theta per step, for at most N - m + 1 steps until the horizon's end, the last one
+    included between its samples (docs/theory.md §12, Lemma 3). The inter-sample motion of a moving neighbour
+    is in its own margins s_j. Never more than m(N), the margin of a moving pose at the horizon's end."""
+    p = agent.p
+    N = int(agent.N)
+    dist = agent.scenario.disturbance
+    w = float(dist.position) + float(p.rho) * float(dist.heading)
+    e = np.asarray(p.tube.r_p, float) + float(p.rho) * np.asarray(p.tube.r_theta, float)
+    held = e + (N - np.arange(N + 1) + 1) * w
+    return np.minimum(held, float(np.asarray(agent.m, float)[N]))
 
 
 def plan_worst(agent: Agent, X: np.ndarray, plans: dict[str, AssumedPlan]) -> tuple[str, float]:
