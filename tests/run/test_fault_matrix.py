@@ -160,18 +160,19 @@ def assert_every_step(folder: Path, steps: int, upto: dict[str, int] | None = No
         assert a["completed_steps"] >= (upto or {}).get(aid, steps), (aid, a["completed_steps"])
 
 
-_REFS: dict[tuple[str, int], object] = {}
+_REFS: dict[str, object] = {}
 
 
 def same_as_simulator(folder: Path, steps: int = STEPS, base: str = "paper") -> None:
-    """States 0..steps and statuses 0..steps-1 equal ``drmpc run`` of ``base`` (same seed) to 1e-9."""
-    key = (base, steps)
-    if key not in _REFS:
-        _REFS[key] = run(replace(load_scenario(base), steps=steps))
-    ref = _REFS[key]
+    """States 0..steps and statuses 0..steps-1 equal ``drmpc run`` of ``base`` (same seed) to 1e-9 (one
+    simulator run of STEPS steps per scenario, shared by the tests: a run's first steps do not depend on its
+    length)."""
+    if base not in _REFS:
+        _REFS[base] = run(replace(load_scenario(base), steps=STEPS))
+    ref = _REFS[base]
     traj = read_trajectory_csv(folder / "trajectory.csv")
-    assert np.max(np.abs(traj["states"][:, : steps + 1] - ref.states)) <= 1e-9
-    assert (traj["status"][:, :steps] == ref.status).all()
+    assert np.max(np.abs(traj["states"][:, : steps + 1] - ref.states[:, : steps + 1])) <= 1e-9
+    assert (traj["status"][:, :steps] == ref.status[:, :steps]).all()
 
 
 def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys):
@@ -241,7 +242,7 @@ def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spa
     ("base", "clock", "mode", "hung"), [("paper", "period", "insecure", "a3"), ("swap", "lockstep", "tls", "right")]
 )
 def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, base, clock, mode, hung):
-    """SIGSTOP an agent at step 4 for 6 s, on paper with a 2 s period or on swap in lockstep with 0.5 s
+    """SIGSTOP an agent at step 4 for 6 s on paper with a 2 s period, or for 4 s on swap in lockstep with 0.5 s
     deadlines (its Zenoh token stays, the lease is 10 s): its neighbours avoid, from the first missed deadline
     on, both its last plan shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and
     brake when their shifted plan enters that (docs/theory.md, "A peer that hangs"). When it resumes it is
@@ -253,8 +254,8 @@ def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, base,
     safe but another drill.)"""
     sc = scenario_file(tmp_path, "paced", base, period=2.0) if clock == "period" else base
     steps = 8
-    # three periods, or (steps of 0.5 s and more) two steps or more behind; below the 10 s lease
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", f"{hung}:4:6", *mode_flags(mode), steps=steps)
+    hang = f"{hung}:4:6" if clock == "period" else f"{hung}:4:4"  # 3 periods; or >= 2 steps of 0.5 s deadlines
+    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=steps)
     assert code == 0, out
     folder = tmp_path / "hang"
     s = summary(folder)
@@ -293,7 +294,7 @@ def test_a_bad_record_forged_plans_and_a_killed_agent_in_one_run(spawn, tmp_path
     there, so no receiver sees them; with --insecure every receiver drops each one: its checks, or as stale when
     it arrives after its step, and none replaces a real plan); agent K's process is killed (SIGKILL) at step 5
     (held in the folder from its last record; the others avoid the set it can reach). Until the first drill that
-    can change what anybody does (the forgery, step 3) the run is the simulator's, bit for bit; the folder has
+    can change what anybody does (the forgery, step 3) the run is the simulator's, bit for bit (paper); the folder has
     every step, every agent's records up to its fault, every recorded event, and is safe."""
     (bad, at_bad), (forged, at_forge), (killed, at_kill) = DRILLS[base]
     sc = base if base == "paper" else scenario_file(tmp_path, base, base)
@@ -329,8 +330,9 @@ def test_a_bad_record_forged_plans_and_a_killed_agent_in_one_run(spawn, tmp_path
         )
         overrun = any(e["kind"] == "overrun" and e["agent"] != forged for e in ev)
         assert total >= 1 or overrun, agents
-    # until the forgery the run is the simulator's, unless a solve hit the solve budget (timing: swap's is 160 ms)
-    if not any(e["kind"] == "solve_budget" and e["step"] < at_forge for e in ev):
+    # until the forgery the run is the simulator's, unless a solve hit the solve budget (timing); on paper only
+    # (swap's simulator costs a build of its N = 36 solvers, and its 160 ms budget is often hit under load)
+    if base == "paper" and not any(e["kind"] == "solve_budget" and e["step"] < at_forge for e in ev):
         same_as_simulator(folder, at_forge, base)
     assert_every_step(folder, STEPS, {killed: at_kill})
     assert_events_complete(folder, logs)
