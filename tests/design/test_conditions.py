@@ -68,7 +68,10 @@ def test_goal_next_to_an_obstacle_has_no_terminal_set():
     for cid in TERMINAL:
         c = a1[cid]
         assert not c.passed, cid
-        assert c.detail.startswith("terminal set is empty: alpha = ") and " <= 0 because obstacle O1 " in c.detail
+        if cid == "5":  # the cause: what to move and by how much (tests/design/test_room.py)
+            assert c.detail.startswith("terminal set is empty (alpha = ") and "from obstacle `O1`" in c.detail
+        else:
+            assert c.detail.startswith("terminal set is empty: alpha = ") and " <= 0 because obstacle O1 " in c.detail
     # the old report passed condition 3 on the negative numbers: k_f (beta + d) < 0 <= min(v_max, ell omega_max)
     assert p.k_f * (p.beta + derive_numbers(sc)[0].d) < 0 and "k_f (beta + d)" not in a1["3"].detail
     # agents whose goals are clear keep their ordinary PASS lines

@@ -23,6 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
+from .room import RoomNeed, Sizing, needs_text, room_needs
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -105,7 +106,10 @@ def terminal_set_empty(x: Derived) -> str | None:
     elif x.radius_from == "acceleration limits":
         why = "the acceleration limits leave the terminal controller no radius (condition 8, see its numbers)"
     elif x.radius_from == "room":
-        why = f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m)"
+        why = (
+            f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m; "
+            "its line says what to move and by how much)"
+        )
     else:
         why = (
             "the terminal controller has no admissible radius: condition 3 admits beta <= "
@@ -243,17 +247,33 @@ def decrease_condition(x: Derived, dt: float) -> Condition:
     )
 
 
-def clearance_condition(x: Derived) -> Condition:
-    """5: the terminal region keeps clear of obstacles, the workspace boundary and the other terminal regions."""
-    beta, room = x.params.beta, x.room.value
-    return _on_terminal_set(
-        x,
-        "5",
-        "terminal regions free of obstacles, the workspace boundary and each other",
-        beta <= room + 1e-12,
-        f"beta = {beta:.4g} <= room left by obstacles, workspace and the other agents' terminal regions = {room:.4g}",
-        {"beta": beta, "room": room},
-    )
+def clearance_condition(x: Derived, needs: tuple[list[RoomNeed], Sizing | None] | None = None) -> Condition:
+    """5: the terminal region keeps clear of obstacles, the workspace boundary and the other terminal regions.
+    ``needs`` (:func:`~drmpc.design.room.room_needs`): what to move and by how much, named on a FAIL line."""
+    p = x.params
+    beta, room = p.beta, x.room.value
+    values = {"beta": beta, "room": room}
+    name = "terminal regions free of obstacles, the workspace boundary and each other"
+    passed = beta <= room + 1e-12
+    empty = terminal_set_empty(x)
+    if passed and empty is None:
+        return Condition("5", name, True, f"beta = {beta:.4g} <= room left by obstacles, workspace and the other "
+                         f"agents' terminal regions = {room:.4g}", p.id, values)  # fmt: skip
+    if empty is not None and x.radius_from != "room":
+        return Condition("5", name, False, empty, p.id, values)
+    listed, sizing = needs if needs is not None else ([], None)
+    mine = [n for n in listed if n.agent == p.id]
+    values["limits_short"] = float(len(mine))
+    if empty is not None:
+        head = f"terminal set is empty (alpha = {p.alpha:.4g} m): no room around the goal"
+    else:
+        head = f"beta = {beta:.4g} > room = {room:.4g} left by obstacles, workspace and the other terminal regions"
+    if not mine:  # no terminal gain admits a radius (conditions 2-3 then say why): the room alone
+        return Condition("5", name, False, f"{head}; the tightest is {x.room.tightest}", p.id, values)
+    detail = f"{head}. Move: {needs_text(mine)} ({sizing.describe() if sizing is not None else ''})"
+    if empty is None and sizing is not None and sizing.given:
+        detail += f"; or give a smaller terminal.radius, alpha <= {x.r_p_N + room:.4g} m, if conditions 2-3 allow it"
+    return Condition("5", name, False, detail, p.id, values)
 
 
 def rate_condition(x: Derived, dt: float) -> Condition | None:
@@ -369,6 +389,11 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     mode = derived[0].params.mode if derived else "strict"
     report.mode = mode
     strict = mode == "strict"
+    needs = None
+    if strict and any(
+        x.params.beta > x.room.value + 1e-12 or (x.params.terminal_empty and x.radius_from == "room") for x in derived
+    ):
+        needs = room_needs(scenario, method, derived)
     for x in derived:
         report.conditions.extend(
             [
@@ -382,7 +407,7 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
         if rate is not None:
             report.conditions.append(rate)
         if strict:
-            report.conditions.extend([clearance_condition(x), reach_condition(x, scenario)])
+            report.conditions.extend([clearance_condition(x, needs), reach_condition(x, scenario)])
     if not strict:
         report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
         report.notes.append(
@@ -427,6 +452,20 @@ def _beyond_reach(scenario: Scenario) -> str | None:
     return None
 
 
+#: the condition that says why a terminal set is empty, by what set its radius (Derived.radius_from)
+EMPTY_CAUSE = {"room": "5", "acceleration limits": "8", "admissibility": "3", "terminal.radius": "2"}
+
+
+def _cause(failed: list[Condition], derived: list[Derived]) -> Condition:
+    """The failing line that explains the others: for an agent whose terminal set is empty, the condition that
+    sized its radius (an empty set fails every line); else the first failing line."""
+    empty = {x.params.id: EMPTY_CAUSE.get(x.radius_from, "3") for x in derived if x.params.terminal_empty}
+    for c in failed:
+        if c.agent in empty and c.id == empty[c.agent]:
+            return c
+    return failed[0]
+
+
 def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Report]:
     """The derived numbers and report of the scenario's terminal mode; ``auto``: strict when every strict
     condition (:data:`STRICT_CONDITIONS`) passes, else hold (a note says which and why)."""
@@ -443,19 +482,20 @@ def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Rep
             "terminal gain (its goal is beyond one horizon's reach plus the largest admissible radius)"
         )
         return derived, report
-    derived = derive_numbers(scenario, method, "strict")
-    report = evaluate(scenario, method, derived)
+    strict = derive_numbers(scenario, method, "strict")
+    report = evaluate(scenario, method, strict)
     failed = [c for c in report.conditions if c.id in STRICT_CONDITIONS and not c.passed]
     if not failed:
         report.notes.append("terminal.mode = auto: every strict condition passes, so the strict mode (ISS too)")
-        return derived, report
+        return strict, report
     derived = derive_numbers(scenario, method, "hold")
+    first = _cause(failed, strict)
     report = evaluate(scenario, method, derived)
-    first = failed[0]
     report.notes.append(
         f"terminal.mode = auto: the hold mode, since strict condition {first.id} fails"
         + (f" for {first.agent}" if first.agent else "")
         + f" ({len(failed)} strict condition line(s) fail)"
+        + (f"; for the strict mode (ISS): {first.detail}" if first.id == "5" else "")
     )
     return derived, report
 

@@ -1,0 +1,266 @@
+"""What condition 5 (docs/formulation.md §8) asks of the scene, in the scene's terms: for every wall, obstacle and
+neighbour's goal that leaves an agent's terminal region too little room, the distance now and the distance
+needed with the margins the controller would use, so that the report says what to move and by how much.
+
+Condition 5 passes for agent i when beta_i <= room_i (formulation §8, "Room of condition 5"), i.e. when
+
+* every wall is at least r_p(N) + beta_i from the goal p_ri;
+* every obstacle is at least rho_i + m_i(N) + d_min + beta_i from it;
+* every neighbour's goal is at least rho_i + rho_j + max(m_i(N) + s_j(N), m_j(N) + s_i(N)) + d_min + 2 beta_i
+  away (both agents' conditions: 2 max(beta_i, beta_j)).
+
+With ``terminal.radius`` given, beta and the margins are the derived ones. With the automatic radius
+(beta = ROOM_FRACTION room, which is empty when the room is), the distances are sized for a radius that
+conditions 2 and 3 accept: beta_i = SIZING_FACTOR times the smallest radius condition 2 admits (beta_min),
+at the terminal gain of the grid that needs the least (the margins s(N) are evaluated at that radius), and
+divided by ROOM_FRACTION. Following the numbers gives a room in which the radius fixed point stays at or
+above that beta (the room is a decreasing function of the radii), so conditions 2, 3 and 5 pass at that gain.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core import point_polygon_distance
+from ..scenario import Scenario, neighbour_graph
+from .params import (
+    BETA_MIN_ROUNDS,
+    ROOM_FRACTION,
+    AgentTube,
+    Derived,
+    agent_tubes,
+    announced_margins,
+    compatibility,
+    compatibility_min,
+    contraction_at,
+    gain_grid,
+)
+from .scan import agent_rate
+
+#: the distances are sized for this multiple of the smallest radius condition 2 admits (slack for rounding)
+SIZING_FACTOR = 1.5
+#: how many limits one report line names (the rest are counted)
+SHOWN = 4
+
+
+def up(x: float, step: float = 1e-3) -> float:
+    """``x`` rounded up to a multiple of ``step`` (a needed distance is never printed below what it is)."""
+    return math.ceil(x / step - 1e-9) * step
+
+
+@dataclass(frozen=True)
+class RoomNeed:
+    """One wall, obstacle or neighbour's goal that leaves agent ``agent``'s terminal region too little room."""
+
+    agent: str
+    kind: str  # "wall", "obstacle" or "pair"
+    other: str  # the wall ("x = 6"), the obstacle's id or the other agent's id
+    now: float  # the distance now (goal to wall / obstacle / other goal) [m]
+    need: float  # the distance condition 5 needs with these margins [m]
+    parts: str  # what the needed distance is made of
+
+    @property
+    def short(self) -> float:
+        return self.need - self.now
+
+    def text(self) -> str:
+        need = f"{up(self.need):.3f}".rstrip("0").rstrip(".")
+        if self.kind == "pair":
+            return (
+                f"goals of `{self.agent}` and `{self.other}` are {self.now:.3g} m apart; with these margins they need "
+                f">= {need} m ({self.parts})"
+            )
+        where = f"obstacle `{self.other}`" if self.kind == "obstacle" else f"the wall {self.other}"
+        return f"goal of `{self.agent}` is {self.now:.3g} m from {where}; it needs >= {need} m ({self.parts})"
+
+
+@dataclass(frozen=True)
+class Sizing:
+    """The radii and margins the needed distances are computed with."""
+
+    k_f: float
+    beta: tuple[float, ...]  # per agent
+    s_N: tuple[float, ...]
+    m_N: tuple[float, ...]
+    rho: tuple[float, ...]
+    r_p_N: tuple[float, ...]
+    fraction: float  # ROOM_FRACTION for the automatic radius, 1 with terminal.radius
+    given: bool  # terminal.radius given: the derived numbers
+
+    def describe(self) -> str:
+        if self.given:
+            return "with the derived radii and margins"
+        b = sorted(set(round(v, 4) for v in self.beta))
+        return (
+            f"sized for k_f = {self.k_f:.4g} 1/s and beta = {', '.join(f'{v:.4g}' for v in b)} m "
+            f"({SIZING_FACTOR:g} x the smallest radius condition 2 admits), the automatic radius taking "
+            f"{ROOM_FRACTION:.0%} of the room"
+        )
+
+
+def _walls(goal: np.ndarray, ws: tuple[float, float, float, float]) -> list[tuple[str, float]]:
+    x0, x1, y0, y1 = (float(v) for v in ws)
+    return [
+        (f"x = {x0:g}", float(goal[0] - x0)),
+        (f"x = {x1:g}", float(x1 - goal[0])),
+        (f"y = {y0:g}", float(goal[1] - y0)),
+        (f"y = {y1:g}", float(y1 - goal[1])),
+    ]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The distances condition 5 compares, which do not depend on the radii: goal to walls, obstacles, goals."""
+
+    ids: tuple[str, ...]
+    walls: tuple[tuple[tuple[str, float], ...], ...]  # per agent: (wall, distance)
+    obstacles: tuple[tuple[tuple[str, float], ...], ...]  # per agent: (obstacle id, distance)
+    pairs: tuple[tuple[tuple[int, float], ...], ...]  # per agent: (neighbour index, goal distance)
+    d_min: float
+
+
+def scene(scenario: Scenario, neighbours: list[list[int]]) -> Scene:
+    goals = [ag.goal_array for ag in scenario.agents]
+    polys = [(o.id, o.polytope) for o in scenario.obstacles]
+    return Scene(
+        ids=tuple(ag.id for ag in scenario.agents),
+        walls=tuple(tuple(_walls(g, scenario.workspace)) for g in goals),
+        obstacles=tuple(tuple((oid, float(point_polygon_distance(g, P))) for oid, P in polys) for g in goals),
+        pairs=tuple(
+            tuple((j, float(np.linalg.norm(g - goals[j]))) for j in neighbours[i]) for i, g in enumerate(goals)
+        ),
+        d_min=float(scenario.controller.d_min),
+    )
+
+
+def _needs(sc: Scene, sz: Sizing, failing_only: bool = False) -> list[RoomNeed]:
+    """Every limit of every agent with its distance now and needed (only those short of it: ``failing_only``)."""
+    f, d_min, ids = sz.fraction, sc.d_min, sc.ids
+    out = []
+    for i in range(len(ids)):
+        b = sz.beta[i] / f
+        need = sz.r_p_N[i] + b
+        for name, now in sc.walls[i]:
+            if not failing_only or now < need:
+                out.append(RoomNeed(ids[i], "wall", name, now, need, f"r_p(N) {sz.r_p_N[i]:.3g} + beta {b:.3g}"))
+        need = sz.rho[i] + sz.m_N[i] + d_min + b
+        for oid, now in sc.obstacles[i]:
+            if not failing_only or now < need:
+                parts = f"rho {sz.rho[i]:.3g} + m(N) {sz.m_N[i]:.3g} + d_min {d_min:g} + beta {b:.3g}"
+                out.append(RoomNeed(ids[i], "obstacle", oid, now, need, parts))
+        for j, now in sc.pairs[i]:
+            cross = max(sz.m_N[i] + sz.s_N[j], sz.m_N[j] + sz.s_N[i])
+            bb = max(sz.beta[i], sz.beta[j]) / f
+            need = sz.rho[i] + sz.rho[j] + cross + d_min + 2 * bb
+            if failing_only and now >= need:
+                continue
+            parts = (
+                f"bodies rho {sz.rho[i]:.3g} + {sz.rho[j]:.3g}, margins max(m_i(N) + s_j(N), m_j(N) + s_i(N)) = "
+                f"{cross:.3g}, d_min {d_min:g}, terminal radii 2 x {bb:.3g}; s(N) = {sz.s_N[i]:.3g}"
+                + (" each" if abs(sz.s_N[i] - sz.s_N[j]) < 5e-4 else f", {sz.s_N[j]:.3g}")
+            )
+            out.append(RoomNeed(ids[i], "pair", ids[j], now, need, parts))
+    return out
+
+
+def smallest_radius(a: AgentTube, k_f: float, dt: float, rtol: float = 1e-5) -> float:
+    """beta_min of :func:`~drmpc.design.scan.beta_min` (the smallest beta condition 2 admits), to the relative
+    tolerance ``rtol`` (enough to size a distance for SIZING_FACTOR times it); ``inf`` when it diverges."""
+    d, b = float(a.true_tube.d_p[-1]), 0.0
+    for _ in range(BETA_MIN_ROUNDS):
+        nb = contraction_at(a, k_f, b, dt) * (b + d)
+        if not np.isfinite(nb) or nb > 1e6:
+            return float("inf")
+        if abs(nb - b) <= rtol * max(nb, 1e-9):
+            return float(nb)
+        b = nb
+    return float("inf")
+
+
+def _given_sizing(derived: list[Derived]) -> Sizing:
+    ps = [x.params for x in derived]
+    return Sizing(
+        k_f=float(ps[0].k_f) if ps else 0.0,
+        beta=tuple(float(p.beta) for p in ps),
+        s_N=tuple(float(p.s[-1]) for p in ps),
+        m_N=tuple(float(p.m[-1]) for p in ps),
+        rho=tuple(float(p.rho) for p in ps),
+        r_p_N=tuple(float(x.r_p_N) for x in derived),
+        fraction=1.0,
+        given=True,
+    )
+
+
+def _auto_sizing(scenario: Scenario, method: str, sc: Scene) -> Sizing | None:
+    """The gain of the grid whose workable radii need the fewest limits moved, then the least total moving;
+    ``None`` when no gain has a radius that conditions 2, 3 (and 8) accept."""
+    dt = float(scenario.dt)
+    comp = scenario.controller.compatibility
+    agents = agent_tubes(scenario, method)
+    best: tuple[tuple[int, float], Sizing] | None = None
+    cache: dict[tuple[object, ...], tuple[float, float] | None] = {}
+    for k in (float(v) for v in gain_grid(dt, scenario.controller.terminal.gain)):
+        betas, s_N = [], []
+        for a in agents:
+            rb = a.spec.robot
+            d = float(a.true_tube.d_p[-1])
+            key = (k, a.model, d, float(a.true_tube.d_theta[-1]), a.rho, rb.offset, rb.omega_max, a.c_adm,
+                   tuple(a.m), rb.a_max, rb.alpha_max)  # fmt: skip
+            if key not in cache:
+                lo = smallest_radius(a, k, dt)
+                cap = a.c_adm / k - d
+                bt = min(SIZING_FACTOR * lo, (lo + cap) / 2.0)
+                ok = np.isfinite(lo) and lo < cap and agent_rate(scenario, a, k, bt).miss() <= 0
+                if ok:
+                    e = compatibility(comp, compatibility_min(a, k, bt, dt))
+                    cache[key] = (bt, float(announced_margins(a, e)[-1]))
+                else:
+                    cache[key] = None
+            got = cache[key]
+            if got is None:
+                break
+            betas.append(got[0])
+            s_N.append(got[1])
+        else:
+            sz = Sizing(
+                k_f=k,
+                beta=tuple(betas),
+                s_N=tuple(s_N),
+                m_N=tuple(float(a.m[-1]) for a in agents),
+                rho=tuple(float(a.rho) for a in agents),
+                r_p_N=tuple(float(a.r_p_N) for a in agents),
+                fraction=ROOM_FRACTION,
+                given=False,
+            )
+            short = [n.short for n in _needs(sc, sz, failing_only=True)]
+            score = (len(short), float(sum(short)))  # fewest things to move, then the least moving
+            if best is None or score < best[0]:
+                best = (score, sz)
+    return None if best is None else best[1]
+
+
+def room_needs(scenario: Scenario, method: str, derived: list[Derived]) -> tuple[list[RoomNeed], Sizing | None]:
+    """The limits of condition 5 that fail (distance now below the distance needed), largest shortfall first,
+    and the sizing they were computed with (``None``: no terminal gain admits a radius; nothing to list)."""
+    sc = scene(scenario, neighbour_graph(scenario))
+    if scenario.controller.terminal.radius is not None:
+        sz: Sizing | None = _given_sizing(derived)
+    else:
+        sz = _auto_sizing(scenario, method, sc)
+    if sz is None:
+        return [], None
+    bad = _needs(sc, sz, failing_only=True)
+    bad.sort(key=lambda n: -n.short)
+    return bad, sz
+
+
+def needs_text(needs: list[RoomNeed], agent: str | None = None, shown: int = SHOWN) -> str:
+    """The limits concerning ``agent`` (all when None), at most ``shown`` of them, and how many more."""
+    mine = [n for n in needs if agent is None or n.agent == agent]
+    text = "; ".join(n.text() for n in mine[:shown])
+    if len(mine) > shown:
+        text += f"; and {len(mine) - shown} more"
+    return text
