@@ -455,6 +455,14 @@ def _components(pairs: list[list[int]]) -> list[list[int]]:
     return sorted(groups.values())
 
 
+#: the way out when no joint plan exists: the hold mode needs none (condition 5h on the starts instead); a longer
+#: horizon is not offered, since every margin grows with N (the tube, s(N)) and long trips then fail more
+HOLD_ADVICE = (
+    "terminal: {mode: hold} (every agent starts holding where it is and moves when it can: collision-free, no ISS "
+    "certificate)."
+)
+
+
 def _diagnose(
     agents: list[Agent],
     scenario: Scenario,
@@ -471,26 +479,31 @@ def _diagnose(
     _, _, _, _, alone = _sequential(agents, scenario, alone=True)
     blocked = [(a.id, why) for a, why in zip(agents, alone, strict=True) if why]
     if blocked:
-        who = "; ".join(f"{aid} ({why})" for aid, why in blocked)
+        reach = scenario.horizon * float(scenario.dt)
+        who = "; ".join(
+            f"{a.id}: goal {float(np.linalg.norm(a.p.goal - a.p.start[:2])):.3g} m away, one horizon drives at most "
+            f"N dt v_max = {reach * a.p.v_max:.3g} m ({why})"
+            for a, why in zip(agents, alone, strict=True)
+            if why
+        )
         return (
-            head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Bring their goals "
-            "within reach of the horizon (N dt v_max), move them away from obstacles, or use "
-            "terminal: {mode: hold}."
+            head + f"These agents cannot find a plan even alone, with obstacles only: {who}. Move their goals "
+            "closer (or away from the obstacles in the way), or use " + HOLD_ADVICE
         )
     for i, why in enumerate(seq_fails):
         if why and i == 0:
             return (
-                head + f"{agents[0].id} plans first and finds no plan ({why}), although a plan alone exists from "
-                "another start: the trip is at the edge of what the horizon allows. Shorten it, lengthen the "
-                "horizon, or move the obstacles in the way."
+                head + f"{agents[0].id} plans first, with nothing but the obstacles to avoid, and its solve fails "
+                f"({why}); solved once more, the same problem has a plan: the trip is at the edge of what one "
+                "horizon allows, where the solver does not always find the plan. Move the goal closer (or the "
+                "obstacles out of the way), or use " + HOLD_ADVICE
             )
         if why:
             earlier = ", ".join(a.id for a in agents[:i])
             return (
                 head + f"Each agent can plan alone, but planning in priority order {agents[i].id} finds no plan "
-                f"around the plans of {earlier} ({why}). Move these agents' starts or goals apart or give them "
-                "more room (shorter trips relative to the horizon's reach N dt v_max, smaller disturbance or "
-                "compatibility bounds, hence smaller announced margins)."
+                f"around the plans of {earlier} ({why}). Move these agents' starts or goals apart, give them "
+                "smaller announced margins (smaller disturbance or compatibility bounds), or use " + HOLD_ADVICE
             )
     where = "unknown"
     if jp is not None and solver is not None and res is not None and lbg is not None:
@@ -501,8 +514,8 @@ def _diagnose(
             where = f"'{jp.labels[k]}' (short by {lbg[k] - g[k]:.3g} m)"
     return (
         head + "Every agent can plan alone and in priority order, but no plan satisfies every pair in both "
-        f"directions; the tightest coupling is {where}. Move those agents' starts or goals apart, lower the "
-        "disturbance or compatibility bounds (smaller announced margins), or lengthen the horizon."
+        f"directions; the tightest coupling is {where}. Move those agents' starts or goals apart by at least "
+        "that much, lower the disturbance or compatibility bounds (smaller announced margins), or use " + HOLD_ADVICE
     )
 
 

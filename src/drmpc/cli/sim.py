@@ -128,7 +128,9 @@ def cmd_check(args: argparse.Namespace) -> int:
         except ScenarioError as exc:
             print(format_report(ctrl.report))
             sys.stdout.flush()
-            error(str(exc))
+            said = any(c.id == "6" and c.detail == exc.message for c in ctrl.report.conditions)
+            # the FAIL 6 line above already holds the paragraph: the error line points at it (printed once)
+            error(f"{exc.path}: no initial plan (the FAIL 6 line above says why)" if said else str(exc))
             return 1
     print(format_report(ctrl.report))
     for p in ctrl.params:

@@ -319,14 +319,27 @@ def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     """6a (strict terminal mode): the terminal set is within one horizon's reach of the start."""
     p = x.params
     trip = float(np.linalg.norm(p.goal - p.start[:2]))
-    reach = scenario.horizon * float(scenario.dt) * p.s_bar
+    step = float(scenario.dt) * p.s_bar
+    reach = scenario.horizon * step
+    ok = trip - p.beta <= reach
+    detail = (
+        f"start-goal distance {trip:.4g} m - beta {p.beta:.4g} m <= N dt s_bar = {reach:.4g} m "
+        "(the farthest the head point can move in one horizon)"
+    )
+    if not ok:
+        # s_bar bounds the head point's speed; a straight drive covers only v_max per second
+        n_need = int(np.ceil((trip - p.beta) / (float(scenario.dt) * p.v_max) - 1e-9)) + 1
+        detail += (
+            f"; to reach the goal in one horizon: horizon >= {n_need} (straight at v_max; the margins grow with "
+            "N, so check again, and a way around obstacles is longer), or terminal.mode auto, which takes the "
+            "hold mode and a route when the strict mode fails (collision-free, no ISS certificate)"
+        )
     return _on_terminal_set(
         x,
         "6a",
         "terminal set within the horizon's reach from the start (necessary for 6)",
-        trip - p.beta <= reach,
-        f"start-goal distance {trip:.4g} m - beta {p.beta:.4g} m <= N dt s_bar = {reach:.4g} m "
-        "(the farthest the head point can move in one horizon)",
+        ok,
+        detail,
         {"distance": trip, "beta": p.beta, "reach": reach},
     )
 
