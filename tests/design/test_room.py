@@ -66,7 +66,8 @@ def test_pair_with_a_given_radius_names_the_distance_now_and_needed():
         assert m and m.group(1, 2) == (me, other), c.detail
         assert float(m.group(3)) == pytest.approx(2.2, abs=5e-3)
         assert float(m.group(4)) == pytest.approx(up(need), abs=1e-9)
-        assert "or give a smaller terminal.radius" in c.detail
+        # no radius fits this gap (the room is below what condition 2 needs): a smaller one is not offered
+        assert "smaller terminal.radius" not in c.detail
     # following it passes; 2 mm less does not (the number is the threshold, not a loose bound)
     assert all(c.passed for c in derive_params(load_scenario(small_big(up(need), {"radius": 0.3})))[1].conditions
                if c.id == "5")  # fmt: skip

@@ -494,9 +494,10 @@ def _diagnose(
         if why and i == 0:
             return (
                 head + f"{agents[0].id} plans first, with nothing but the obstacles to avoid, and its solve fails "
-                f"({why}); solved once more, the same problem has a plan: the trip is at the edge of what one "
-                "horizon allows, where the solver does not always find the plan. Move the goal closer (or the "
-                "obstacles out of the way), or use " + HOLD_ADVICE
+                f"({why}), yet the same problem solved again (as if alone) has a plan: the solver failed from its "
+                "first guess, not the scenario (the joint initial plan does not retry it). Use "
+                + HOLD_ADVICE
+                + " Or change the horizon by a step or two, or move the goal closer."
             )
         if why:
             earlier = ", ".join(a.id for a in agents[:i])

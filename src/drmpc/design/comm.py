@@ -29,6 +29,7 @@ is in U.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -121,7 +122,7 @@ class RadiusCheck:
         head = f"communication.radius = {self.radius:.4g} m {'>=' if self.passed else '<'} {w.need:.4g} m needed"
         tail = (
             f"; {self.failing} of {self.pairs} ordered pairs need more: raise communication.radius to at least "
-            f"{w.need:.4g} m (or shorten the horizon / dt)"
+            f"{math.ceil(w.need * 100 - 1e-9) / 100:.2f} m (what is needed grows with the horizon in time, (N+1) dt)"
             if not self.passed
             else ""
         )

@@ -23,7 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
-from .room import RoomNeed, Sizing, needs_text, room_needs
+from .room import RoomNeed, Sizing, needs_text, radius_advice, room_needs, up
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -104,7 +104,7 @@ def terminal_set_empty(x: Derived) -> str | None:
     if x.radius_from == "terminal.radius":
         why = f"terminal.radius = {p.alpha:.4g} m is not wider than the tube at the horizon, r_p(N) = {rN:.4g} m"
     elif x.radius_from == "acceleration limits":
-        why = "the acceleration limits leave the terminal controller no radius (condition 8, see its numbers)"
+        why = "the acceleration limits leave the terminal controller no radius (condition 8's line says what to raise)"
     elif x.radius_from == "room":
         why = (
             f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m; "
@@ -271,8 +271,10 @@ def clearance_condition(x: Derived, needs: tuple[list[RoomNeed], Sizing | None] 
     if not mine:  # no terminal gain admits a radius (conditions 2-3 then say why): the room alone
         return Condition("5", name, False, f"{head}; the tightest is {x.room.tightest}", p.id, values)
     detail = f"{head}. Move: {needs_text(mine)} ({sizing.describe() if sizing is not None else ''})"
-    if empty is None and sizing is not None and sizing.given:
-        detail += f"; or give a smaller terminal.radius, alpha <= {x.r_p_N + room:.4g} m, if conditions 2-3 allow it"
+    i = next((k for k, n in enumerate(sizing.ids) if n == p.id), None) if sizing is not None else None
+    if empty is None and sizing is not None and sizing.given and i is not None and room >= sizing.floor[i]:
+        lo, hi = up(x.r_p_N + sizing.floor[i]), np.floor((x.r_p_N + room) * 1e3) / 1e3
+        detail += f"; or give a smaller terminal.radius, alpha in [{lo:.4g}, {hi:.4g}] m (conditions 2 and 5)"
     return Condition("5", name, False, detail, p.id, values)
 
 
@@ -392,6 +394,41 @@ def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> l
     ]
 
 
+def _small(x: Derived, dt: float) -> bool:
+    """Whether agent ``x``'s (non-empty) radius is too small for condition 2."""
+    return not invariance_condition(x, dt).passed
+
+
+def _advise(
+    conditions: list[Condition],
+    scenario: Scenario,
+    method: str,
+    x: Derived,
+    needs: tuple[list[RoomNeed], Sizing | None] | None,
+) -> None:
+    """Add what to change to the line that explains agent ``x``'s failures: for an empty terminal set the line
+    of the condition that sized its radius, else condition 2 when the radius is too small for it."""
+    dt = float(scenario.dt)
+    empty = x.params.terminal_empty
+    if not empty and not _small(x, dt):
+        return
+    cid = EMPTY_CAUSE.get(x.radius_from, "3") if empty else "2"
+    if x.radius_from == "room":
+        if empty or needs is None:  # condition 5's line lists the moves
+            return
+        text = needs_text([n for n in needs[0] if n.agent == x.params.id])
+        advice = f"the room around the goal is too small for this radius. Move: {text}" if text else ""
+    else:
+        advice = radius_advice(scenario, method, x)
+    if not advice:
+        return
+    for k in range(len(conditions) - 1, -1, -1):
+        c = conditions[k]
+        if c.agent == x.params.id and c.id == cid and not c.passed:
+            conditions[k] = Condition(c.id, c.name, c.passed, f"{c.detail}; {advice}", c.agent, c.values)
+            return
+
+
 def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     """The §8 report on the derived numbers: conditions 0a, 0b, 1–5, 6a, T and 7, and the notes."""
     dt = float(scenario.dt)
@@ -404,7 +441,8 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     strict = mode == "strict"
     needs = None
     if strict and any(
-        x.params.beta > x.room.value + 1e-12 or (x.params.terminal_empty and x.radius_from == "room") for x in derived
+        x.params.beta > x.room.value + 1e-12 or (x.radius_from == "room" and (x.params.terminal_empty or _small(x, dt)))
+        for x in derived
     ):
         needs = room_needs(scenario, method, derived)
     for x in derived:
@@ -421,6 +459,7 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
             report.conditions.append(rate)
         if strict:
             report.conditions.extend([clearance_condition(x, needs), reach_condition(x, scenario)])
+        _advise(report.conditions, scenario, method, x, needs)
     if not strict:
         report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
         report.notes.append(

@@ -89,6 +89,8 @@ class Sizing:
     r_p_N: tuple[float, ...]
     fraction: float  # ROOM_FRACTION for the automatic radius, 1 with terminal.radius
     given: bool  # terminal.radius given: the derived numbers
+    ids: tuple[str, ...] = ()  # the agents, in the order of the tuples above
+    floor: tuple[float, ...] = ()  # terminal.radius given: SIZING_FACTOR x the smallest radius condition 2 admits
 
     def describe(self) -> str:
         if self.given:
@@ -180,8 +182,11 @@ def smallest_radius(a: AgentTube, k_f: float, dt: float, rtol: float = 1e-5) -> 
     return float("inf")
 
 
-def _given_sizing(derived: list[Derived]) -> Sizing:
+def _given_sizing(scenario: Scenario, method: str, derived: list[Derived]) -> Sizing:
     ps = [x.params for x in derived]
+    dt = float(scenario.dt)
+    tubes = agent_tubes(scenario, method)
+    floor = tuple(SIZING_FACTOR * smallest_radius(a, float(p.k_f), dt) for a, p in zip(tubes, ps, strict=True))
     return Sizing(
         k_f=float(ps[0].k_f) if ps else 0.0,
         beta=tuple(float(p.beta) for p in ps),
@@ -191,6 +196,8 @@ def _given_sizing(derived: list[Derived]) -> Sizing:
         r_p_N=tuple(float(x.r_p_N) for x in derived),
         fraction=1.0,
         given=True,
+        ids=tuple(p.id for p in ps),
+        floor=floor,
     )
 
 
@@ -234,6 +241,7 @@ def _auto_sizing(scenario: Scenario, method: str, sc: Scene) -> Sizing | None:
                 r_p_N=tuple(float(a.r_p_N) for a in agents),
                 fraction=ROOM_FRACTION,
                 given=False,
+                ids=tuple(a.spec.id for a in agents),
             )
             short = [n.short for n in _needs(sc, sz, failing_only=True)]
             score = (len(short), float(sum(short)))  # fewest things to move, then the least moving
@@ -247,7 +255,7 @@ def room_needs(scenario: Scenario, method: str, derived: list[Derived]) -> tuple
     and the sizing they were computed with (``None``: no terminal gain admits a radius; nothing to list)."""
     sc = scene(scenario, neighbour_graph(scenario))
     if scenario.controller.terminal.radius is not None:
-        sz: Sizing | None = _given_sizing(derived)
+        sz: Sizing | None = _given_sizing(scenario, method, derived)
     else:
         sz = _auto_sizing(scenario, method, sc)
     if sz is None:
@@ -264,3 +272,45 @@ def needs_text(needs: list[RoomNeed], agent: str | None = None, shown: int = SHO
     if len(mine) > shown:
         text += f"; and {len(mine) - shown} more"
     return text
+
+
+def radius_advice(scenario: Scenario, method: str, x: Derived) -> str:
+    """What gives agent ``x`` a terminal radius conditions 2 and 3 accept when what sized it (``radius_from``:
+    the acceleration limits, ``terminal.radius`` or condition 3) leaves too little: the number to give, sized
+    like :func:`room_needs` for SIZING_FACTOR times the smallest radius condition 2 admits at its gain.
+    ``""`` when there is nothing to size (a room limit: :func:`room_needs` says what to move)."""
+    p = x.params
+    i = next(k for k, ag in enumerate(scenario.agents) if ag.id == p.id)
+    a = agent_tubes(scenario, method)[i]
+    dt, k = float(scenario.dt), float(p.k_f)
+    lo = smallest_radius(a, k, dt)
+    if not np.isfinite(lo):
+        return ""
+    bt = SIZING_FACTOR * lo
+    sized = (
+        f"sized for beta = {bt:.4g} m at k_f = {k:.4g} 1/s, {SIZING_FACTOR:g} x the smallest radius condition 2 admits"
+    )
+    if x.radius_from == "terminal.radius":
+        return f"give terminal.radius >= r_p(N) + beta = {up(x.r_p_N + bt):.4g} m ({sized}), or leave it auto"
+    if x.radius_from == "acceleration limits":
+        r = agent_rate(scenario, a, k, bt)
+        need = (r.chain + r.dev) / dt
+        asks = [
+            f"{name} >= {up(float(need[c]), 1e-3):.4g} {unit}"
+            for c, (name, unit) in enumerate((("a_max", "m/s^2"), ("alpha_max", "rad/s^2")))
+            if np.isfinite(r.delta[c]) and r.chain[c] + r.dev[c] > r.delta[c]
+        ]
+        gain = "" if scenario.controller.terminal.gain is None else ", or leave controller.terminal.gain auto"
+        return f"raise the acceleration limits: {', '.join(asks)} ({sized}){gain}" if asks else ""
+    if x.radius_from == "admissibility":
+        need = up(k * (bt + x.d))
+        rb = a.spec.robot
+        asks = ([f"v_max >= {need:.4g} m/s"] if rb.v_max < need else []) + (
+            [f"omega_max >= {up(need / rb.offset):.4g} rad/s"] if rb.offset * rb.omega_max < need else []
+        )
+        return (
+            f"the terminal controller needs min(v_max, ell omega_max) >= k_f (beta + d) = {need:.4g} m/s "
+            f"({sized}): raise {' and '.join(asks)}"
+            + ("" if scenario.controller.terminal.gain is None else ", or leave controller.terminal.gain auto")
+        )
+    return ""
