@@ -117,7 +117,11 @@ def test_slow_turning_leaves_the_terminal_controller_no_admissible_radius():
     why = terminal_set_empty(x)
     assert why is not None and "the terminal controller has no admissible radius" in why
     report = evaluate(sc, "robust", derived)
-    assert all(not c.passed and c.detail == why for c in report.conditions if c.agent == "a1" and c.id in TERMINAL)
+    lines = [c for c in report.conditions if c.agent == "a1" and c.id in TERMINAL]
+    assert all(not c.passed and c.detail == why for c in lines if c.id != "3")
+    # condition 3's line (what sized the radius) adds what to raise (tests/design/test_advice_conditions.py)
+    three = next(c for c in lines if c.id == "3")
+    assert three.detail.startswith(why + "; the terminal controller needs") and "raise omega_max >= " in three.detail
 
 
 @settings(max_examples=15, deadline=None)

@@ -23,7 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
-from .room import RoomNeed, Sizing, needs_text, radius_advice, room_needs, up
+from .room import RoomNeed, Sizing, advise, needs_text, room_needs, up
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -399,36 +399,6 @@ def _small(x: Derived, dt: float) -> bool:
     return not invariance_condition(x, dt).passed
 
 
-def _advise(
-    conditions: list[Condition],
-    scenario: Scenario,
-    method: str,
-    x: Derived,
-    needs: tuple[list[RoomNeed], Sizing | None] | None,
-) -> None:
-    """Add what to change to the line that explains agent ``x``'s failures: for an empty terminal set the line
-    of the condition that sized its radius, else condition 2 when the radius is too small for it."""
-    dt = float(scenario.dt)
-    empty = x.params.terminal_empty
-    if not empty and not _small(x, dt):
-        return
-    cid = EMPTY_CAUSE.get(x.radius_from, "3") if empty else "2"
-    if x.radius_from == "room":
-        if empty or needs is None:  # condition 5's line lists the moves
-            return
-        text = needs_text([n for n in needs[0] if n.agent == x.params.id])
-        advice = f"the room around the goal is too small for this radius. Move: {text}" if text else ""
-    else:
-        advice = radius_advice(scenario, method, x)
-    if not advice:
-        return
-    for k in range(len(conditions) - 1, -1, -1):
-        c = conditions[k]
-        if c.agent == x.params.id and c.id == cid and not c.passed:
-            conditions[k] = Condition(c.id, c.name, c.passed, f"{c.detail}; {advice}", c.agent, c.values)
-            return
-
-
 def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     """The §8 report on the derived numbers: conditions 0a, 0b, 1–5, 6a, T and 7, and the notes."""
     dt = float(scenario.dt)
@@ -459,7 +429,10 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
             report.conditions.append(rate)
         if strict:
             report.conditions.extend([clearance_condition(x, needs), reach_condition(x, scenario)])
-        _advise(report.conditions, scenario, method, x, needs)
+        empty, small = x.params.terminal_empty, _small(x, dt)
+        if empty or small:  # the line that explains the failures says what to change
+            cid = EMPTY_CAUSE.get(x.radius_from, "3") if empty else "2"
+            advise(report.conditions, scenario, method, x, needs, cid)
     if not strict:
         report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
         report.notes.append(

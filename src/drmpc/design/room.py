@@ -20,7 +20,7 @@ above that beta (the room is a decreasing function of the radii), so conditions 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -314,3 +314,26 @@ def radius_advice(scenario: Scenario, method: str, x: Derived) -> str:
             + ("" if scenario.controller.terminal.gain is None else ", or leave controller.terminal.gain auto")
         )
     return ""
+
+
+def advise(
+    conditions: list, scenario: Scenario, method: str, x: Derived, needs: tuple[list[RoomNeed], Sizing | None] | None,
+    cid: str,
+) -> None:  # fmt: skip
+    """Add what to change to agent ``x``'s failing line ``cid`` (the condition that explains its failures: for an
+    empty terminal set the one that sized its radius, else condition 2 when the radius is too small for it). A
+    radius sized by the room says what to move (condition 5's line does when the set is empty)."""
+    if x.radius_from == "room":
+        if x.params.terminal_empty or needs is None:
+            return
+        text = needs_text([n for n in needs[0] if n.agent == x.params.id])
+        advice = f"the room around the goal is too small for this radius. Move: {text}" if text else ""
+    else:
+        advice = radius_advice(scenario, method, x)
+    if not advice:
+        return
+    for k in range(len(conditions) - 1, -1, -1):
+        c = conditions[k]
+        if c.agent == x.params.id and c.id == cid and not c.passed:
+            conditions[k] = replace(c, detail=f"{c.detail}; {advice}")
+            return
