@@ -278,3 +278,34 @@ def test_condition_1_is_checked_at_every_stage():
     c1 = by_agent(report, "a1")["1"]
     assert not c1.passed and c1.values["slack_theta"] < 0 and c1.values["slack_p"] >= 0
     assert "at k = N: eps_p = " in c1.detail
+
+
+def test_a_5h_slack_within_the_tolerance_is_not_shown_as_negative():
+    """Two starts D_ij - 5e-10 m apart in the hold mode: 5h passes (tolerance 1e-9) and says so, not "-5e-10"."""
+    from drmpc.design import hold_distance
+
+    def doc(gap):
+        return {
+            "name": "pair",
+            "dt": 0.6,
+            "horizon": 8,
+            "workspace": [-10.0, 10.0, -10.0, 10.0],
+            "agents": [
+                {"id": "a1", "start": [0.0, 0.0, 0.0], "goal": [5.0, 0.0]},
+                {"id": "a2", "start": [0.0, gap, 0.0], "goal": [5.0, gap]},
+            ],
+            "controller": {"terminal": {"mode": "hold"}},
+        }
+
+    params, _ = derive_params(load_scenario(doc(3.0)))
+    D = hold_distance(params[0], params[1], 0.05)
+    for gap, passed in ((D - 5e-10, True), (D - 1e-6, False), (D + 1e-3, True)):
+        _, report = derive_params(load_scenario(doc(gap)))
+        lines = [c for c in report.conditions if c.id == "5h"]
+        assert len(lines) == 2 and all(c.passed == passed for c in lines), [c.detail for c in lines]
+        for c in lines:
+            head = c.detail.split(" (tightest")[0]
+            if passed:
+                assert not negative_numbers(head), c.detail
+            if gap == D - 5e-10:
+                assert head == "slack within the tolerance 1e-09 m"
