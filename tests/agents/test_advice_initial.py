@@ -58,7 +58,24 @@ def halve_disturbance(doc: dict, m: re.Match) -> None:
     doc["disturbance"] = {"position": 0.0025, "heading": 0.001}
 
 
+def enclosed() -> dict:
+    doc = behind_a_wall()
+    doc["obstacles"][0]["vertices"] = [[1.4, -2.5], [1.6, -2.5], [1.6, 2.5], [1.4, 2.5]]  # gaps of 0.5 m: too narrow
+    return doc
+
+
+def open_a_gap(doc: dict, m: re.Match) -> None:
+    doc["obstacles"][0]["vertices"] = behind_a_wall()["obstacles"][0]["vertices"]  # a 1.5 m gap at the bottom
+
+
 CASES = [
+    (
+        "route: no route to the goal, open a gap",
+        enclosed,
+        r"the goal is enclosed by wall and the workspace walls; move the goal or open a gap",
+        open_a_gap,
+        r"or use terminal: \{mode: hold\}",  # the gap is there, the trip around is longer than one horizon
+    ),
     (
         "5h/6 stationary: move the starts apart to D_ij",
         lambda: two_abreast(2.0),
@@ -96,9 +113,9 @@ def test_following_the_initial_plan_advice(case, tmp_path, capsys):
     doc = build()
     code, text = check(doc, tmp_path, capsys)
     m = re.search(says, text)
-    assert code == 1 and m, text
-    # the paragraph is printed once (the FAIL 6 line); the error line points at it
-    assert text.count(m.group(0)) <= 2 and "no initial plan (the FAIL 6 line above says why)" in text
+    assert code in (1, 2) and m, text  # 1: a FAIL line; 2: a scenario error
+    if "FAIL   6." in text:  # the paragraph is printed once (the FAIL 6 line); the error line points at it
+        assert text.count(m.group(0)) <= 2 and "no initial plan (the FAIL 6 line above says why)" in text
     follow(doc, m)
     code, text = check(doc, tmp_path, capsys)
     if then == "pass":

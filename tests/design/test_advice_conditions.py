@@ -54,6 +54,13 @@ def every_agent(key: str, value: float) -> Callable[[dict], dict]:
     return f
 
 
+def rate_bound() -> dict:
+    """paper with a given gain and radius and alpha_max 0.5 rad/s^2 (condition 8 needs more)."""
+    doc = every_agent("alpha_max", 0.5)(paper())
+    doc["controller"]["terminal"] = {"mode": "strict", "gain": 0.2, "radius": 0.77}
+    return doc
+
+
 def doorway(horizon: int) -> dict:
     doc = load_scenario("doorway").to_dict()
     doc["horizon"] = horizon
@@ -144,6 +151,19 @@ CASES = [
         lambda: every_agent("alpha_max", 0.3)(paper() | {"controller": {"terminal": {"mode": "strict", "gain": 1.0}}}),
         r"or leave controller.terminal.gain auto",
         lambda doc, m: doc["controller"]["terminal"].pop("gain"),
+    ),
+    Advice(
+        "8 given gain and radius: raise them (only the limit that misses)",
+        lambda: rate_bound(),
+        rf"cannot follow these limits: raise them \(alpha_max >= {NUM} rad/s\^2\)",
+        lambda doc, m: every_agent("alpha_max", float(m.group(1)))(doc),
+    ),
+    Advice(
+        "8 given gain and radius: or lower the terminal gain",
+        lambda: rate_bound(),
+        r"or lower the terminal gain \(controller.terminal.gain\)",
+        lambda doc, m: set_in(doc, "controller.terminal.gain", 0.1),
+        then=r"Move: |raise |give ",  # at 0.1 1/s condition 8 passes; the given radius no longer fits two goals
     ),
     Advice(
         "2 auto gain, radius capped by the limits: raise alpha_max",

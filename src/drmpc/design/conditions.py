@@ -295,8 +295,9 @@ def rate_condition(x: Derived, dt: float) -> Condition | None:
     detail = "; ".join(parts) + f" (on ||e|| <= beta + d = {r.r:.4g} m)"
     if not ok:
         need = (r.chain + r.dev) / dt
-        what = [f"a_max >= {need[0]:.4g} m/s^2" if np.isfinite(r.delta[0]) else "", ""]
-        what[1] = f"alpha_max >= {need[1]:.4g} rad/s^2" if np.isfinite(r.delta[1]) else ""
+        short = np.isfinite(r.delta) & (r.chain + r.dev > r.delta * (1 + 1e-12))  # only the limits that miss
+        what = [f"a_max >= {up(need[0]):.4g} m/s^2" if short[0] else "", ""]
+        what[1] = f"alpha_max >= {up(need[1]):.4g} rad/s^2" if short[1] else ""
         detail += (
             "; the terminal controller cannot follow these limits: raise them ("
             + ", ".join(w for w in what if w)
