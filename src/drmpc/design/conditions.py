@@ -23,6 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
+from .room import RoomNeed, Sizing, advise, needs_text, room_needs, up
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -103,9 +104,12 @@ def terminal_set_empty(x: Derived) -> str | None:
     if x.radius_from == "terminal.radius":
         why = f"terminal.radius = {p.alpha:.4g} m is not wider than the tube at the horizon, r_p(N) = {rN:.4g} m"
     elif x.radius_from == "acceleration limits":
-        why = "the acceleration limits leave the terminal controller no radius (condition 8, see its numbers)"
+        why = "the acceleration limits leave the terminal controller no radius (condition 8's line says what to raise)"
     elif x.radius_from == "room":
-        why = f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m)"
+        why = (
+            f"{x.room.tightest} leaves no room around the goal (condition 5 admits beta <= {x.room.value:.4g} m; "
+            "its line says what to move and by how much)"
+        )
     else:
         why = (
             "the terminal controller has no admissible radius: condition 3 admits beta <= "
@@ -243,17 +247,35 @@ def decrease_condition(x: Derived, dt: float) -> Condition:
     )
 
 
-def clearance_condition(x: Derived) -> Condition:
-    """5: the terminal region keeps clear of obstacles, the workspace boundary and the other terminal regions."""
-    beta, room = x.params.beta, x.room.value
-    return _on_terminal_set(
-        x,
-        "5",
-        "terminal regions free of obstacles, the workspace boundary and each other",
-        beta <= room + 1e-12,
-        f"beta = {beta:.4g} <= room left by obstacles, workspace and the other agents' terminal regions = {room:.4g}",
-        {"beta": beta, "room": room},
-    )
+def clearance_condition(x: Derived, needs: tuple[list[RoomNeed], Sizing | None] | None = None) -> Condition:
+    """5: the terminal region keeps clear of obstacles, the workspace boundary and the other terminal regions.
+    ``needs`` (:func:`~drmpc.design.room.room_needs`): what to move and by how much, named on a FAIL line."""
+    p = x.params
+    beta, room = p.beta, x.room.value
+    values = {"beta": beta, "room": room}
+    name = "terminal regions free of obstacles, the workspace boundary and each other"
+    passed = beta <= room + 1e-12
+    empty = terminal_set_empty(x)
+    if passed and empty is None:
+        return Condition("5", name, True, f"beta = {beta:.4g} <= room left by obstacles, workspace and the other "
+                         f"agents' terminal regions = {room:.4g}", p.id, values)  # fmt: skip
+    if empty is not None and x.radius_from != "room":
+        return Condition("5", name, False, empty, p.id, values)
+    listed, sizing = needs if needs is not None else ([], None)
+    mine = [n for n in listed if n.agent == p.id]
+    values["limits_short"] = float(len(mine))
+    if empty is not None:
+        head = f"terminal set is empty (alpha = {p.alpha:.4g} m): no room around the goal"
+    else:
+        head = f"beta = {beta:.4g} > room = {room:.4g} left by obstacles, workspace and the other terminal regions"
+    if not mine:  # no terminal gain admits a radius (conditions 2-3 then say why): the room alone
+        return Condition("5", name, False, f"{head}; the tightest is {x.room.tightest}", p.id, values)
+    detail = f"{head}. Move: {needs_text(mine)} ({sizing.describe() if sizing is not None else ''})"
+    i = next((k for k, n in enumerate(sizing.ids) if n == p.id), None) if sizing is not None else None
+    if empty is None and sizing is not None and sizing.given and i is not None and room >= sizing.floor[i]:
+        lo, hi = up(x.r_p_N + sizing.floor[i]), np.floor((x.r_p_N + room) * 1e3) / 1e3
+        detail += f"; or give a smaller terminal.radius, alpha in [{lo:.4g}, {hi:.4g}] m (conditions 2 and 5)"
+    return Condition("5", name, False, detail, p.id, values)
 
 
 def rate_condition(x: Derived, dt: float) -> Condition | None:
@@ -273,8 +295,9 @@ def rate_condition(x: Derived, dt: float) -> Condition | None:
     detail = "; ".join(parts) + f" (on ||e|| <= beta + d = {r.r:.4g} m)"
     if not ok:
         need = (r.chain + r.dev) / dt
-        what = [f"a_max >= {need[0]:.4g} m/s^2" if np.isfinite(r.delta[0]) else "", ""]
-        what[1] = f"alpha_max >= {need[1]:.4g} rad/s^2" if np.isfinite(r.delta[1]) else ""
+        short = np.isfinite(r.delta) & (r.chain + r.dev > r.delta * (1 + 1e-12))  # only the limits that miss
+        what = [f"a_max >= {up(need[0]):.4g} m/s^2" if short[0] else "", ""]
+        what[1] = f"alpha_max >= {up(need[1]):.4g} rad/s^2" if short[1] else ""
         detail += (
             "; the terminal controller cannot follow these limits: raise them ("
             + ", ".join(w for w in what if w)
@@ -299,14 +322,27 @@ def reach_condition(x: Derived, scenario: Scenario) -> Condition:
     """6a (strict terminal mode): the terminal set is within one horizon's reach of the start."""
     p = x.params
     trip = float(np.linalg.norm(p.goal - p.start[:2]))
-    reach = scenario.horizon * float(scenario.dt) * p.s_bar
+    step = float(scenario.dt) * p.s_bar
+    reach = scenario.horizon * step
+    ok = trip - p.beta <= reach
+    detail = (
+        f"start-goal distance {trip:.4g} m - beta {p.beta:.4g} m <= N dt s_bar = {reach:.4g} m "
+        "(the farthest the head point can move in one horizon)"
+    )
+    if not ok:
+        # s_bar bounds the head point's speed; a straight drive covers only v_max per second
+        n_need = int(np.ceil((trip - p.beta) / (float(scenario.dt) * p.v_max) - 1e-9)) + 1
+        detail += (
+            f"; to reach the goal in one horizon: horizon >= {n_need} (straight at v_max; the margins grow with "
+            "N, so check again, and a way around obstacles is longer), or terminal.mode auto, which takes the "
+            "hold mode and a route when the strict mode fails (collision-free, no ISS certificate)"
+        )
     return _on_terminal_set(
         x,
         "6a",
         "terminal set within the horizon's reach from the start (necessary for 6)",
-        trip - p.beta <= reach,
-        f"start-goal distance {trip:.4g} m - beta {p.beta:.4g} m <= N dt s_bar = {reach:.4g} m "
-        "(the farthest the head point can move in one horizon)",
+        ok,
+        detail,
         {"distance": trip, "beta": p.beta, "reach": reach},
     )
 
@@ -327,7 +363,9 @@ def hold_start_condition(scenario: Scenario, params: list[AgentParams]) -> list[
                 "hold disc at the start clear of the other hold discs, obstacles and walls",
                 slack >= -1e-9 and not p.terminal_empty,
                 (
-                    f"slack {slack:.4g} m (tightest: {what})"
+                    # a slack in [-tol, 0) passes: it reads as within the tolerance, never negative on a PASS line
+                    f"{'slack within the tolerance 1e-09 m' if -1e-9 <= slack < 0 else f'slack {slack:.4g} m'} "
+                    f"(tightest: {what})"
                     if not p.terminal_empty
                     else f"hold disc empty (beta = {p.beta:.4g} <= 0, see conditions 2-4)"
                 ),
@@ -359,6 +397,11 @@ def communication_conditions(scenario: Scenario, params: list[AgentParams]) -> l
     ]
 
 
+def _small(x: Derived, dt: float) -> bool:
+    """Whether agent ``x``'s (non-empty) radius is too small for condition 2."""
+    return not invariance_condition(x, dt).passed
+
+
 def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     """The §8 report on the derived numbers: conditions 0a, 0b, 1–5, 6a, T and 7, and the notes."""
     dt = float(scenario.dt)
@@ -369,6 +412,12 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
     mode = derived[0].params.mode if derived else "strict"
     report.mode = mode
     strict = mode == "strict"
+    needs = None
+    if strict and any(
+        x.params.beta > x.room.value + 1e-12 or (x.radius_from == "room" and (x.params.terminal_empty or _small(x, dt)))
+        for x in derived
+    ):
+        needs = room_needs(scenario, method, derived)
     for x in derived:
         report.conditions.extend(
             [
@@ -382,7 +431,11 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
         if rate is not None:
             report.conditions.append(rate)
         if strict:
-            report.conditions.extend([clearance_condition(x), reach_condition(x, scenario)])
+            report.conditions.extend([clearance_condition(x, needs), reach_condition(x, scenario)])
+        empty, small = x.params.terminal_empty, _small(x, dt)
+        if empty or small:  # the line that explains the failures says what to change
+            cid = EMPTY_CAUSE.get(x.radius_from, "3") if empty else "2"
+            advise(report.conditions, scenario, method, x, needs, cid)
     if not strict:
         report.conditions.extend(hold_start_condition(scenario, [x.params for x in derived]))
         report.notes.append(
@@ -427,6 +480,20 @@ def _beyond_reach(scenario: Scenario) -> str | None:
     return None
 
 
+#: the condition that says why a terminal set is empty, by what set its radius (Derived.radius_from)
+EMPTY_CAUSE = {"room": "5", "acceleration limits": "8", "admissibility": "3", "terminal.radius": "2"}
+
+
+def _cause(failed: list[Condition], derived: list[Derived]) -> Condition:
+    """The failing line that explains the others: for an agent whose terminal set is empty, the condition that
+    sized its radius (an empty set fails every line); else the first failing line."""
+    empty = {x.params.id: EMPTY_CAUSE.get(x.radius_from, "3") for x in derived if x.params.terminal_empty}
+    for c in failed:
+        if c.agent in empty and c.id == empty[c.agent]:
+            return c
+    return failed[0]
+
+
 def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Report]:
     """The derived numbers and report of the scenario's terminal mode; ``auto``: strict when every strict
     condition (:data:`STRICT_CONDITIONS`) passes, else hold (a note says which and why)."""
@@ -443,19 +510,20 @@ def derive_resolved(scenario: Scenario, method: str) -> tuple[list[Derived], Rep
             "terminal gain (its goal is beyond one horizon's reach plus the largest admissible radius)"
         )
         return derived, report
-    derived = derive_numbers(scenario, method, "strict")
-    report = evaluate(scenario, method, derived)
+    strict = derive_numbers(scenario, method, "strict")
+    report = evaluate(scenario, method, strict)
     failed = [c for c in report.conditions if c.id in STRICT_CONDITIONS and not c.passed]
     if not failed:
         report.notes.append("terminal.mode = auto: every strict condition passes, so the strict mode (ISS too)")
-        return derived, report
+        return strict, report
     derived = derive_numbers(scenario, method, "hold")
+    first = _cause(failed, strict)
     report = evaluate(scenario, method, derived)
-    first = failed[0]
     report.notes.append(
         f"terminal.mode = auto: the hold mode, since strict condition {first.id} fails"
         + (f" for {first.agent}" if first.agent else "")
         + f" ({len(failed)} strict condition line(s) fail)"
+        + (f"; for the strict mode (ISS): {first.detail}" if first.id == "5" else "")
     )
     return derived, report
 
