@@ -91,9 +91,8 @@ JITTER = 30.0
 #: the carrot's line-of-sight test samples the route this many times over L
 SIGHT_SAMPLES = 48
 #: a yield ends when the neighbour's plan end is YIELD_PASS x D_ij past the point of its route nearest the
-#: yield point (0: once it has passed it; measured on doorway, 0.25 resumed 2 steps later), or after
-#: YIELD_SECONDS (the geometry of meetings: :mod:`drmpc.agents.meeting`)
-YIELD_PASS = 0.0
+#: yield point, or after YIELD_SECONDS (the geometry of meetings: :mod:`drmpc.agents.meeting`)
+YIELD_PASS = 0.25
 #: the carrot's lookahead (m) while on a roundabout's ring
 HUB_LOOKAHEAD = 1.0
 YIELD_SECONDS = 20.0
