@@ -92,7 +92,7 @@ CASES = [
     ),
     (
         "6 joint in the hold mode: use initial_plan: stationary",
-        lambda: two_abreast(3.0, initial_plan="joint"),
+        lambda: two_abreast(3.3, initial_plan="joint"),
         r"use initial_plan: stationary \(or auto\)",
         lambda doc, m: doc["controller"].update(initial_plan="stationary"),
         "pass",
