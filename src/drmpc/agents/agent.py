@@ -2,10 +2,13 @@
 
 The agent owns its previous solution and its assumed trajectory; each step it takes the measured state and
 the neighbours' assumed plans, solves Problem 2 with a warm start from the shifted previous solution and
-returns the input to apply. A failed solve never raises: the agent applies its assumed (shifted) plan from the
-measured state, announces it, and reports ``status = "fallback"``; before it does, that candidate is checked
-with exact geometry against the rows of the problem it replaces (:meth:`Agent.check_plan`), and a candidate
-that breaks one is still applied (nothing better exists) but reported (``fallback_infeasible``).
+returns the input to apply. A solve that stopped early (budget, max iterations, another non-success status with
+a finite iterate, back within the step) is applied as a *suboptimal* step if its iterate passes the exact
+check of every row (:meth:`Agent.check_plan`) and its cost is no greater than the candidate's (docs/theory.md
+§14; status ``"ok"``, a ``suboptimal`` event). A failed solve never raises: the agent applies its assumed
+(shifted) plan from the measured state, announces it, and reports ``status = "fallback"``; before it does, that
+candidate is checked with exact geometry against the rows of the problem it replaces, and a candidate that
+breaks one is still applied (nothing better exists) but reported (``fallback_infeasible``).
 
 The prediction model is the agent's ``model`` (``exact`` ZOH or ``euler``): the problem's dynamics rows, the
 candidate, the assumed trajectory's extension and the initial plan's guesses all use it. Margins follow disc
@@ -47,7 +50,7 @@ from ..design import (
 from ..exchange import AssumedPlan
 from ..scenario import Scenario, SolverSpec, neighbour_graph, solve_budget_seconds
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
-from .check import PlanCheck, check_plan
+from .check import PlanCheck, accept_early, check_plan
 from .guess import dual_guess
 from .route import Router, routing_on
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
@@ -481,11 +484,13 @@ class Agent:
         compat: bool = True,
         h: np.ndarray | None = None,
         rows: list[HoldRow] | None = None,
+        x0: np.ndarray | None = None,
     ) -> PlanCheck:
         """The plan ``(X, U)`` with hold point ``h`` (default the announced one) against the rows of this step's
-        problem with slot table ``table`` and hold rows ``rows``, in exact geometry
-        (:func:`drmpc.agents.check.check_plan`)."""
-        return check_plan(self, X, U, plans, table, compat=compat, h=self.centre if h is None else h, rows=rows)
+        problem with slot table ``table``, hold rows ``rows`` and (when given) initial state ``x0``, in exact
+        geometry, rate rows from :attr:`u_prev` (:func:`drmpc.agents.check.check_plan`)."""
+        h = self.centre if h is None else h
+        return check_plan(self, X, U, plans, table, compat=compat, h=h, rows=rows, x0=x0)
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
         """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
@@ -503,12 +508,20 @@ class Agent:
         extra: dict[str, Any] = {}
         if res is not None and res.over_budget:
             extra["events"] = [{"kind": "solve_budget", "detail": res.status}]
-        if res is not None and res.ok:
+        early = None if res is None or res.ok else accept_early(self, inp, res, measured, plans)
+        if res is not None and (res.ok or early is not None):
             X, U = prob.unpack(res.w)
             h = prob.split_h(res.w) if self.hold_mode else self.centre.copy()
-            self.remember(prob, table, res)
+            if early is None:
+                self.remember(prob, table, res)
+            else:  # an iterate stopped early: applied, but its multipliers are no guide (as a fallback's)
+                self.warm.forget()
+                extra.setdefault("events", []).append(early)
+                detail = early["detail"]
             status = "ok"
         else:
+            if res is not None and "suboptimal_refused" in res.extra:
+                detail = f"{detail}; iterate refused: {res.extra['suboptimal_refused']}"
             X, U = Xc, Uc
             h = self.centre.copy()  # the candidate keeps the announced hold point (strict: the goal)
             self.warm.forget()  # a failed solve's multipliers are no guide
@@ -536,7 +549,7 @@ class Agent:
             solve_ms=res.time_ms if res is not None else 0.0,
             iterations=res.iterations if res is not None else 0,
             detail=detail,
-            cost=res.cost if res is not None and res.ok else float("nan"),
+            cost=res.cost if res is not None and status == "ok" else float("nan"),
             slots=len(table),
             extra=extra,
             hold=h,

@@ -1,12 +1,14 @@
-"""Exact-geometry check of a plan against the rows of an agent's problem (the fallback's feasibility).
+"""Exact-geometry check of a plan against the rows of an agent's problem (fallbacks and suboptimal steps).
 
 When a solve fails the agent applies its shifted candidate. The theory says that candidate is feasible for the
-problem it replaces (docs/formulation.md §8); this module checks it, independently of the optimiser, with
-the exact polygon distances of :mod:`drmpc.core` (disc growth, THEORY10 §3: un-grown bodies, margins added to
-d_min) and the same bounds: model, inputs, tightened workspace, compatibility per stage, terminal radius about
-the hold point, the hold point's box and hold rows (hold mode), and every (slot, stage) distance row of the slot
-table. Every violation is in metres (radians for headings,
-input units for inputs); the worst one names the row with the problem's own labels.
+problem it replaces (docs/formulation.md §8); this module checks it, independently of the optimiser. The same
+check decides whether the iterate of a solve that stopped early may be applied (a suboptimal step,
+docs/theory.md §14). It uses the exact polygon distances of :mod:`drmpc.core` (disc growth, THEORY10 §3: un-grown
+bodies, margins added to d_min) and the same bounds: the initial state (when given), model, inputs, tightened
+workspace, compatibility per stage, terminal radius about the hold point, the hold point's box and hold rows
+(hold mode), every (slot, stage) distance row of the slot table, the input-rate rows from u_prev and the
+junction row (kappa about the hold point). Every violation is in metres (radians for headings, input units for
+inputs and their changes); the worst one names the row with the problem's own labels.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import polygon_distance, stagewise, step_np
+from ..design import kappa_np
 from ..exchange import AssumedPlan
-from ..solve import SCALED_TOL
+from ..solve import SCALED_TOL, SolveResult
 from .slots import SlotTable
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -68,10 +71,14 @@ def check_plan(
     compat: bool = True,
     h: np.ndarray | None = None,
     rows: list[Any] | None = None,
+    x0: np.ndarray | None = None,
+    u_prev: np.ndarray | None = None,
 ) -> PlanCheck:
     """Every row of ``agent``'s problem at this step (slot table ``table``, the neighbours' ``plans``, the hold
     rows ``rows``) at the plan ``X (N+1, 3)``, ``U (N, 2)`` with hold point ``h`` (default the agent's announced
-    one), in exact geometry; ``compat = False`` skips the compatibility rows."""
+    one), in exact geometry; ``compat = False`` skips the compatibility rows. ``x0``: the measured state the
+    plan must start at (not checked when None); ``u_prev``: the input applied at the previous step, from which
+    the rate rows start (default the agent's ``u_prev``)."""
     p, N = agent.p, agent.N
     sc = agent.scenario
     d_min = float(sc.controller.d_min)
@@ -79,6 +86,8 @@ def check_plan(
     U = np.asarray(U, float)
     out: list[tuple[str, float]] = []
     scaled: set[str] = set()  # rows measured against SCALED_TOL
+    if x0 is not None:
+        out.append(("init", float(np.max(np.abs(X[0] - np.asarray(x0, float))))))
     for k in range(N):
         nxt = step_np(agent.model, X[k], U[k], p.ell, sc.dt)
         out.append((f"dynamics[k={k + 1}]", float(np.max(np.abs(X[k + 1] - nxt)))))
@@ -107,6 +116,21 @@ def check_plan(
     out.append(("hold.box", float(max(hx0 - hp[0], hp[0] - hx1, hy0 - hp[1], hp[1] - hy1))))
     for r, row in enumerate(rows or []):
         out.append((f"hold[{r}] ({row.what})", float(row.c - np.asarray(row.a) @ hp)))
+    # input rates (docs/formulation.md §6): |u(k) - u(k-1)| <= Delta from u(-1) = u_prev, then the junction
+    # |kappa(x_N) - u(N-1)| <= Delta - L dev with kappa about the hold point (inf bounds: rows off)
+    prev = np.asarray(agent.u_prev if u_prev is None else u_prev, float)
+    lim = np.asarray(p.delta, float)
+    for k in range(N):
+        du = np.abs(U[k] - prev)
+        for c, name in enumerate(("v", "omega")):
+            if np.isfinite(lim[c]):
+                out.append((f"rate[k={k}].{name}", float(du[c] - lim[c])))
+        prev = U[k]
+    jb = np.asarray(p.junction, float)
+    dj = np.abs(kappa_np(X[N], hp, p.k_f, p.ell) - U[N - 1])
+    for c, name in enumerate(("v", "omega")):
+        if np.isfinite(jb[c]):
+            out.append((f"rate_junction.{name}", float(dj[c] - jb[c])))
     margins: dict[int, np.ndarray] = {}
     for row in table:
         for k0, key in enumerate(row):
@@ -131,3 +155,34 @@ def check_plan(
     tol = {name: (SCALED_TOL if name in scaled else CHECK_TOL) for name, _ in out}
     worst, viol = max(out, key=lambda r: r[1] / tol[r[0]])
     return PlanCheck(worst, float(viol), len(out), tol[worst])
+
+
+def accept_early(
+    agent: Agent, inp: dict[str, Any], res: SolveResult, measured: np.ndarray, plans: dict[str, AssumedPlan]
+) -> dict[str, Any] | None:
+    """The suboptimal test of docs/theory.md §14 for a solve of ``agent`` that stopped early (``inp``: the step's
+    :meth:`Agent.build_inputs`): its iterate, returned within the step (solve time <= dt), passes the exact
+    check of every row (a: :func:`check_plan` with the measured state and the rate rows from u_prev), and its
+    cost is no greater than the candidate's (b: both by the problem's own objective at this step's parameters,
+    no tolerance). Returns the ``suboptimal`` event to record when accepted; else None, with the reason of a
+    refusal in ``res.extra["suboptimal_refused"]``."""
+    if not res.stopped_early or res.time_ms > agent.scenario.dt * 1e3:
+        return None
+    prob, args, solver = inp["problem"], inp["args"], inp["solver"]
+    X, U = prob.unpack(res.w)
+    h = prob.split_h(res.w) if agent.hold_mode else agent.centre.copy()
+    chk = agent.check_plan(X, U, plans, inp["table"], h=h, rows=inp["hold_rows"], x0=measured)
+    if not chk.ok:
+        res.extra["suboptimal_refused"] = chk.describe()
+        return None
+    cost, cand = solver.cost(res.w, args["p"]), solver.cost(args["x0"], args["p"])
+    if not cost <= cand:
+        res.extra["suboptimal_refused"] = f"cost {cost:.6g} above the candidate's {cand:.6g}"
+        return None
+    return {
+        "kind": "suboptimal",
+        "detail": f"{res.status}: iterate applied (every row within tolerance, largest excess {chk.violation:.3g} "
+        f"at {chk.worst}; cost {cost:.6g} <= candidate {cand:.6g})",
+        "cost": float(cost),
+        "candidate_cost": float(cand),
+    }

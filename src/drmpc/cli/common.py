@@ -268,6 +268,7 @@ def print_verdict(summary: dict[str, Any], out: Path | None) -> None:
         print(solve_time_line(m["solve_time"]))
     inj = m.get("injected_failures")
     print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({plural(int(inj), 'injected failure')})"))
+    print(f"  suboptimal steps (early-stopped solves, iterate checked and applied): {m.get('suboptimal', 0)}")
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
     print(

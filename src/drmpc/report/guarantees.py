@@ -244,8 +244,16 @@ def check_iss(log: RunLog, params: list[AgentParams], *, plan_inputs: np.ndarray
         "upper_bound_checked": 0,
         "fallbacks_in_level_set": 0,
     }
+    # steps without a claimed contraction: fallbacks, and suboptimal steps (A1 by their acceptance test, A2 not
+    # claimed: docs/theory.md §14)
+    slow = status == "fallback"
+    ids = [p.id for p in params]
+    for e in log.events:
+        if isinstance(e, dict) and e.get("kind") == "suboptimal" and e.get("agent") in ids:
+            if 0 <= int(e.get("step", -1)) < slow.shape[1]:
+                slow[ids.index(e["agent"]), int(e["step"])] = True
     agents = {
-        p.id: _iss_agent(i, p, reg, series, status[i] == "fallback", tail_from, breaks, counts)
+        p.id: _iss_agent(i, p, reg, series, slow[i], tail_from, breaks, counts)
         for i, (p, reg) in enumerate(zip(params, regions, strict=True))
     }
     found = breaks.ordered(THEORY + ("iss",))

@@ -12,7 +12,12 @@ A solve can be given a wall-clock **budget** (``controller.solve_budget``, docs/
 run with ``max_wall_time`` set to it (a second ``nlpsol`` of the same problem, built once per budget value, so
 the unbudgeted one the initial plan uses is unchanged), and a solve that took longer than the budget by the
 caller's clock is not ``ok`` either, whatever IPOPT says (``over_budget``): its input would not have been ready
-in time. The caller applies its fallback.
+in time. The caller applies its fallback, or the returned iterate if it passes the exact check:
+
+A solve that ends without success but with a finite iterate (the budget, ``max_iter``, a search direction that
+became too small, ...) is ``stopped_early``: not ``ok``, but its ``w`` is the last iterate, which the caller
+may apply as a *suboptimal* step after checking every row in exact geometry and comparing :meth:`cost` with the
+candidate's (docs/theory.md §14; :mod:`drmpc.agents.check`).
 """
 
 from __future__ import annotations
@@ -78,6 +83,7 @@ class SolveResult:
     worst_constraint: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
     over_budget: bool = False  # stopped by, or finished after, the solve budget (then never ok)
+    stopped_early: bool = False  # not ok, but a finite iterate came back (a candidate for suboptimal acceptance)
 
 
 def solver_options(spec: SolverSpec, *, warm: bool) -> dict[str, Any]:
@@ -137,9 +143,14 @@ class CompiledSolver:
         opts = solver_options(spec, warm=self.warm)
         self.solver = ca.nlpsol(name, spec.name, nlp, opts)
         self.g_fun = ca.Function("g_eval", [nlp["x"], nlp["p"]], [nlp["g"]])
+        self.f_fun = ca.Function("f_eval", [nlp["x"], nlp["p"]], [nlp["f"]])
         self._nlp, self._name, self._opts = nlp, name, opts
         self._budgeted: dict[float, Any] = {}
         self.build_s = time.perf_counter() - t0
+
+    def cost(self, w: np.ndarray, p: np.ndarray) -> float:
+        """The problem's objective at the point ``w`` with parameters ``p`` (the same function IPOPT minimises)."""
+        return float(self.f_fun(np.asarray(w, float), np.asarray(p, float)))
 
     def prepare(self, budget: float | None) -> None:
         """Build now what a solve with this ``budget`` will call (its ``nlpsol``), so that the first closed-loop
@@ -248,4 +259,5 @@ class CompiledSolver:
             max_violation=maxv,
             worst_constraint=worst,
             over_budget=over,
+            stopped_early=not ok and finite,
         )
