@@ -215,3 +215,18 @@ def test_centralized_failure_falls_back_to_the_shifted_plan_and_is_recorded(pape
         gap = np.linalg.norm(log.plans[i, 1, :-1, :2] - log.plans[i, 0, 1:, :2], axis=1)
         assert np.all(gap <= p.tube.r_p[1:] + 1e-9)
     assert metrics.summarize(log)["fallbacks"] == sc.n_agents
+
+
+def test_centralized_rate_rows_start_from_the_previously_applied_input(paper):
+    """Before: the joint problem's u_prev was rest at every step, so |v| <= Delta_v = 0.9 m/s for ever (and two
+    applied inputs could differ by 2 Delta). Now the rows start from the input applied at the previous step:
+    every applied change is within Delta and the robots pass 0.9 m/s on the way to v_max = 1."""
+    sc = replace(paper, steps=5)
+    log = run(sc, method="centralized")
+    U = np.asarray(log.inputs, float)
+    du = np.abs(np.diff(np.concatenate([np.zeros((U.shape[0], 1, 2)), U], axis=1), axis=1))
+    params, _ = derive_params(sc, "robust")
+    for i, p in enumerate(params):
+        assert np.all(du[i] <= np.asarray(p.delta) + 1e-6), (p.id, du[i].max(axis=0), p.delta)
+    assert np.all(log.status == "ok")
+    assert float(np.max(np.abs(U[:, :, 0]))) > params[0].delta[0] + 1e-3

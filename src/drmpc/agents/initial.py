@@ -76,10 +76,18 @@ class JointProblem:
     added to the rows' lower bounds (disc growth).
 
     ``pairs[i]`` lists the agents coupled to agent i (default: all its neighbours). Parameters of the
-    joint NLP are the agents' initial states ``(3 A,)``.
+    joint NLP are the agents' initial states ``(3 A,)``, and with ``u_prev = True`` then the inputs applied at the
+    previous step ``(2 A,)`` (the rate rows' u(-1); without it they start from rest, as the t = 0 plan does).
     """
 
-    def __init__(self, agents: list[Agent], margins: list[np.ndarray], pairs: list[list[int]] | None = None) -> None:
+    def __init__(
+        self,
+        agents: list[Agent],
+        margins: list[np.ndarray],
+        pairs: list[list[int]] | None = None,
+        *,
+        u_prev: bool = False,
+    ) -> None:
         self.agents = agents
         self.margins = [np.asarray(m, float) for m in margins]
         A = len(agents)
@@ -99,7 +107,9 @@ class JointProblem:
         W = ca.MX.sym("W", int(self.offsets[-1]))
         self.W = W
         ws = [W[int(self.offsets[i]) : int(self.offsets[i + 1])] for i in range(A)]
-        P = ca.MX.sym("P", 3 * A)
+        # parameters: the measured states (3 per agent); with ``u_prev`` also the inputs applied at the previous
+        # step (2 per agent, after the states), from which the rate rows start (else from rest)
+        P = ca.MX.sym("P", (5 if u_prev else 3) * A)
         self.P = P
         g_all, f_all, labels = [], 0, []
         for i, ag in enumerate(agents):
@@ -126,6 +136,8 @@ class JointProblem:
             )
             p_i = ca.MX(ca.DM(base))
             p_i[prob.params.slices["x0"][0]] = P[3 * i : 3 * i + 3]
+            if u_prev:
+                p_i[prob.params.slices["u_prev"][0]] = P[3 * A + 2 * i : 3 * A + 2 * i + 2]
             a_sl, b_sl = prob.params.slices["slotA"][0], prob.params.slices["slotb"][0]
             for s, (kind, j) in enumerate(self.keys[i]):
                 if kind != "a":

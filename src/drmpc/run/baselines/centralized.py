@@ -18,6 +18,9 @@ Solve times: ``solve_ms[i, t]`` is the wall time of the whole joint solve at ste
 agent i (the time each agent waits for its input), so per-agent-step statistics equal per-step statistics of
 the joint solve; ``iterations[i, t]`` likewise. The t = 0 warm start is the distributed controller's initial
 plan (:func:`drmpc.agents.initial.initial_plan`), which is feasible here too (its margins s_j >= m_j).
+
+Acceleration limits: the joint problem's rate rows start from the inputs the agents applied at the previous
+step (``u_prev``, a parameter of the joint NLP; at rest at t = 0), as in the distributed controller.
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ class CentralizedTeam:
         self.pool = SolverPool(scenario.controller.solver)
         # the agents' problems are used for their costs and constraints only (no compatibility constraint)
         self.agents = [Agent(scenario, self.params, i, self.pool, cull=False) for i in range(scenario.n_agents)]
-        self.joint = JointProblem(self.agents, [a.p.m for a in self.agents])
+        # u_prev a parameter: the rate rows start from the inputs applied at the previous step (from rest at t = 0)
+        self.joint = JointProblem(self.agents, [a.p.m for a in self.agents], u_prev=True)
         self.solver = CompiledSolver(
             self.joint.nlp, _joint_spec(scenario.controller.solver), labels=self.joint.labels, name="centralized"
         )
@@ -108,7 +112,7 @@ class CentralizedTeam:
         else:
             res = self.solver.solve(
                 x0=w0,
-                p=states.reshape(-1),
+                p=np.concatenate([states.reshape(-1), np.concatenate([ag.u_prev for ag in self.agents])]),
                 lbx=self.lbx,
                 ubx=self.ubx,
                 lbg=self.lbg,
@@ -143,6 +147,7 @@ class CentralizedTeam:
             p = ag.p
             # the applied input lies in U (the solver honours bounds, kappa is admissible; guard anyway)
             u = np.clip(U[0], [-p.v_max, -p.omega_max], [p.v_max, p.omega_max])
+            ag.u_prev = np.array(u, float)  # the next joint solve's rate rows start from the input applied now
             ag.shift(X, U)
             out.append(
                 AgentStep(
