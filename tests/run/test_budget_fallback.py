@@ -1,5 +1,7 @@
-"""A solve that runs past ``controller.solve_budget`` is stopped and the fallback applies, with an event; the
-budget is injected tiny (1e-6 s, shorter than any IPOPT call) so nothing here depends on the machine's speed."""
+"""A solve that runs past ``controller.solve_budget`` is stopped, with an event; its iterate is applied only if it
+passes the exact check and costs no more than the candidate (a suboptimal step, docs/theory.md §14), else the
+fallback applies. The budget is injected tiny (1e-6 s, shorter than any IPOPT call) so nothing here depends on
+the machine's speed."""
 
 from __future__ import annotations
 
@@ -15,16 +17,23 @@ def tiny_budget(name: str, steps: int):
     return load_scenario(d)
 
 
-def test_every_solve_past_the_budget_falls_back_with_an_event_and_the_run_stays_safe():
+def test_every_solve_past_the_budget_is_a_checked_iterate_or_the_fallback_and_the_run_stays_safe():
     sc = tiny_budget("paper", 5)
     log = run(sc)
     A, T = sc.n_agents, sc.steps
-    assert (log.status == "fallback").all()
+    # stopped at IPOPT's first iteration check: the iterate is (next to) the warm start, the candidate, so it
+    # passes the check at no higher cost, or it is refused and the candidate itself applies
+    sub = {(e["agent"], e["step"]) for e in log.events if e["kind"] == "suboptimal"}
+    for i, aid in enumerate(sc.agent_ids):
+        for t in range(T):
+            assert log.status[i, t] == ("ok" if (aid, t) in sub else "fallback")
+    assert all(e["cost"] <= e["candidate_cost"] for e in log.events if e["kind"] == "suboptimal")
     hits = [e for e in log.events if e["kind"] == "solve_budget"]
     assert len(hits) == A * T and {e["agent"] for e in hits} == set(sc.agent_ids)
     assert all("against a budget of 0.001 ms" in e["detail"] for e in hits)
     assert not any(e["kind"] == "fallback_infeasible" for e in log.events)  # the candidate keeps every row
     m = summarize(log)
+    assert m["suboptimal"] == len(sub) and m["fallbacks"] == A * T - len(sub)
     assert m["verdict"] == "safe"
     assert m["safety_events"]["continuous"]["collisions"] == 0
     assert m["safety_events"]["continuous"]["d_min_violations"] == 0
