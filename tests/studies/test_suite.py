@@ -51,6 +51,14 @@ def trajectory(folder):
     return np.array([[(float(r["x"]), float(r["y"])) for r in rows if r["agent"] == a] for a in ids])
 
 
+def inputs(folder):
+    """(A, T+1, 2) inputs (v, omega) from a run folder's trajectory.csv (the last instant's may be empty)."""
+    _, rows = read_csv(folder / "trajectory.csv")
+    ids = list(dict.fromkeys(r["agent"] for r in rows))
+    val = lambda x: float(x) if x else float("nan")  # noqa: E731
+    return np.array([[(val(r["v"]), val(r["omega"])) for r in rows if r["agent"] == a] for a in ids])
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("suite")
@@ -77,7 +85,12 @@ def test_tiny_suite_values_are_those_of_the_runs(tiny):
         sc = load_scenario(row["scenario"])
         P = trajectory(out / row["scenario"] / "robust")
         assert P.shape[1] == 6  # 5 steps
-        assert row["path_length"] == pytest.approx(float(np.linalg.norm(np.diff(P, axis=1), axis=-1).sum(1).mean()))
+        # the arcs of the applied inputs, sum dt |(v, ell omega)| (not the chords: they depend on the rate)
+        V = inputs(out / row["scenario"] / "robust")[:, :5]
+        ell = np.array([a.robot.offset for a in sc.agents])[:, None]
+        arc = (np.hypot(V[..., 0], ell * V[..., 1]) * sc.dt).sum(1).mean()
+        assert row["path_length"] == pytest.approx(float(arc))
+        assert row["path_length"] >= float(np.linalg.norm(np.diff(P, axis=1), axis=-1).sum(1).mean()) - 0.05
         goals = np.array([a.goal for a in sc.agents])
         far = np.linalg.norm(P[:, -1] - goals, axis=-1).max()
         assert far > 0.1  # 5 steps of 0.6 s cannot reach: not reached, so no success and no makespan
@@ -87,6 +100,8 @@ def test_tiny_suite_values_are_those_of_the_runs(tiny):
     table = {t["scenario"]: t for t in res.table}
     assert table["paper"]["success_rate"] == 0.0 and table["paper"]["runs_ok"] == 1
     assert table["paper"]["min_obstacle_distance_continuous_min"] == res.rows[0]["min_obstacle_distance_continuous"]
+    assert table["paper"]["unsafe_runs"] == 0 and table["paper"]["control_period"] == pytest.approx(0.6)
+    assert table["paper"]["cost_integral_mean"] == pytest.approx(res.rows[0]["total_cost"] * 0.6)
 
 
 def test_the_suite_draws_adversarially_by_default(tiny):
@@ -185,3 +200,20 @@ def test_compare_scales_w_once(tmp_path):
     _, runs = read_csv(out / "runs.csv")
     assert [r["status"] for r in runs] == ["ok"]
     assert "scale: 1.0" in (out / "robust" / "scenario.yaml").read_text(encoding="utf-8")
+
+
+def test_unsafe_runs_count_the_verdicts_of_completed_runs():
+    from drmpc.studies import aggregate_suite
+
+    sc = load_scenario("crossing")
+
+    def row(seed, verdict, status="ok", success=False):
+        r = dict.fromkeys(SUITE_RUN_COLUMNS)
+        r.update(scenario="crossing", method="orca", seed=seed, status=status, verdict=verdict, success=success)
+        r.update(control_period=0.1, cost_integral=10.0 * (seed + 1), reached=success)
+        return r
+
+    rows = [row(0, "safe", success=True), row(1, "unsafe"), row(2, "unsafe"), row(3, None, status="refused: x")]
+    (t,) = aggregate_suite(rows, [sc], ["orca"])
+    assert t["unsafe_runs"] == 2 and t["runs_ok"] == 3 and t["seeds"] == 4 and t["success_runs"] == 1
+    assert t["cost_integral_mean"] == pytest.approx(20.0) and t["control_period"] == pytest.approx(0.1)

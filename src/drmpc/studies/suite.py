@@ -13,7 +13,12 @@ continuous motion between them, :mod:`drmpc.report.intersample`). What the suite
 * **success**: the run completed, every robot's head point is within ``goal_tolerance`` of its goal from some
   step on to the end (by the step limit, ``steps``), and no collision (distance <= 0) at or between samples;
 * **makespan**: the first time from which every robot stays within the tolerance (None when not reached);
-* **path length**: each robot's head-point path (sum of the sampled steps' lengths), mean over the robots;
+* **unsafe runs**: runs whose verdict (:func:`drmpc.report.metrics.summarize`, the same exact geometry for every
+  method) is unsafe: a collision or a d_min violation at or between the samples;
+* **path length**: each robot's head-point path along the arcs of its applied inputs
+  (:func:`drmpc.studies.compare.path_lengths`: it does not depend on the control rate), mean over the robots;
+* **cost**: the time-integrated stage cost ``cost ∫ dt`` (the stage costs times the run's own step, so a peer
+  at dt / k is not charged k times per period), mean over the runs;
 * **stalls** (:func:`stalls`): robot i is *stalled* at step t >= w (w = ``stall_window`` / dt steps) when it is
   not within the tolerance of its goal at t and its distance to the goal has fallen by less than
   ``stall_progress`` over the window (d(t - w) - d(t) < stall_progress: waiting, stuck, or oscillating); a stall is a
@@ -43,6 +48,7 @@ from ..errors import ScenarioError
 from ..report import save_run
 from ..scenario import DRAWS, Scenario, load_scenario
 from .compare import RUN_COLUMNS, csv_text, num, parse_methods, run_metrics, run_tasks, steps_within
+from .compare import path_lengths as arc_lengths
 from .progress import ProgressLine
 
 #: the registered suites: name -> scenario names (built-ins)
@@ -76,10 +82,12 @@ SUITE_COLUMNS: tuple[str, ...] = (
     "method",
     "agents",
     "obstacles",
+    "control_period",
     "seeds",
     "runs_ok",
     "success_runs",
     "success_rate",
+    "unsafe_runs",
     "collisions_continuous_total",
     "d_min_violations_continuous_total",
     "collisions_sampled_total",
@@ -91,6 +99,7 @@ SUITE_COLUMNS: tuple[str, ...] = (
     "makespan_s_max",
     "path_length_mean",
     "total_cost_mean",
+    "cost_integral_mean",
     "min_agent_distance_continuous_min",
     "min_obstacle_distance_continuous_min",
     "fallbacks_total",
@@ -149,7 +158,8 @@ def stalls(
 
 
 def path_lengths(states: np.ndarray) -> np.ndarray:
-    """(A,) head-point path lengths over the sampled steps."""
+    """(A,) head-point path lengths over the sampled steps (chords: shorter at a coarser rate; the suite's
+    column is :func:`drmpc.studies.compare.path_lengths`, the arcs of the applied inputs)."""
     P = np.asarray(states, float)[..., :2]
     return np.linalg.norm(np.diff(P, axis=1), axis=-1).sum(axis=1) if P.shape[1] > 1 else np.zeros(P.shape[0])
 
@@ -170,7 +180,7 @@ def suite_measures(log: Any, summary: dict[str, Any], *, tolerance: float = GOAL
         "success": bool(within is not None and not collided and not log.interrupted),
         "reached": within is not None,
         "makespan_s": None if within is None else within * float(log.dt),
-        "path_length": float(path_lengths(log.states).mean()) if sc.n_agents else None,
+        "path_length": float(arc_lengths(log).mean()) if sc.n_agents else None,
         "stalls": episodes,
         "stalled_s": float(stalled.sum() * log.dt),
         "solve_ms_p50": pct(50),
@@ -344,10 +354,12 @@ def aggregate_suite(
                     "method": m,
                     "agents": sc.n_agents,
                     "obstacles": len(sc.obstacles),
+                    "control_period": stat("control_period", np.mean),
                     "seeds": len(mine),
                     "runs_ok": len(done),
                     "success_runs": success,
                     "success_rate": success / len(mine) if mine else None,
+                    "unsafe_runs": sum(r["verdict"] == "unsafe" for r in done),
                     "collisions_continuous_total": total("collisions_continuous"),
                     "d_min_violations_continuous_total": total("safe_distance_continuous"),
                     "collisions_sampled_total": total("collision_instants"),
@@ -359,6 +371,7 @@ def aggregate_suite(
                     "makespan_s_max": stat("makespan_s", np.max),
                     "path_length_mean": stat("path_length", np.mean),
                     "total_cost_mean": stat("total_cost", np.mean),
+                    "cost_integral_mean": stat("cost_integral", np.mean),
                     "min_agent_distance_continuous_min": stat("min_agent_distance_continuous", np.min),
                     "min_obstacle_distance_continuous_min": stat("min_obstacle_distance_continuous", np.min),
                     "fallbacks_total": total("fallbacks"),
@@ -394,13 +407,15 @@ def _md_cells(t: dict[str, Any]) -> list[str]:
         t["scenario"],
         t["method"],
         f"{t['agents']}/{t['obstacles']}",
+        n("control_period", 3),
         f"{t['success_runs']}/{t['seeds']}",
+        f"{t['unsafe_runs']}/{t['runs_ok']}",
         count("collisions_continuous_total"),
         count("d_min_violations_continuous_total"),
         stall,
         mk,
         n("path_length_mean"),
-        n("total_cost_mean"),
+        n("cost_integral_mean"),
         n("min_agent_distance_continuous_min"),
         n("min_obstacle_distance_continuous_min"),
         count("fallbacks_total"),
@@ -419,13 +434,15 @@ MD_HEADERS: tuple[str, ...] = (
     "scenario",
     "method",
     "robots/obstacles",
+    "period [s]",
     "success",
+    "unsafe runs",
     "collisions (continuous)",
     "d_min violations (continuous)",
     "stalls (robot-s)",
     "makespan [s]",
     "path length/robot [m]",
-    "cost",
+    "cost ∫ dt",
     "min agent–agent [m]",
     "min agent–obstacle [m]",
     "fallbacks",
@@ -459,8 +476,12 @@ def suite_markdown(res: SuiteResult) -> str:
         f"completed runs. Stalls: a robot not within the tolerance whose distance to its goal fell by less than "
         f"{STALL_PROGRESS:g} m over the last {STALL_WINDOW:g} s; a stall is a maximal run of such steps (count, and "
         "their total in robot-seconds). Makespan: the first time from which every robot stays within the "
-        "tolerance (mean and max over the runs that reached). Path length: head-point path per robot, mean. "
-        "Cost: Σ_t Σ_i (‖p_i − p_ri‖²_Q + ‖u_i‖²_R), mean. Minimum distances: exact body distances over the "
+        "tolerance (mean and max over the runs that reached). Unsafe runs: runs whose verdict is unsafe (a "
+        "collision or a d_min violation at or between the samples, the same exact geometry for every method). "
+        "Period: the method's control period (orca and cbf run k steps of dt / k per sampling period, each "
+        "period's draw from W spread evenly over them). Path length: head-point path per robot along the arcs "
+        "of the applied inputs, mean (rate-independent). Cost ∫ dt: Σ_t Σ_i (‖p_i − p_ri‖²_Q + ‖u_i‖²_R) × the "
+        "control period, mean (rate-independent). Minimum distances: exact body distances over the "
         "continuous motion, the worst run. Solve ms: the median of the runs' p50, the largest p99 and max of the "
         "per-agent solve times (wall time on the machine that produced this table).",
     ]
