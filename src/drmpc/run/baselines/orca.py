@@ -58,12 +58,16 @@ class OrcaSettings:
     ``pref_speed``: the preferred speed [m/s] (None: the robot's v_max); ``perturbation``: the largest length
     [m/s] of the random vector added to the preferred velocity.
 
-    Tuned on paper, crossing, swap and an 8-robot antipodal circle (seeds 0-2, README): RVO2's examples'
-    time horizons (5 s, 10 s) made the robots crawl and deadlock the four-way crossing; 1 s deadlocked
-    paper's diagonal pair in the gap between the obstacles; 2 s / 2 s reached every goal on paper, crossing
-    and swap. RVO2's perturbation (1e-4 m/s) and 0.05 m/s left the symmetric crossings deadlocked on some
-    seeds; 0.2 m/s resolved paper, crossing and swap on every seed (and the circle on one of three).
-    Periods 0.05 s and 0.1 s behaved alike; 0.1 s is the cheaper."""
+    Tuned on paper, crossing, swap and circle8 (seeds 0-2 each, README "Peers"): RVO2's examples' time
+    horizons (5 s, 10 s) made the robots crawl and deadlock the four-way crossing (circle8 at 5 s: 1.9 m
+    driven in 19 s); 1 s deadlocked paper's diagonal pair in the gap between the obstacles and left circle8
+    circling its centre; 2 s / 2 s reached every goal on paper, crossing and swap. Perturbation: RVO2's
+    (1e-4 m/s) and 0.05 m/s left the symmetric crossings deadlocked on some seeds; 0.2 m/s resolved paper,
+    crossing and swap, but on circle8 the eight discs jam in a ring round the centre (0 of 3 seeds by 19 s)
+    and 0.3 m/s reached 2 of 3, 1.0 m/s 1 of 3, 0.7 m/s 3 of 3 (paths 9.1-9.4 m); 0.5 m/s reached every
+    goal on all four scenes on every seed (circle8 in 11-18 s, paths 7.2-8.5 m; crossing's paths 8.6 m
+    against 6.5 m at 0.2 m/s: the price of the noise). Periods 0.05 s and 0.1 s behaved alike; 0.1 s is
+    the cheaper. A preferred speed of 0.6 m/s did not help (circle8 0 of 3)."""
 
     period: float = 0.1
     neighbor_dist: float = 15.0
@@ -71,7 +75,7 @@ class OrcaSettings:
     time_horizon: float = 2.0
     time_horizon_obst: float = 2.0
     pref_speed: float | None = None
-    perturbation: float = 0.2
+    perturbation: float = 0.5
 
 
 def workspace_boundary(workspace: tuple[float, float, float, float], grow: float) -> list[tuple[float, float]]:
