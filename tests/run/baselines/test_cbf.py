@@ -54,7 +54,7 @@ def barrier_margins(log, settings: CbfSettings) -> np.ndarray:
 def test_cbf_keeps_its_barrier_rows_where_its_qp_is_feasible(name):
     sc = load_scenario(name)
     settings = CbfSettings()
-    log = run(sc, method="cbf")
+    log = run(sc, method="cbf", steps=12)  # 7.2 s: through the middle, where the robots meet
     k = round(sc.dt / settings.period)
     ctrl = log.meta["controller"]
     assert ctrl["name"] == "cbf" and ctrl["substeps"] == k and ctrl["qp_solves"] == log.n_steps

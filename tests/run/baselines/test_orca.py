@@ -62,9 +62,9 @@ def check_peer_run(log, k: int) -> dict:
 @pytest.mark.parametrize("name", ["paper", "crossing"])
 def test_orca_runs_at_its_rate_on_the_common_plant(name):
     sc = load_scenario(name)
-    log = run(sc, method="orca")
+    log = run(sc, method="orca", steps=12)  # 7.2 s: through the middle, where the robots meet
     ctrl = log.meta["controller"]
-    assert ctrl["name"] == "orca" and ctrl["substeps"] == 6 and log.n_steps == sc.steps * 6
+    assert ctrl["name"] == "orca" and ctrl["substeps"] == 6 and log.n_steps == 12 * 6
     m = check_peer_run(log, 6)
     # the commands before clipping are counted: on paper ORCA asks for more than U (measured 1.6-1.8)
     assert ctrl["commands"] == sc.n_agents * log.n_steps
@@ -72,7 +72,7 @@ def test_orca_runs_at_its_rate_on_the_common_plant(name):
     if name == "paper":
         assert ctrl["clipped_commands"] > 0 and ctrl["max_input_violation_before_clipping"] > 0.1
     # the same draws from W per sampling period as any method at the scenario's own rate
-    capf = run(sc, method="capf")
+    capf = run(sc, method="capf", steps=12)
     assert log.meta["plant"]["disturbance_crc32"] == capf.meta["plant"]["disturbance_crc32"]
     assert log.meta["plant"]["draw_every"] == 6 and capf.meta["plant"]["draw_every"] == 1
     assert m["fallbacks"] == 0
