@@ -14,7 +14,8 @@ The peer a user would pick instead of a DMPC (docs/formulation.md §10). At each
 * the preferred velocity points at the goal, ``g - p`` capped at the preferred speed (RVO2's examples: the
   unit vector toward the goal, shorter within 1 m), plus RVO2's perturbation against the deadlocks of
   perfect symmetry (its examples add a vector of uniform random angle and length uniform in [0, 1e-4] m/s;
-  here the length is uniform in [0, ``perturbation``], seeded from the scenario);
+  here the length is uniform in [0, ``perturbation``], seeded from the scenario, and fades out within one
+  disc radius of the goal);
 * one ``do_step`` gives every agent's new ORCA velocity v_i; the unicycle executes it through the exact
   inverse of the head-point model with saturation, ``u_i = sat(B(theta_i)^-1 v_i)``
   (:class:`~drmpc.run.baselines.common.Saturation` records the commands before clipping).
@@ -64,10 +65,12 @@ class OrcaSettings:
     circling its centre; 2 s / 2 s reached every goal on paper, crossing and swap. Perturbation: RVO2's
     (1e-4 m/s) and 0.05 m/s left the symmetric crossings deadlocked on some seeds; 0.2 m/s resolved paper,
     crossing and swap, but on circle8 the eight discs jam in a ring round the centre (0 of 3 seeds by 19 s)
-    and 0.3 m/s reached 2 of 3, 1.0 m/s 1 of 3, 0.7 m/s 3 of 3 (paths 9.1-9.4 m); 0.5 m/s reached every
-    goal on all four scenes on every seed (circle8 in 11-18 s, paths 7.2-8.5 m; crossing's paths 8.6 m
-    against 6.5 m at 0.2 m/s: the price of the noise). Periods 0.05 s and 0.1 s behaved alike; 0.1 s is
-    the cheaper. A preferred speed of 0.6 m/s did not help (circle8 0 of 3)."""
+    and 0.3 m/s reached 2 of 3, 1.0 m/s 1 of 3, 0.7 m/s 3 of 3 (these three measured before the fade-out
+    at the goal); 0.5 m/s reached every goal on all four scenes on every seed (circle8 in 11.3-18.2 s,
+    paths 6.4-6.8 m; against 0.2 m/s: paper 9.6-12.3 s vs 10.6-10.8 s, crossing 5.3-5.4 s vs 5.4-6.5 s,
+    swap 6.3-6.7 s vs 5.5-5.8 s, paths within 0.2 m). Unfaded, the perturbation kept robots jittering up to 0.11 m round their goals (the suite's
+    tolerance is 0.1 m). Periods 0.05 s and 0.1 s behaved alike; 0.1 s is the cheaper. A preferred speed
+    of 0.6 m/s did not help (circle8 0 of 3)."""
 
     period: float = 0.1
     neighbor_dist: float = 15.0
@@ -164,12 +167,15 @@ class OrcaTeam:
         self.sim = None
 
     def preferred_velocity(self, i: int, p: np.ndarray) -> np.ndarray:
-        """Toward the goal, ``g - p`` capped at the preferred speed, plus RVO2's random perturbation."""
+        """Toward the goal, ``g - p`` capped at the preferred speed, plus RVO2's random perturbation, scaled
+        by ``min(1, |g - p| / r_i)`` (r_i the disc radius) so that it fades out at the goal: the noise breaks
+        symmetric meetings, and unscaled it keeps a robot jittering about 0.1 m round its goal."""
         e = self.goals[i] - np.asarray(p, float)
         n = float(np.hypot(e[0], e[1]))
         v = e if n <= self.pref_speed[i] else e * (self.pref_speed[i] / n)
         ang = 2.0 * np.pi * self.rng.random()
-        return v + self.settings.perturbation * self.rng.random() * np.array([np.cos(ang), np.sin(ang)])
+        size = self.settings.perturbation * min(1.0, n / self.radii[i]) * self.rng.random()
+        return v + size * np.array([np.cos(ang), np.sin(ang)])
 
     def step(self, t: int, states: np.ndarray) -> list[AgentStep]:
         if self.sim is None:
