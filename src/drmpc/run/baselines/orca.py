@@ -68,9 +68,9 @@ class OrcaSettings:
     and 0.3 m/s reached 2 of 3, 1.0 m/s 1 of 3, 0.7 m/s 3 of 3 (these three measured before the fade-out
     at the goal); 0.5 m/s reached every goal on all four scenes on every seed (circle8 in 11.3-18.2 s,
     paths 6.4-6.8 m; against 0.2 m/s: paper 9.6-12.3 s vs 10.6-10.8 s, crossing 5.3-5.4 s vs 5.4-6.5 s,
-    swap 6.3-6.7 s vs 5.5-5.8 s, paths within 0.2 m). Unfaded, the perturbation kept robots jittering up to 0.11 m round their goals (the suite's
-    tolerance is 0.1 m). Periods 0.05 s and 0.1 s behaved alike; 0.1 s is the cheaper. A preferred speed
-    of 0.6 m/s did not help (circle8 0 of 3)."""
+    swap 6.3-6.7 s vs 5.5-5.8 s, paths up to 0.35 m longer). Unfaded, the perturbation kept robots
+    jittering up to 0.11 m round their goals (the suite's tolerance is 0.1 m). Periods 0.05 s and 0.1 s
+    behaved alike; 0.1 s is the cheaper. A preferred speed of 0.6 m/s did not help (circle8 0 of 3)."""
 
     period: float = 0.1
     neighbor_dist: float = 15.0
