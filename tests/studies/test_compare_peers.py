@@ -71,3 +71,26 @@ def test_compare_with_the_peers_on_the_same_draws(tmp_path):
     for header in ("successes", "deadlocked agents", "time to goal [s]", "cost ∫ dt", "before clipping"):
         assert header in text
     assert "time_to_goal_worst" in TABLE_COLUMNS and (tmp_path / "table1.csv").exists()
+
+
+def test_unsafe_runs_count_a_collision_seen_only_between_samples():
+    # two robots driving straight at each other under CAPF with every repulsion gain zero: at 0.6 s samples
+    # they jump past each other, so only the continuous-time verdict sees the collision; the table's unsafe
+    # runs are that verdict, whatever the method
+    doc = {
+        "name": "headon",
+        "dt": 0.6,
+        "horizon": 8,
+        "steps": 14,
+        "workspace": [-3.0, 3.0, -2.0, 2.0],
+        "agents": [
+            {"id": "a1", "start": [-2.0, 0.0, 0.0], "goal": [2.0, 0.0]},
+            {"id": "a2", "start": [2.0, 0.0, 3.1416], "goal": [-2.0, 0.0]},
+        ],
+        "controller": {"capf": {"k_a": 1.0, "k_c": 0.0, "k_r": 0.0, "influence": 0.1, "swirl": 0.0}},
+    }
+    res = compare(load_scenario(doc), ["capf"], seeds=1, figures=False)
+    (row,) = res.rows
+    assert row["collision_instants"] == 0 and row["collisions_continuous"] > 0
+    assert row["verdict"] == "unsafe" and row["success"] == 0
+    assert res.table[0]["unsafe_runs"] == 1
