@@ -118,3 +118,20 @@ def test_compare_refuses_orca_without_the_extra_before_any_run(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyrvo", None)
     with pytest.raises(ScenarioError, match=r"drmpc\[peers\]"):
         compare(load_scenario("paper"), ["robust", "orca"], seeds=1)
+
+
+@needs_pyrvo
+def test_the_perturbation_fades_out_at_the_goal():
+    sc = load_scenario("crossing")
+    team = OrcaTeam(sc)
+    st, r, g = team.settings, team.radii[0], team.goals[0]
+    far = g + np.array([3.0, 0.0])  # 3 m away: the whole perturbation, the capped pull toward the goal
+    pull = (g - far) / np.linalg.norm(g - far) * team.pref_speed[0]
+    noise = np.array([team.preferred_velocity(0, far) - pull for _ in range(400)])
+    size = np.linalg.norm(noise, axis=1)
+    assert size.max() <= st.perturbation + 1e-12 and size.max() > 0.8 * st.perturbation
+    for gap in (0.5 * r, 0.1 * r, 0.0):  # within one disc radius: at most perturbation * gap / r
+        p = g + np.array([gap, 0.0])
+        noise = np.array([team.preferred_velocity(0, p) - (g - p) for _ in range(200)])
+        assert np.linalg.norm(noise, axis=1).max() <= st.perturbation * gap / r + 1e-12
+    assert np.all(team.preferred_velocity(0, g) == 0.0)  # at the goal: nothing at all
