@@ -23,6 +23,7 @@ HEADER = (
     "path length [m]",
     "cost ∫ dt",
     "min agent–agent, continuous [m]",
+    "min agent–obstacle, continuous [m]",
     "input violation before clipping",
     "compute ms/agent-step (median)",
 )
@@ -61,6 +62,10 @@ def row(r: dict[str, str]) -> str:
         mean_std(r, "path_length"),
         mean_std(r, "cost_integral"),
         f"{mean_std(r, 'min_agent_distance_continuous')} (min {fmt(r['min_agent_distance_continuous_worst'])})",
+        "n/a"
+        if not r["min_obstacle_distance_continuous_mean"]
+        else f"{mean_std(r, 'min_obstacle_distance_continuous')} "
+        f"(min {fmt(r['min_obstacle_distance_continuous_worst'])})",
         f"{fmt(r['max_input_violation_before_clipping_mean'])} (max "
         f"{fmt(r['max_input_violation_before_clipping_worst'])})",
         mean_std(r, "solve_ms_median"),
