@@ -62,9 +62,9 @@ def check_peer_run(log, k: int) -> dict:
 @pytest.mark.parametrize("name", ["paper", "crossing"])
 def test_orca_runs_at_its_rate_on_the_common_plant(name):
     sc = load_scenario(name)
-    log = run(sc, method="orca")
+    log = run(sc, method="orca", steps=12)  # 7.2 s: through the middle, where the robots meet
     ctrl = log.meta["controller"]
-    assert ctrl["name"] == "orca" and ctrl["substeps"] == 6 and log.n_steps == sc.steps * 6
+    assert ctrl["name"] == "orca" and ctrl["substeps"] == 6 and log.n_steps == 12 * 6
     m = check_peer_run(log, 6)
     # the commands before clipping are counted: on paper ORCA asks for more than U (measured 1.6-1.8)
     assert ctrl["commands"] == sc.n_agents * log.n_steps
@@ -72,7 +72,7 @@ def test_orca_runs_at_its_rate_on_the_common_plant(name):
     if name == "paper":
         assert ctrl["clipped_commands"] > 0 and ctrl["max_input_violation_before_clipping"] > 0.1
     # the same draws from W per sampling period as any method at the scenario's own rate
-    capf = run(sc, method="capf")
+    capf = run(sc, method="capf", steps=12)
     assert log.meta["plant"]["disturbance_crc32"] == capf.meta["plant"]["disturbance_crc32"]
     assert log.meta["plant"]["draw_every"] == 6 and capf.meta["plant"]["draw_every"] == 1
     assert m["fallbacks"] == 0
@@ -118,3 +118,20 @@ def test_compare_refuses_orca_without_the_extra_before_any_run(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyrvo", None)
     with pytest.raises(ScenarioError, match=r"drmpc\[peers\]"):
         compare(load_scenario("paper"), ["robust", "orca"], seeds=1)
+
+
+@needs_pyrvo
+def test_the_perturbation_fades_out_at_the_goal():
+    sc = load_scenario("crossing")
+    team = OrcaTeam(sc)
+    st, r, g = team.settings, team.radii[0], team.goals[0]
+    far = g + np.array([3.0, 0.0])  # 3 m away: the whole perturbation, the capped pull toward the goal
+    pull = (g - far) / np.linalg.norm(g - far) * team.pref_speed[0]
+    noise = np.array([team.preferred_velocity(0, far) - pull for _ in range(400)])
+    size = np.linalg.norm(noise, axis=1)
+    assert size.max() <= st.perturbation + 1e-12 and size.max() > 0.8 * st.perturbation
+    for gap in (0.5 * r, 0.1 * r, 0.0):  # within one disc radius: at most perturbation * gap / r
+        p = g + np.array([gap, 0.0])
+        noise = np.array([team.preferred_velocity(0, p) - (g - p) for _ in range(200)])
+        assert np.linalg.norm(noise, axis=1).max() <= st.perturbation * gap / r + 1e-12
+    assert np.all(team.preferred_velocity(0, g) == 0.0)  # at the goal: nothing at all
