@@ -118,3 +118,17 @@ def test_a_bad_scenario_file_stays_a_scenario_error(tmp_path, capsys):
     assert not isinstance(exc.value, UsageError) and exc.value.path == "agents[2].goal"
     assert main(["run", str(f), "--steps", "1"]) == 2
     assert capsys.readouterr().err == f"drmpc: error: {exc.value}\n"
+
+
+def test_launch_refuses_a_run_id_the_folders_access_rules_do_not_name(tmp_path, capsys):
+    """A ``zenoh-config --tls`` folder's access rules name its run's keys: a launch under another ``--run`` would
+    have every message dropped and record nothing, so it is refused before any process starts."""
+    pytest.importorskip("zenoh", reason='needs the zenoh extra: pip install "drmpc[zenoh]"')
+    pytest.importorskip("cryptography", reason="needs cryptography for --tls")
+    z = tmp_path / "z"
+    assert main(["zenoh-config", "paper", "--out", str(z), "--run", "r1", "--tls"]) == 0
+    capsys.readouterr()
+    assert main(["launch", "paper", "--zenoh-dir", str(z), "--run", "r2", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--run 'r2': the folder" in err and "written for run 'r1'" in err and "use --run r1" in err
+    assert not (tmp_path / "o").exists()

@@ -13,6 +13,7 @@ folder from the agents' own record files.
 from __future__ import annotations
 
 import argparse
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -74,6 +75,26 @@ def _steps_arg(value: str, what: str) -> None:
         parse_steps(value)
     except ScenarioError as exc:
         raise UsageError(f"{what}: {exc}") from None
+
+
+def _folder_run_id(folder: Path, run: str | None) -> str | None:
+    """The run id a ``drmpc zenoh-config`` folder was written for (its recorder file's first line): the launch's
+    run id when ``--run`` is not given; a different ``--run`` is refused when the folder has access rules (they
+    name the run's keys, so every message of another run id would be dropped and nothing recorded)."""
+    text = (folder / "recorder.json5").read_text(encoding="utf-8")
+    m = re.match(r"// drmpc zenoh-config: recorder of run '([^']+)'", text)
+    if m is None:
+        return run
+    written = m.group(1)
+    if run is None:
+        return written
+    if run != written and "access_control" in text:
+        raise UsageError(
+            f"--run {run!r}: the folder {folder} was written for run {written!r} (its access rules allow only "
+            f"drmpc/{written}/...); use --run {written} (or leave --run out), or write the folder anew with "
+            f"drmpc zenoh-config --run {run} --tls"
+        )
+    return run
 
 
 def _check_run_id(run_id: str | None) -> None:
@@ -228,6 +249,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         for path in configs.values():
             if not Path(path).is_file():
                 raise UsageError(f"--zenoh-dir: {path} is missing; generate the folder with drmpc zenoh-config")
+        args.run = _folder_run_id(d, args.run)
     print(
         f"drmpc launch: scenario '{sc.name}' ({sc.n_agents} agents, one process each, over Zenoh on this machine), "
         f"{sc.steps} steps, seed {sc.seed}"
