@@ -76,7 +76,8 @@ def solve_time_stats(log: RunLog) -> dict[str, Any]:
         "definition": (
             "per_agent_ms: each agent-step's solve; team_step_ms: per step the sum over the agents of their "
             f"solve times; team_step_{TEAM_CORES}_cores_ms: that sum / {TEAM_CORES} (perfectly spread, no "
-            "overhead); budget_hits: solves stopped by controller.solve_budget (fallback applied)"
+            "overhead); budget_hits: solves stopped by controller.solve_budget (each applied its checked iterate "
+            "as a suboptimal step, or else the fallback)"
         ),
     }
 
