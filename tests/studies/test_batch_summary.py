@@ -80,7 +80,7 @@ def test_counts_are_totals_and_seeds_affected():
         records(
             record(2, collisions=3, d_min_violations=4, verdict="unsafe", guarantee="broken", iss_ok=False),
             record(0, collisions=1, d_min_violations=1, verdict="unsafe", guarantee="broken"),
-            record(1, fallbacks=2, injected_failures=2),
+            record(1, fallbacks=2, injected_failures=2, suboptimal_steps=3),
         )
     )
     assert [r["seed"] for r in rows] == [0, 1, 2]
@@ -89,6 +89,7 @@ def test_counts_are_totals_and_seeds_affected():
     assert (c["collisions"], c["seeds_with_collisions"]) == (4, 2)
     assert (c["d_min_violations"], c["seeds_with_d_min_violations"]) == (5, 2)
     assert (c["fallbacks"], c["injected_failures"], c["infeasible_steps"]) == (2, 2, 0)
+    assert c["suboptimal_steps"] == 3  # a row without the column (an older batch) counts 0
 
 
 def test_worst_cases_name_the_seed_the_step_the_pair_and_the_command():

@@ -67,6 +67,7 @@ def test_cli_batch_passes_and_its_rows_reproduce_with_drmpc_run(tmp_path, capsys
     rows = _table(out / "runs.csv", drop=())
     assert [r["seed"] for r in rows] == ["10", "11"]
     assert all(r["guarantee"] == "ok" and r["infeasible_steps"] == "0" and r["iss_ok"] == "true" for r in rows)
+    assert all(r["suboptimal_steps"] == "0" for r in rows) and "suboptimal steps" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["check"] == "PASS" and summary["counts"]["runs"] == 2
     for aid, v in summary["iss"].items():

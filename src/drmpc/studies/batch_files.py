@@ -44,6 +44,7 @@ BATCH_COLUMNS: tuple[str, ...] = (
     "fallbacks",
     "injected_failures",
     "infeasible_steps",
+    "suboptimal_steps",
     "iss_ok",
     "total_cost",
     "steps",

@@ -63,6 +63,7 @@ def batch_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
         "injected_failures": tot("injected_failures"),
         "infeasible_steps": tot("infeasible_steps"),
         "seeds_with_infeasible_steps": nseeds("infeasible_steps"),
+        "suboptimal_steps": tot("suboptimal_steps"),
         "iss_failures": sum(not r["iss_ok"] for r in rows),
     }
 
@@ -255,7 +256,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"{c['d_min_violations']} (in {c['seeds_with_d_min_violations']} seeds)",
         f"  input violations: {c['input_violations']}; state violations: {c['state_violations']}",
         f"  fallbacks: {c['fallbacks']} ({c['injected_failures']} injected, {c['infeasible_steps']} infeasible "
-        f"solves in {c['seeds_with_infeasible_steps']} seeds)",
+        f"solves in {c['seeds_with_infeasible_steps']} seeds); suboptimal steps (early-stopped solves whose "
+        f"iterate passed the exact check): {c.get('suboptimal_steps', 0)}",
     ]
     w = s["worst"]
 

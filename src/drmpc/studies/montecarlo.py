@@ -144,6 +144,7 @@ def run_seed(scenario: Scenario, seed: int, *, force: bool = False, plant: str |
         "fallbacks": summ["fallbacks"],
         "injected_failures": counts["injected"],
         "infeasible_steps": counts["infeasible"],
+        "suboptimal_steps": int(summ.get("suboptimal", 0)),
         "iss_ok": bool(chk["iss_ok"]),
         "total_cost": summ["total_cost"],
         "steps": log.n_steps,
