@@ -40,3 +40,25 @@ def test_sigint_while_saving_figures_exits_130(tmp_path, monkeypatch, capsys, de
     for name in ("trajectory.csv", "plans.csv", "scenario.yaml", "summary.json"):
         assert (tmp_path / "r" / name).is_file(), name
     assert not list((tmp_path / "r").glob("*.tmp*")), "a half-written figure was left behind"
+
+
+def test_an_interrupt_swallowed_inside_a_finalizer_still_exits_130(tmp_path, monkeypatch, capsys):
+    """Python ignores an exception raised in ``__del__`` or a weakref callback (it prints "Exception ignored"): a
+    Ctrl-C landing there while matplotlib saves (seen in CI) must still end the command with 130."""
+    original = plots.save_figures
+
+    class Finalised:
+        def __del__(self) -> None:
+            signal.raise_signal(signal.SIGINT)  # the handler's KeyboardInterrupt is swallowed here
+
+    def save_with_swallowed_interrupt(*args, **kwargs):
+        out = original(*args, **kwargs)
+        obj = Finalised()
+        del obj
+        return out
+
+    monkeypatch.setattr(plots, "save_figures", save_with_swallowed_interrupt)
+    rc = main(["run", "paper", "--steps", "3", "--out", str(tmp_path / "r"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 130 and "interrupted" in err
+    assert (tmp_path / "r" / "summary.json").is_file()

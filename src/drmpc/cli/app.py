@@ -72,7 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class _Interrupt:
+    """Whether a SIGINT/SIGTERM arrived during the command. Remembered apart from the KeyboardInterrupt it raises,
+    because Python swallows an exception raised inside a finalizer or a weakref callback (matplotlib's caches
+    run them while figures are saved), and the command would then end as if nothing had happened."""
+
+    seen = False
+
+
 def _interrupt(signum: int, frame: object) -> None:
+    _Interrupt.seen = True
     raise KeyboardInterrupt(f"signal {signum}")
 
 
@@ -81,16 +90,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     args.argv = None if argv is None else list(argv)[1:]
     # SIGTERM (kill, a job scheduler) ends a command like Ctrl-C; run() writes the steps computed so far
+    _Interrupt.seen = False
+    old_int = None
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _interrupt)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when SIGINT is ignored
+            old_int = signal.signal(signal.SIGINT, _interrupt)
     try:
-        return int(args.func(args))
+        rc = int(args.func(args))
     except (UsageError, ScenarioError, MissingExtra) as exc:  # MissingExtra: the pip line to run
         error(str(exc))
         return 2
     except KeyboardInterrupt:
         error("interrupted")
         return 130
+    finally:
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
+    if _Interrupt.seen:  # its KeyboardInterrupt was swallowed (raised inside a finalizer): still an interrupt
+        error("interrupted")
+        return 130
+    return rc
 
 
 if __name__ == "__main__":  # pragma: no cover
