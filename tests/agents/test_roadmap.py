@@ -221,3 +221,19 @@ def test_a_door_only_a_body_heading_through_fits_is_a_narrow_note_with_the_radiu
         params[0].start[:2], params[0].goal, [o.polytope for o in door.obstacles], levels, door.workspace
     )
     assert route is not None and route.level == 2
+
+
+def test_project_many_agrees_with_project_point_by_point():
+    """The vectorised projection (used by the roundabout's crossing search) gives what project gives, for points
+    all around a bent route and for clipped parts of it, including a part shorter than a segment."""
+    from drmpc.agents.roadmap import Route
+
+    R = Route(points=np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 0.0], [3.0, 1.5], [1.0, 3.0]]), inflation=0.1, level=0)
+    rng = np.random.default_rng(3)
+    xs = rng.uniform(-1.0, 4.0, size=(200, 2))
+    for lo, hi in ((0.0, np.inf), (1.3, 2.9), (2.5, 2.6), (3.0, 3.0), (0.0, 0.5)):
+        s, d = R.project_many(xs, lo, hi)
+        for x, sk, dk in zip(xs, s, d, strict=True):
+            s1, d1 = R.project(x, lo, hi)
+            assert abs(dk - d1) <= 1e-12
+            assert abs(sk - s1) <= 1e-9 or abs(np.linalg.norm(R.at(sk) - x) - d1) <= 1e-12

@@ -99,7 +99,7 @@ def crossing(mine: Route, s_i: float, other: Route, s_j: float, D: float) -> np.
         return None
     s = np.append(np.arange(s_i, mine.length, HUB_STEP), mine.length)
     pts = mine.points_at(s)
-    near = np.array([other.distance_to(p, s_j) for p in pts]) < D
+    near = other.project_many(pts, s_j)[1] < D
     if not near.any():
         return None
     first = int(np.argmax(near))

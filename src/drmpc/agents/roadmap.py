@@ -285,6 +285,28 @@ class Route:
     def distance_to(self, x: np.ndarray, lo: float = 0.0, hi: float = np.inf) -> float:
         return self.project(x, lo, hi)[1]
 
+    def project_many(self, xs: np.ndarray, lo: float = 0.0, hi: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` for many points at once: arc lengths and distances ``(m,)`` of the points of the
+        route's part [lo, hi] closest to each row of ``xs (m, 2)`` (one array pass instead of m calls)."""
+        xs = np.asarray(xs, float).reshape(-1, 2)
+        lo, hi = max(lo, 0.0), min(hi, self.length)
+        if hi <= lo:
+            return np.full(len(xs), lo), np.linalg.norm(xs - self.at(lo), axis=1)
+        sa, sb = self.arc[:-1], self.arc[1:]
+        a, b = self.points[:-1], self.points[1:]
+        seglen = sb - sa
+        use = (np.maximum(sa, lo) <= np.minimum(sb, hi)) & (seglen > 0)
+        sa, sb, a, b, seglen = sa[use], sb[use], a[use], b[use], seglen[use]
+        ab = b - a
+        rel = xs[:, None, :] - a[None, :, :]  # (m, segments, 2)
+        t = np.einsum("msk,sk->ms", rel, ab) / seglen**2
+        s = np.clip(sa + np.clip(t, 0.0, 1.0) * seglen, np.maximum(sa, lo), np.minimum(sb, hi))
+        pts = a[None] + ((s - sa) / seglen)[..., None] * ab[None]
+        d = np.linalg.norm(pts - xs[:, None, :], axis=2)
+        k = np.argmin(d, axis=1)
+        rows = np.arange(len(xs))
+        return s[rows, k], d[rows, k]
+
 
 def half_width(p: AgentParams) -> float:
     """max |y| over the body in its own frame: how far it reaches sideways of its heading line."""
