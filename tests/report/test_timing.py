@@ -49,3 +49,44 @@ def test_the_centralised_joint_solve_is_counted_once_per_step():
     states = stationary([(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)], 2)
     log = make_log(states, solve_ms=np.array([[7.0, 9.0], [7.0, 9.0]]), method="centralized")
     np.testing.assert_array_equal(team_step_ms(log), [7.0, 9.0])
+
+
+def test_the_agent_step_compute_is_reported_when_measured_and_only_then():
+    log = timed_log()
+    st = solve_time_stats(log)
+    assert st["per_agent_compute_ms"]["n"] == 0 and st["per_agent_compute_ms"]["p50"] is None
+    assert "all compute" not in solve_time_line(st)
+    comp = np.array([[2.0, 3.0, 4.0, 5.0], [11.0, 22.0, 33.0, 44.0], [np.nan, 6.0, 6.0, 6.0]])
+    st = solve_time_stats(replace(log, compute_ms=comp))
+    assert st["per_agent_compute_ms"]["n"] == 11 and st["per_agent_compute_ms"]["max"] == 44.0
+    sums = np.array([13.0, 31.0, 43.0, 55.0])  # per step, the measured agents' sum
+    assert st["team_compute_2_cores_ms"]["max"] == 27.5
+    assert st["team_compute_2_cores_ms"]["p50"] == pytest.approx(np.percentile(sums / 2, 50))
+    assert "all compute" in solve_time_line(st)
+
+
+def test_a_closed_loop_measures_each_agent_step_whole_and_leaves_solver_builds_out(monkeypatch):
+    """On a real run (paper, 4 steps) every agent-step's compute covers its solve, and a step that builds a
+    problem for a new shape (made to take 0.5 s here) does not count the build; a baseline records none."""
+    import time
+
+    from drmpc.agents import agent as agent_module
+    from drmpc.run import run
+    from drmpc.scenario import load_scenario
+
+    built = []
+
+    class SlowProblem(agent_module.LocalProblem):
+        def __init__(self, shape):
+            time.sleep(0.5)
+            built.append(shape)
+            super().__init__(shape)
+
+    monkeypatch.setattr(agent_module, "LocalProblem", SlowProblem)
+    log = run(load_scenario("paper"), steps=4)
+    c, s = np.asarray(log.compute_ms, float), np.asarray(log.solve_ms, float)
+    assert built  # shapes were built, in the initial plan and in the loop
+    assert np.isfinite(c).all() and (c >= s).all()
+    assert (c - s).max() < 500.0  # every build took 0.5 s: none is in an agent-step's compute
+    cap = run(load_scenario("paper"), steps=2, method="capf")
+    assert cap.compute_ms is not None and np.isnan(cap.compute_ms).all()

@@ -28,6 +28,7 @@ the agent and its neighbours. The costs track :meth:`Agent.reference` (the goal 
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,11 +69,20 @@ class SolverPool:
         self._problems: dict[ProblemShape, LocalProblem] = {}
         self._solvers: dict[ProblemShape, CompiledSolver] = {}
         self.build_s = 0.0
+        self._problem_s = 0.0
 
     def problem(self, shape: ProblemShape) -> LocalProblem:
         if shape not in self._problems:
+            t0 = time.perf_counter()
             self._problems[shape] = LocalProblem(shape)
+            self._problem_s += time.perf_counter() - t0
         return self._problems[shape]
+
+    @property
+    def built_s(self) -> float:
+        """Everything built so far, in seconds: the symbolic problems, their solvers and the solvers' budgeted
+        variants (what a step that meets a new shape pays once)."""
+        return self._problem_s + sum(s.build_s for s in self._solvers.values())
 
     def get(self, shape: ProblemShape) -> tuple[LocalProblem, CompiledSolver]:
         prob = self.problem(shape)

@@ -7,6 +7,8 @@ Array conventions (docs/architecture.md, convention 5): ``A`` agents, ``T`` comp
 * ``disturbance`` ``(A, T, 3)``    the w(t) the plant added (zero-order-hold mismatch not included)
 * ``plans``       ``(A, T, N+1, 3)`` nominal predicted states xi_bar*(.|t) of the plan applied at t
 * ``solve_ms``    ``(A, T)``       wall time of the agent's solve at step t [ms]
+* ``compute_ms``  ``(A, T)``       the agent's whole compute at step t (reference, set-up, solve, checks) [ms];
+  NaN where not measured (baselines, the distributed runtime, logs read back from files)
 * ``iterations``  ``(A, T)``       solver iterations at step t (int)
 * ``status``      ``(A, T)``       ``"ok"`` or ``"fallback"`` (the agent applied its shifted plan)
 * ``events``      list of dicts    ``{"step", "agent", "kind", "detail"}``: fallbacks, warnings, interrupts
@@ -141,6 +143,7 @@ class RunLog:
     params: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     interrupted: bool = False
+    compute_ms: np.ndarray | None = None
 
     @classmethod
     def from_records(
@@ -174,6 +177,7 @@ class RunLog:
         dist = np.zeros((A, T, 3))
         plans = np.full((A, T, N + 1, 3), np.nan)
         solve_ms = np.zeros((A, T))
+        compute_ms = np.full((A, T), np.nan)
         iters = np.zeros((A, T), dtype=int)
         status = np.full((A, T), "lost", dtype=object)
         for i in range(A):
@@ -191,6 +195,7 @@ class RunLog:
                 states[i, t + 1] = r["x_next"]
                 plans[i, t] = r["X"]
                 solve_ms[i, t] = r["solve_ms"]
+                compute_ms[i, t] = float(r.get("compute_ms", np.nan))
                 iters[i, t] = r["iterations"]
                 status[i, t] = r["status"]
         init = initial_plan
@@ -223,6 +228,7 @@ class RunLog:
             params={"d_min": sc.controller.d_min, "agents": {p.id: p.as_dict() for p in params}},
             meta=meta,
             interrupted=interrupted,
+            compute_ms=compute_ms,
         )
 
     @property

@@ -8,6 +8,10 @@ What is computed (docs/formulation.md §9, "Solve budget"):
   the time one core would need to solve the whole team -- and S(t) / 2, the time on 2 cores with the solves
   spread perfectly (a lower bound for 2 worker processes; exchange and process overhead are not in it). For
   the centralised baseline, whose one joint solve is recorded for every agent, S(t) is that solve;
+* **agent step** [ms] (in-process runs of the MPC methods): each agent-step's whole compute -- the route
+  reference, the problem's set-up (slots, hold rows, candidate), the solve, the checks and the shift -- and per
+  step its sum over the agents / 2 (``team_compute_2_cores_ms``): what a robot's computer spends per step and
+  what the team needs on 2 cores (the solve is one part of it; ``None`` when not measured);
 * **budget**: the budget of ``controller.solve_budget`` in ms (``None``: none) and how many agent-steps it
   stopped (``solve_budget`` events).
 
@@ -65,10 +69,16 @@ def solve_time_stats(log: RunLog) -> dict[str, Any]:
         budget = None
     hits = sum(1 for e in log.events if isinstance(e, dict) and e.get("kind") == "solve_budget")
     solves = int(np.sum(ran)) if ms.size else 0
+    comp = np.asarray(log.compute_ms if log.compute_ms is not None else np.full(ms.shape, np.nan), float)
+    measured = bool(comp.size) and bool(np.isfinite(comp).any())
     return {
         "per_agent_ms": percentiles(ms[ran] if ms.size else []),
         "team_step_ms": percentiles(team),
         f"team_step_{TEAM_CORES}_cores_ms": percentiles(team / TEAM_CORES),
+        "per_agent_compute_ms": percentiles(comp[np.isfinite(comp)] if measured else []),
+        f"team_compute_{TEAM_CORES}_cores_ms": percentiles(
+            np.nansum(comp, axis=0) / TEAM_CORES if measured and comp.ndim == 2 else []
+        ),
         "budget_ms": None if budget is None else budget * 1e3,
         "budget_hits": int(hits),
         "budget_hit_rate": (hits / solves) if solves else None,
@@ -76,8 +86,10 @@ def solve_time_stats(log: RunLog) -> dict[str, Any]:
         "definition": (
             "per_agent_ms: each agent-step's solve; team_step_ms: per step the sum over the agents of their "
             f"solve times; team_step_{TEAM_CORES}_cores_ms: that sum / {TEAM_CORES} (perfectly spread, no "
-            "overhead); budget_hits: solves stopped by controller.solve_budget (each applied its checked iterate "
-            "as a suboptimal step, or else the fallback)"
+            "overhead); per_agent_compute_ms: each agent-step's whole compute (reference, set-up, solve, checks); "
+            f"team_compute_{TEAM_CORES}_cores_ms: per step its sum over the agents / {TEAM_CORES} (one-off solver "
+            "builds left out); budget_hits: solves stopped by controller.solve_budget (each applied its checked "
+            "iterate as a suboptimal step, or else the fallback)"
         ),
     }
 
@@ -90,8 +102,17 @@ def solve_time_line(stats: dict[str, Any]) -> str:
 
     a, s = stats["per_agent_ms"], stats[f"team_step_{TEAM_CORES}_cores_ms"]
     budget = "none" if stats["budget_ms"] is None else f"{stats['budget_ms']:.3g} ms"
-    return (
+    line = (
         f"  solve [ms] per agent p50 {f(a['p50'])}, p95 {f(a['p95'])}, p99 {f(a['p99'])}, max {f(a['max'])}; "
         f"team step (sum / {TEAM_CORES} cores) p50 {f(s['p50'])}, p99 {f(s['p99'])}, max {f(s['max'])} "
         f"(dt {stats['dt_ms']:.3g} ms); budget {budget}, stopped {stats['budget_hits']}"
     )
+    c = stats.get("per_agent_compute_ms") or {}
+    tc = stats.get(f"team_compute_{TEAM_CORES}_cores_ms") or {}
+    if c.get("p50") is not None:
+        line += (
+            f"\n  agent step, all compute [ms] (route, set-up, solve, checks): p50 {f(c['p50'])}, p99 {f(c['p99'])}, "
+            f"max {f(c['max'])}; team (sum / {TEAM_CORES} cores) p50 {f(tc['p50'])}, p99 {f(tc['p99'])}, "
+            f"max {f(tc['max'])}"
+        )
+    return line

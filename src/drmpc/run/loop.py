@@ -123,6 +123,7 @@ def run(
                     "x_next": x_next[i],
                     "X": r.X,
                     "solve_ms": r.solve_ms,
+                    "compute_ms": float((r.extra or {}).get("compute_ms", np.nan)),
                     "iterations": r.iterations,
                     "status": r.status,
                     "slots": int(r.slots),

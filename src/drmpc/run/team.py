@@ -42,6 +42,20 @@ class TeamController(Protocol):
 # the distributed controller
 
 
+def timed_step(agent: Agent, t: int, state: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
+    """``agent.step`` with its whole compute time (reference, problem set-up, solve, checks, shift) in
+    ``extra["compute_ms"]``: what a robot's computer spends per step, of which the solve is one part. A solver
+    built during the step for a problem shape met for the first time (a one-off the distributed runtime pays
+    before the start, :meth:`drmpc.agents.Agent.warm_up`) is left out of it and put in ``extra["build_ms"]``."""
+    b0, t0 = agent.pool.built_s, time.perf_counter()
+    res = agent.step(t, state, plans)
+    build = (agent.pool.built_s - b0) * 1e3
+    res.extra["compute_ms"] = (time.perf_counter() - t0) * 1e3 - build
+    if build > 0.0:
+        res.extra["build_ms"] = build
+    return res
+
+
 def _worker_main(
     conn: Any, scenario: Scenario, method: str, indices: list[int], init: dict[str, Any], cull: bool = True
 ) -> None:
@@ -63,7 +77,7 @@ def _worker_main(
                         agents[i].force_failure(steps)
                 continue
             _, t, states, plans = msg  # plans: agent index -> the plans it uses this step
-            out = [agents[i].step(t, states[i], plans[i]) for i in indices]
+            out = [timed_step(agents[i], t, states[i], plans[i]) for i in indices]
             conn.send(("ok", out))
     except (EOFError, KeyboardInterrupt):  # parent went away or Ctrl-C: leave quietly
         pass
@@ -157,7 +171,7 @@ class DistributedTeam:
     def step(self, t: int, states: np.ndarray) -> list[AgentStep]:
         per = self.neighbour_plans(self.announced(t))
         if not self._conns:
-            return [ag.step(t, states[i], per[i]) for i, ag in enumerate(self.agents)]
+            return [timed_step(ag, t, states[i], per[i]) for i, ag in enumerate(self.agents)]
         for c, idx in zip(self._conns, self._assign, strict=True):
             c.send(("step", t, {i: states[i] for i in idx}, {i: per[i] for i in idx}))
         out: list[AgentStep | None] = [None] * len(self.agents)
