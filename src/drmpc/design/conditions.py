@@ -23,7 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
-from .room import RoomNeed, Sizing, advise, needs_text, room_needs, up
+from .room import RoomNeed, Sizing, advise, hold_start_fix, needs_text, rate_fix, room_needs, up
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -278,7 +278,7 @@ def clearance_condition(x: Derived, needs: tuple[list[RoomNeed], Sizing | None] 
     return Condition("5", name, False, detail, p.id, values)
 
 
-def rate_condition(x: Derived, dt: float) -> Condition | None:
+def rate_condition(x: Derived, dt: float, scenario: Scenario | None = None) -> Condition | None:
     """8 (acceleration limits given): two successive kappa inputs, and kappa at the candidate's state against
     kappa at the plan's, fit the limits: chain + L dev <= Delta component-wise (design.rate)."""
     r = x.rate
@@ -301,7 +301,8 @@ def rate_condition(x: Derived, dt: float) -> Condition | None:
         detail += (
             "; the terminal controller cannot follow these limits: raise them ("
             + ", ".join(w for w in what if w)
-            + ") or lower the terminal gain (controller.terminal.gain)"
+            + ") or "
+            + rate_fix(x, dt, scenario)
         )
     return _on_terminal_set(
         x,
@@ -365,7 +366,7 @@ def hold_start_condition(scenario: Scenario, params: list[AgentParams]) -> list[
                 (
                     # a slack in [-tol, 0) passes: it reads as within the tolerance, never negative on a PASS line
                     f"{'slack within the tolerance 1e-09 m' if -1e-9 <= slack < 0 else f'slack {slack:.4g} m'} "
-                    f"(tightest: {what})"
+                    f"(tightest: {what}){hold_start_fix(p, slack, what, scenario)}"
                     if not p.terminal_empty
                     else f"hold disc empty (beta = {p.beta:.4g} <= 0, see conditions 2-4)"
                 ),
@@ -427,7 +428,7 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
                 decrease_condition(x, dt),
             ]
         )
-        rate = rate_condition(x, dt)
+        rate = rate_condition(x, dt, scenario)
         if rate is not None:
             report.conditions.append(rate)
         if strict:

@@ -38,7 +38,9 @@ from .params import (
     contraction_at,
     gain_grid,
 )
+from .rate import rate_radius
 from .scan import agent_rate
+from .terminal import AgentParams
 
 #: the distances are sized for this multiple of the smallest radius condition 2 admits (slack for rounding)
 SIZING_FACTOR = 1.5
@@ -337,3 +339,46 @@ def advise(
         if c.agent == x.params.id and c.id == cid and not c.passed:
             conditions[k] = replace(c, detail=f"{c.detail}; {advice}")
             return
+
+
+def rate_fix(x: Derived, dt: float, scenario: Scenario | None) -> str:
+    """Condition 8's advice besides higher limits: a lower gain (strict mode, or a given radius); in the hold mode
+    with the automatic radius, whose beta ~ c_adm / k_f grows as the gain falls, the largest terminal.radius
+    condition 8 admits at this gain (design.rate.rate_radius)."""
+    p = x.params
+    if p.strict or scenario is None or scenario.controller.terminal.radius is not None:
+        return "lower the terminal gain (controller.terminal.gain)"
+    lim = [float(v) / dt if np.isfinite(v) else None for v in p.delta]
+    w = scenario.disturbance
+    b = rate_radius(a_max=lim[0], alpha_max=lim[1], dt=dt, k_f=p.k_f, ell=p.ell, omega_max=p.omega_max, d=x.d,
+                    d_theta=x.d_theta, gamma_p=float(w.position), gamma_theta=float(w.heading))  # fmt: skip
+    lo = up(x.r_p_N + SIZING_FACTOR * smallest_radius(agent_tubes(scenario, scenario.controller.method)[p.index],
+                                                      p.k_f, dt))  # fmt: skip
+    hi = math.floor((x.r_p_N + b) * 1e3) / 1e3
+    if not (b > 0 and lo <= hi):
+        return "lower the terminal gain (controller.terminal.gain); no terminal radius passes at this gain"
+    return (
+        f"give a smaller terminal radius, controller.terminal.radius in [{lo:.4g}, {hi:.4g}] m (conditions 2 and 8 "
+        "at this gain; the smaller, the smaller the hold discs of 5h; in the hold mode beta grows as the gain "
+        "falls, so a lower gain does not help)"
+    )
+
+
+def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) -> str:
+    """Condition 5h's advice besides moving the start: every hold distance grows with beta = alpha - r_p(N), the
+    walls' and obstacles' one for one (R_obs and the hold box do not depend on the gain), a pair's by both radii,
+    so a terminal.radius smaller by the shortfall clears the line when it is still above r_p(N) (a pair then
+    keeps the shortfall as slack). Empty when the line passes or no radius can clear it."""
+    if slack >= 0 or p.terminal_empty:
+        return ""
+    r_p = float(p.tube.r_p[-1])
+    given = scenario.controller.terminal.radius
+    alpha = float(given) if given is not None else float(p.alpha)
+    new = math.floor((alpha + slack) * 1e3) / 1e3
+    if new <= r_p:
+        return f"; no terminal radius clears it (beta would be <= 0): move the start by {up(-slack, 1e-4):.4g} m"
+    return (
+        f"; move the start by {up(-slack, 1e-4):.4g} m, or give a smaller terminal radius, "
+        f"controller.terminal.radius <= {new:.4g} m (alpha = {alpha:.4g} m now; the hold discs grow with "
+        "beta = alpha - r_p(N))"
+    )
