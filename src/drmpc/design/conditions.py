@@ -23,7 +23,7 @@ from ..scenario import AgentSpec, Scenario, neighbour_graph
 from .comm import RADIUS_CONDITION, radius_check
 from .hold import start_clearance
 from .params import Derived, model_mismatch
-from .room import RoomNeed, Sizing, advise, hold_start_fix, needs_text, rate_fix, room_needs, up
+from .room import RoomNeed, Sizing, advise, hold_passage_notes, hold_start_fix, needs_text, rate_fix, room_needs, up
 from .scan import derive_numbers
 from .terminal import AgentParams
 
@@ -443,6 +443,7 @@ def evaluate(scenario: Scenario, method: str, derived: list[Derived]) -> Report:
             "hold terminal mode: every plan ends within beta of its own hold point; collision freedom and recursive "
             "feasibility are certified, convergence to the goal is not (progress is measured)"
         )
+        report.notes.extend(hold_passage_notes(scenario, [x.params for x in derived]))
     report.conditions.extend(communication_conditions(scenario, [x.params for x in derived]))
     notes = {x.scan_note for x in derived if x.scan_note}
     report.notes.extend(sorted(notes))

@@ -382,3 +382,82 @@ def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) 
         f"controller.terminal.radius <= {new:.4g} m (alpha = {alpha:.4g} m now; the hold discs grow with "
         "beta = alpha - r_p(N))"
     )
+
+
+#: grid step of the hold-passage test (m), at most PASSAGE_CELLS cells along the workspace's longer side
+PASSAGE_STEP, PASSAGE_CELLS = 0.05, 600
+
+
+def _polygon_distance(P: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Distances (0 inside) from the points ``P (M, 2)`` to the convex polygon with vertices ``V`` (either way)."""
+    W = np.roll(V, -1, axis=0)
+    E = W - V
+    rel = P[:, None, :] - V[None, :, :]
+    t = np.clip(np.einsum("mkj,kj->mk", rel, E) / np.einsum("kj,kj->k", E, E), 0.0, 1.0)
+    seg = np.linalg.norm(rel - t[..., None] * E[None], axis=2).min(axis=1)
+    cross = E[None, :, 0] * rel[..., 1] - E[None, :, 1] * rel[..., 0]
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    return np.where(inside, 0.0, seg)
+
+
+def hold_passage_notes(scenario: Scenario, params: list[AgentParams]) -> list[str]:
+    """Hold mode: the agents whose hold point cannot reach its goal. A hold point keeps R_obs_i from every
+    obstacle and stays in its hold box; each step it moves along a segment inside the supporting half-plane of
+    every obstacle row (design.hold.obstacle_row), so its path is a continuous curve at that clearance. When no
+    such curve joins the start to within beta_i of the goal, the robot cannot come to rest at the goal, whatever
+    the routing does (a door or corridor narrower than 2 R_obs_i, say). Tested on a grid whose free cells are
+    relaxed by half a cell diagonal, so a note means no path exists (a missing note proves nothing)."""
+    from scipy import ndimage
+
+    from .hold import hold_box, obstacle_clearance
+
+    x0, x1, y0, y1 = (float(v) for v in scenario.workspace)
+    h = max(PASSAGE_STEP, max(x1 - x0, y1 - y0) / PASSAGE_CELLS)
+    xs, ys = np.arange(x0 + h / 2, x1, h), np.arange(y0 + h / 2, y1, h)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    P = np.column_stack([X.ravel(), Y.ravel()])
+    slack, notes = h / math.sqrt(2.0), []
+    d_min = float(scenario.controller.d_min)
+    hold = [p for p in params if not (p.strict or p.terminal_empty)]
+    if not hold:
+        return []
+    reach = max(obstacle_clearance(p, d_min) for p in hold) + h  # farther than this from O: never binding
+    dist = np.full(len(P), np.inf)
+    for o in scenario.obstacles:
+        V = np.asarray(o.polytope.vertices, float)
+        near = np.all((P >= V.min(axis=0) - reach) & (P <= V.max(axis=0) + reach), axis=1)
+        dist[near] = np.minimum(dist[near], _polygon_distance(P[near], V))
+    labelled: dict[tuple[float, ...], np.ndarray] = {}
+    shape = X.shape
+
+    def cell(x: np.ndarray) -> tuple[int, int]:
+        return (int(np.clip((x[0] - x0) // h, 0, shape[0] - 1)), int(np.clip((x[1] - y0) // h, 0, shape[1] - 1)))
+
+    for p in hold:
+        R, box = obstacle_clearance(p, d_min), hold_box(p, scenario.workspace)
+        key = (round(R, 12), *(round(b, 12) for b in box))
+        if key not in labelled:  # agents of one kind share the free set
+            bx0, bx1, by0, by1 = box
+            free = (dist >= R - slack) & (P[:, 0] >= bx0 - slack) & (P[:, 0] <= bx1 + slack)
+            free &= (P[:, 1] >= by0 - slack) & (P[:, 1] <= by1 + slack)
+            labelled[key] = ndimage.label(free.reshape(shape), structure=np.ones((3, 3)))[0]
+        labels = labelled[key]
+        s0 = labels[cell(np.asarray(p.start[:2], float))]
+        if s0 == 0:
+            continue  # the start itself is not clear: condition 5h says so
+        g, r = np.asarray(p.goal, float), float(p.beta) + slack
+        (i0, j0), (i1, j1) = cell(g - r), cell(g + r)
+        win = np.s_[i0 : i1 + 1, j0 : j1 + 1]
+        near = np.hypot(X[win] - g[0], Y[win] - g[1]) <= r
+        if np.any(labels[win][near] == s0):
+            continue
+        R = float(R)
+        notes.append(
+            f"hold mode: {p.id}'s hold point cannot reach its goal: it keeps R_obs = {R:.4g} m from every obstacle "
+            f"and r_p(N) + beta = {p.alpha:.4g} m from the walls, and no path at that clearance joins its start to "
+            f"within beta = {p.beta:.4g} m of its goal (a gap between two obstacles needs >= {2 * R:.4g} m, between "
+            f"an obstacle and a wall >= {R + p.alpha:.4g} m), so the robot cannot come to rest there: widen the gap "
+            "or move the goal; a smaller terminal.radius or a head point nearer the body's centre (smaller rho) "
+            "shrinks R_obs as much as beta or rho falls"
+        )
+    return notes
