@@ -8,6 +8,7 @@ stop more solves. The load average (os.getloadavg) is recorded before and after 
 
     PYTHONPATH=$PWD/src python benchmarks/outsider/run_all.py                 # all scenes, default budget
     PYTHONPATH=$PWD/src python benchmarks/outsider/run_all.py --budget-none   # copies with solve_budget: none
+    PYTHONPATH=$PWD/src python benchmarks/outsider/run_all.py --then-none     # both: a missed goal again, no budget
     PYTHONPATH=$PWD/src python benchmarks/outsider/run_all.py --only doorway2 --figures
 """
 
@@ -141,20 +142,31 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", nargs="*", help="scene names (file stems) to run")
     ap.add_argument("--budget-none", action="store_true", help="run copies with controller.solve_budget: none")
+    ap.add_argument(
+        "--then-none",
+        action="store_true",
+        help="after the default runs, run every scene that missed a goal again with solve_budget: none",
+    )
     ap.add_argument("--figures", action="store_true", help="also write the PNG figures")
     ap.add_argument("--out", default="runs/outsider", help="folder for the run outputs")
     ap.add_argument("--tag", default="", help="suffix of the results files (results<TAG>.md)")
     a = ap.parse_args(argv)
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for path in scenes(a.only):
-            scene = with_budget_none(path, Path(tmp)) if a.budget_none else path
-            budget = "none" if a.budget_none else "default"
+
+        def one(path: Path, none: bool) -> dict:
+            scene = with_budget_none(path, Path(tmp)) if none else path
+            budget = "none" if none else "default"
             row = {"scene": path.stem, "budget": budget, "check": check(scene)}
             if row["check"]["rc"] == 0:
                 row["run"] = run(scene, Path(a.out) / f"{path.stem}-{budget}", a.figures)
-            rows.append(row)
             print(table([row]).splitlines()[-1], flush=True)
+            return row
+
+        files = scenes(a.only)
+        rows = [one(path, a.budget_none) for path in files]
+        if a.then_none and not a.budget_none:
+            missed = [r["scene"] for r in rows if (x := r.get("run")) and x.get("goals_reached") != x.get("agents")]
+            rows += [one(path, True) for path in files if path.stem in missed]
     (HERE / f"results{a.tag}.json").write_text(json.dumps(rows, indent=1) + "\n")
     (HERE / f"results{a.tag}.md").write_text(table(rows))
     return 1 if any((r.get("run") or {}).get("verdict") == "unsafe" for r in rows) else 0

@@ -22,8 +22,10 @@ NO_PASSAGE = {"doorway2": {"a1", "a2"}, "doorway3": {"a1", "a2", "a3"}}
 
 
 def test_the_outsider_folder_has_the_scenes_of_the_brief():
-    expected = {"warehouse", "doorway2", "doorway3", "circle6", "circle12", "mixed", "paper_fast", "lcorridor"}
-    expected.add("forest")
+    expected = {
+        *("warehouse", "doorway2", "doorway3", "circle6", "circle12"),
+        *("mixed", "paper_fast", "lcorridor", "forest"),
+    }
     assert expected <= set(SCENES)
 
 
