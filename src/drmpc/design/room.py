@@ -375,8 +375,8 @@ def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) 
     given = scenario.controller.terminal.radius
     alpha = float(given) if given is not None else float(p.alpha)
     new = math.floor((alpha + slack) * 1e3) / 1e3
-    if new <= r_p:
-        return f"; no terminal radius clears it (beta would be <= 0): move the start by {up(-slack, 1e-4):.4g} m"
+    if new <= r_p:  # a radius smaller by the whole shortfall leaves no terminal set: only the move is certain
+        return f"; move the start by {up(-slack, 1e-4):.4g} m"
     return (
         f"; move the start by {up(-slack, 1e-4):.4g} m, or give a smaller terminal radius, "
         f"controller.terminal.radius <= {new:.4g} m (alpha = {alpha:.4g} m now; the hold discs grow with "

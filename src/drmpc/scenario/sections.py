@@ -9,6 +9,7 @@ document; :func:`parse_failure` is the one reader other modules use directly.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import replace
@@ -103,6 +104,9 @@ def _agents(value: object, path: str, context: Mapping[str, Any]) -> tuple[Agent
             )
         first[aid] = i
         start = read_vector(d["start"], f"{p}.start", 3, "[x, y, theta] (head point and heading in rad)")
+        if abs(start[2]) > 2.0 * np.pi:  # a heading in degrees (90 for "facing +y") would be taken silently
+            fail(f"{p}.start", f"heading {start[2]:g} is beyond +-2 pi: headings are in radians; if it is in degrees, "
+                 f"write {math.remainder(math.radians(start[2]), 2.0 * math.pi):.4g} (rad)")  # fmt: skip
         goal = read_vector(d["goal"], f"{p}.goal", 2, "[x, y] (the head point's goal)")
         agents.append(
             AgentSpec(
