@@ -38,7 +38,9 @@ from .params import (
     contraction_at,
     gain_grid,
 )
+from .rate import rate_radius
 from .scan import agent_rate
+from .terminal import AgentParams
 
 #: the distances are sized for this multiple of the smallest radius condition 2 admits (slack for rounding)
 SIZING_FACTOR = 1.5
@@ -337,3 +339,125 @@ def advise(
         if c.agent == x.params.id and c.id == cid and not c.passed:
             conditions[k] = replace(c, detail=f"{c.detail}; {advice}")
             return
+
+
+def rate_fix(x: Derived, dt: float, scenario: Scenario | None) -> str:
+    """Condition 8's advice besides higher limits: a lower gain (strict mode, or a given radius); in the hold mode
+    with the automatic radius, whose beta ~ c_adm / k_f grows as the gain falls, the largest terminal.radius
+    condition 8 admits at this gain (design.rate.rate_radius)."""
+    p = x.params
+    if p.strict or scenario is None or scenario.controller.terminal.radius is not None:
+        return "lower the terminal gain (controller.terminal.gain)"
+    lim = [float(v) / dt if np.isfinite(v) else None for v in p.delta]
+    w = scenario.disturbance
+    b = rate_radius(a_max=lim[0], alpha_max=lim[1], dt=dt, k_f=p.k_f, ell=p.ell, omega_max=p.omega_max, d=x.d,
+                    d_theta=x.d_theta, gamma_p=float(w.position), gamma_theta=float(w.heading))  # fmt: skip
+    lo = up(x.r_p_N + SIZING_FACTOR * smallest_radius(agent_tubes(scenario, scenario.controller.method)[p.index],
+                                                      p.k_f, dt))  # fmt: skip
+    hi = math.floor((x.r_p_N + b) * 1e3) / 1e3
+    if not (b > 0 and lo <= hi):
+        return "lower the terminal gain (controller.terminal.gain); no terminal radius passes at this gain"
+    return (
+        f"give a smaller terminal radius, controller.terminal.radius in [{lo:.4g}, {hi:.4g}] m (conditions 2 and 8 "
+        "at this gain; the smaller, the smaller the hold discs of 5h; in the hold mode beta grows as the gain "
+        "falls, so a lower gain does not help)"
+    )
+
+
+def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) -> str:
+    """Condition 5h's advice besides moving the start: every hold distance grows with beta = alpha - r_p(N), the
+    walls' and obstacles' one for one (R_obs and the hold box do not depend on the gain), a pair's by both radii,
+    so a terminal.radius smaller by the shortfall clears the line when it is still above r_p(N) (a pair then
+    keeps the shortfall as slack). Empty when the line passes or no radius can clear it."""
+    if slack >= 0 or p.terminal_empty:
+        return ""
+    r_p = float(p.tube.r_p[-1])
+    given = scenario.controller.terminal.radius
+    alpha = float(given) if given is not None else float(p.alpha)
+    new = math.floor((alpha + slack) * 1e3) / 1e3
+    if new <= r_p:  # a radius smaller by the whole shortfall leaves no terminal set: only the move is certain
+        return f"; move the start by {up(-slack, 1e-4):.4g} m"
+    return (
+        f"; move the start by {up(-slack, 1e-4):.4g} m, or give a smaller terminal radius, "
+        f"controller.terminal.radius <= {new:.4g} m (alpha = {alpha:.4g} m now; the hold discs grow with "
+        "beta = alpha - r_p(N))"
+    )
+
+
+#: grid step of the hold-passage test (m), at most PASSAGE_CELLS cells along the workspace's longer side
+PASSAGE_STEP, PASSAGE_CELLS = 0.05, 600
+
+
+def _polygon_distance(P: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Distances (0 inside) from the points ``P (M, 2)`` to the convex polygon with vertices ``V`` (either way)."""
+    W = np.roll(V, -1, axis=0)
+    E = W - V
+    rel = P[:, None, :] - V[None, :, :]
+    t = np.clip(np.einsum("mkj,kj->mk", rel, E) / np.einsum("kj,kj->k", E, E), 0.0, 1.0)
+    seg = np.linalg.norm(rel - t[..., None] * E[None], axis=2).min(axis=1)
+    cross = E[None, :, 0] * rel[..., 1] - E[None, :, 1] * rel[..., 0]
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    return np.where(inside, 0.0, seg)
+
+
+def hold_passage_notes(scenario: Scenario, params: list[AgentParams]) -> list[str]:
+    """Hold mode: the agents whose hold point cannot reach its goal. A hold point keeps R_obs_i from every
+    obstacle and stays in its hold box; each step it moves along a segment inside the supporting half-plane of
+    every obstacle row (design.hold.obstacle_row), so its path is a continuous curve at that clearance. When no
+    such curve joins the start to within beta_i of the goal, the robot cannot come to rest at the goal, whatever
+    the routing does (a door or corridor narrower than 2 R_obs_i, say). Tested on a grid whose free cells are
+    relaxed by half a cell diagonal, so a note means no path exists (a missing note proves nothing)."""
+    from scipy import ndimage
+
+    from .hold import hold_box, obstacle_clearance
+
+    x0, x1, y0, y1 = (float(v) for v in scenario.workspace)
+    h = max(PASSAGE_STEP, max(x1 - x0, y1 - y0) / PASSAGE_CELLS)
+    xs, ys = np.arange(x0 + h / 2, x1, h), np.arange(y0 + h / 2, y1, h)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    P = np.column_stack([X.ravel(), Y.ravel()])
+    slack, notes = h / math.sqrt(2.0), []
+    d_min = float(scenario.controller.d_min)
+    hold = [p for p in params if not (p.strict or p.terminal_empty)]
+    if not hold:
+        return []
+    reach = max(obstacle_clearance(p, d_min) for p in hold) + h  # farther than this from O: never binding
+    dist = np.full(len(P), np.inf)
+    for o in scenario.obstacles:
+        V = np.asarray(o.polytope.vertices, float)
+        near = np.all((P >= V.min(axis=0) - reach) & (P <= V.max(axis=0) + reach), axis=1)
+        dist[near] = np.minimum(dist[near], _polygon_distance(P[near], V))
+    labelled: dict[tuple[float, ...], np.ndarray] = {}
+    shape = X.shape
+
+    def cell(x: np.ndarray) -> tuple[int, int]:
+        return (int(np.clip((x[0] - x0) // h, 0, shape[0] - 1)), int(np.clip((x[1] - y0) // h, 0, shape[1] - 1)))
+
+    for p in hold:
+        R, box = obstacle_clearance(p, d_min), hold_box(p, scenario.workspace)
+        key = (round(R, 12), *(round(b, 12) for b in box))
+        if key not in labelled:  # agents of one kind share the free set
+            bx0, bx1, by0, by1 = box
+            free = (dist >= R - slack) & (P[:, 0] >= bx0 - slack) & (P[:, 0] <= bx1 + slack)
+            free &= (P[:, 1] >= by0 - slack) & (P[:, 1] <= by1 + slack)
+            labelled[key] = ndimage.label(free.reshape(shape), structure=np.ones((3, 3)))[0]
+        labels = labelled[key]
+        s0 = labels[cell(np.asarray(p.start[:2], float))]
+        if s0 == 0:
+            continue  # the start itself is not clear: condition 5h says so
+        g, r = np.asarray(p.goal, float), float(p.beta) + slack
+        (i0, j0), (i1, j1) = cell(g - r), cell(g + r)
+        win = np.s_[i0 : i1 + 1, j0 : j1 + 1]
+        near = np.hypot(X[win] - g[0], Y[win] - g[1]) <= r
+        if np.any(labels[win][near] == s0):
+            continue
+        R = float(R)
+        notes.append(
+            f"hold mode: {p.id}'s hold point cannot reach its goal: it keeps R_obs = {R:.4g} m from every obstacle "
+            f"and r_p(N) + beta = {p.alpha:.4g} m from the walls, and no path at that clearance joins its start to "
+            f"within beta = {p.beta:.4g} m of its goal (a gap between two obstacles needs >= {2 * R:.4g} m, between "
+            f"an obstacle and a wall >= {R + p.alpha:.4g} m), so the robot cannot come to rest there: widen the gap "
+            "or move the goal; a smaller terminal.radius or a head point nearer the body's centre (smaller rho) "
+            "shrinks R_obs as much as beta or rho falls"
+        )
+    return notes
