@@ -18,10 +18,21 @@ BODY = {"offset": 0.2, "footprint": {"box": {"length": 0.4, "width": 0.3, "cente
 
 def paper_fast() -> dict:
     """The paper's crossing (its starts, goals, obstacles and acceleration limits) at dt = 0.2 s, N = 20: far
-    goals, so the hold mode; with a_max/alpha_max condition 8 fails at every gain of the hold scan."""
+    goals, so the hold mode; with the terminal radius a user might pick (1.6 m, about what the hold scan took
+    before it capped the radius by condition 8) a_max/alpha_max make condition 8 fail."""
     doc = load_scenario("paper").to_dict()
     doc.update(dt=0.2, horizon=20, steps=120)
+    doc.setdefault("controller", {}).setdefault("terminal", {})["radius"] = 1.6
     return doc
+
+
+def test_the_hold_scan_caps_the_radius_by_the_acceleration_limits():
+    """Without a given radius the hold scan keeps condition 8 (the strict scan always did): paper at dt = 0.2 s
+    passes it, with beta no larger than condition 8's largest radius."""
+    doc = paper_fast()
+    del doc["controller"]["terminal"]["radius"]
+    rep = report(doc)
+    assert rep.mode == "hold" and not [c.id for c in fails(rep)], [c.detail for c in fails(rep)]
 
 
 def corridor(y: float) -> dict:
@@ -62,7 +73,7 @@ def set_radius(doc: dict, alpha: float) -> dict:
 def test_rate_advice_in_the_hold_mode_is_a_radius_and_following_it_passes():
     rep = report(paper_fast())
     assert rep.mode == "hold"
-    assert not any("lower the terminal gain" in c.detail for c in fails(rep) if c.id == "8")
+    assert all("terminal.radius in [" in c.detail for c in fails(rep) if c.id == "8")
     hits = advice(rep, "8", rf"controller\.terminal\.radius in \[{NUM}, {NUM}\] m")
     lo, hi = float(hits[0].group(1)), float(hits[0].group(2))
     assert lo < hi

@@ -16,7 +16,7 @@ from drmpc.scenario import load_scenario
 HERE = Path(__file__).resolve().parents[2] / "benchmarks" / "outsider"
 SCENES = sorted(p.stem for p in HERE.glob("*.yaml"))
 #: the conditions check refuses each scene with (every other scene passes)
-REFUSED = {"lcorridor": {"5h"}, "paper_fast": {"5h", "8"}}
+REFUSED = {"lcorridor": {"5h"}}
 #: scenes whose robots' hold points cannot pass a gap (the note), by robot
 NO_PASSAGE = {"doorway2": {"a1", "a2"}, "doorway3": {"a1", "a2", "a3"}}
 

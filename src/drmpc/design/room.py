@@ -342,11 +342,11 @@ def advise(
 
 
 def rate_fix(x: Derived, dt: float, scenario: Scenario | None) -> str:
-    """Condition 8's advice besides higher limits: a lower gain (strict mode, or a given radius); in the hold mode
-    with the automatic radius, whose beta ~ c_adm / k_f grows as the gain falls, the largest terminal.radius
-    condition 8 admits at this gain (design.rate.rate_radius)."""
+    """Condition 8's advice besides higher limits: a lower gain (strict mode); in the hold mode, whose automatic
+    beta ~ c_adm / k_f grows as the gain falls (and whose radius, when given, is the direct fix), the range of
+    terminal.radius conditions 2 and 8 admit at this gain (design.rate.rate_radius)."""
     p = x.params
-    if p.strict or scenario is None or scenario.controller.terminal.radius is not None:
+    if p.strict or scenario is None:
         return "lower the terminal gain (controller.terminal.gain)"
     lim = [float(v) / dt if np.isfinite(v) else None for v in p.delta]
     w = scenario.disturbance
@@ -357,11 +357,13 @@ def rate_fix(x: Derived, dt: float, scenario: Scenario | None) -> str:
     hi = math.floor((x.r_p_N + b) * 1e3) / 1e3
     if not (b > 0 and lo <= hi):
         return "lower the terminal gain (controller.terminal.gain); no terminal radius passes at this gain"
-    return (
+    radius = (
         f"give a smaller terminal radius, controller.terminal.radius in [{lo:.4g}, {hi:.4g}] m (conditions 2 and 8 "
-        "at this gain; the smaller, the smaller the hold discs of 5h; in the hold mode beta grows as the gain "
-        "falls, so a lower gain does not help)"
+        "at this gain; the smaller, the smaller the hold discs of 5h"
     )
+    if scenario.controller.terminal.radius is not None:  # a given radius: a lower gain shortens kappa's chain too
+        return radius + "), or lower the terminal gain (controller.terminal.gain)"
+    return radius + "; in the hold mode the automatic beta grows as the gain falls, so a lower gain does not help)"
 
 
 def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) -> str:

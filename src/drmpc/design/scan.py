@@ -209,7 +209,8 @@ def beta_min(a: AgentTube, k_f: float, dt: float) -> float:
 def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[TerminalChoice], str | None]:
     """Hold-mode terminal ingredients: for each gain of :func:`gain_grid`, beta_i = HOLD_ADMISSIBLE times the
     largest radius condition 3 admits (c_adm / k_f - d), or HOLD_FACTOR beta_min_i(k_f) when that is larger
-    (capped by condition 3) (``terminal.radius`` given: alpha - r_p(N)); keep the gain passing conditions 2-4 with
+    (capped by condition 3, and by condition 8's largest radius while that is at least HOLD_FACTOR beta_min)
+    (``terminal.radius`` given: alpha - r_p(N)); keep the gain passing conditions 2-4 with
     the smallest hold disc max_i (beta_i + s_i(N)). When none passes, the closest miss and a note."""
     term, comp = scenario.controller.terminal, scenario.controller.compatibility
     dt = float(scenario.dt)
@@ -238,6 +239,11 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
                     low = HOLD_FACTOR * beta_min(a, float(k_f), dt)
                     if not b >= low:
                         b, src = (low, "hold") if low <= cap else (cap, "admissibility")
+                # condition 8 (acceleration limits) caps the radius as in the strict scan, while the invariant
+                # radius rule (HOLD_FACTOR beta_min) still holds there; below it condition 8 is reported failed
+                rate = _rate_radius(scenario, a, float(k_f))
+                if b > rate and rate >= HOLD_FACTOR * beta_min(a, float(k_f), dt):
+                    b, src = rate, "rate limits"
             e = compatibility(comp, compatibility_min(a, float(k_f), b, dt))
             if comp.auto:  # the tail's speed (design.hold.tail_radius); given numbers win
                 e[0][-1] = max(float(e[0][-1]), tail_radius(a.spec.robot.v_max, float(k_f), b, d, dt))
