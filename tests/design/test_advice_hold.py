@@ -101,10 +101,11 @@ def test_hold_start_advice_on_a_wall_radius_followed_passes():
 
 @pytest.mark.parametrize("follow", ["radius", "move"])
 def test_hold_start_advice_on_an_obstacle_followed_passes(follow: str):
-    rep = report(corridor(1.0))  # 1 m from the inner block, R_obs = 1.009 m
+    y = 1.25  # 0.75 m from the inner block, R_obs = 0.784 m (default disturbance at dt = 0.2 s)
+    rep = report(corridor(y))
     hits = advice(rep, "5h", rf"move the start by {NUM} m, or give a smaller terminal radius, controller\.terminal"
                   rf"\.radius <= {NUM} m")  # fmt: skip
     shift, alpha = float(hits[0].group(1)), float(hits[0].group(2))
-    doc = set_radius(corridor(1.0), alpha) if follow == "radius" else corridor(1.0 - shift)
+    doc = set_radius(corridor(y), alpha) if follow == "radius" else corridor(y - shift)
     after = report(doc)
     assert after.all_pass, "\n".join(f"{c.id}: {c.detail}" for c in fails(after))

@@ -465,5 +465,19 @@ _CONTROLLER_KEYS = _CONTROLLER.allowed
 
 
 def read_document(doc: object) -> Scenario:
-    """Validate a plain document (parsed YAML or a user dict) into a Scenario; placement is not checked here."""
-    return read_section(_SCENARIO, doc, "")
+    """Validate a plain document (parsed YAML or a user dict) into a Scenario; placement is not checked here. A
+    ``disturbance`` number the document does not give is the default rate times its dt
+    (:meth:`DisturbanceSpec.for_dt`)."""
+    sc = read_section(_SCENARIO, doc, "")
+    given = doc.get("disturbance") if isinstance(doc, Mapping) else None
+    keys = set(given) if isinstance(given, Mapping) else set()
+    if keys != {"position", "heading"}:
+        rate = DisturbanceSpec.for_dt(sc.dt)
+        sc = replace(
+            sc,
+            disturbance=DisturbanceSpec(
+                position=sc.disturbance.position if "position" in keys else rate.position,
+                heading=sc.disturbance.heading if "heading" in keys else rate.heading,
+            ),
+        )
+    return sc

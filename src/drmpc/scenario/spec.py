@@ -92,12 +92,24 @@ class ObstacleSpec:
         return from_vertices(self.vertices, what=f"obstacle {self.id}")
 
 
+#: the default disturbance as a rate (per second): the paper's 5 mm and 2 mrad per 0.6 s step. A scenario that
+#: does not give ``disturbance`` (or one of its two numbers) gets this rate times its dt per step, so a faster
+#: sample time does not triple the bound per second (docs/formulation.md §2)
+DEFAULT_DISTURBANCE_RATE = (0.005 / 0.6, 0.002 / 0.6)
+
+
 @dataclass(frozen=True, kw_only=True)
 class DisturbanceSpec:
-    """The bounded set W = {w : ||w_p|| <= position, |w_theta| <= heading} (per step)."""
+    """The bounded set W = {w : ||w_p|| <= position, |w_theta| <= heading} (per step). The field defaults are
+    the paper's numbers at its dt = 0.6 s; :meth:`for_dt` is the default at another sample time."""
 
     position: float = 0.005
     heading: float = 0.002
+
+    @classmethod
+    def for_dt(cls, dt: float) -> DisturbanceSpec:
+        """The default W at sample time ``dt``: :data:`DEFAULT_DISTURBANCE_RATE` times dt."""
+        return cls(position=DEFAULT_DISTURBANCE_RATE[0] * float(dt), heading=DEFAULT_DISTURBANCE_RATE[1] * float(dt))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -265,7 +277,8 @@ class Scenario:
     steps: int = 40
     seed: int = 0
     workspace: tuple[float, float, float, float] = (-10.0, 10.0, -10.0, 10.0)
-    disturbance: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    #: None (the default) becomes :meth:`DisturbanceSpec.for_dt` of this dt
+    disturbance: DisturbanceSpec = None  # type: ignore[assignment]
     robot: RobotSpec = field(default_factory=RobotSpec)
     agents: tuple[AgentSpec, ...] = ()
     obstacles: tuple[ObstacleSpec, ...] = ()
@@ -274,6 +287,10 @@ class Scenario:
     plant: PlantSpec = field(default_factory=PlantSpec)
     network: NetworkSpec = field(default_factory=NetworkSpec)
     faults: FaultSpec = field(default_factory=FaultSpec)
+
+    def __post_init__(self) -> None:
+        if self.disturbance is None:
+            object.__setattr__(self, "disturbance", DisturbanceSpec.for_dt(self.dt))
 
     @property
     def n_agents(self) -> int:
