@@ -133,12 +133,18 @@ def cmd_agent(args: argparse.Namespace) -> int:
     for flag, value in (("--delay-steps", args.delay_steps), ("--fail-steps", args.fail_steps)):
         if value:
             _steps_arg(value, flag)
+    forge = []
+    for victim, step in _pairs(args.forge_as, "--forge-as").items():
+        if victim not in ids or victim == args.id:
+            raise UsageError(f"--forge-as: {victim!r} is not another agent of {sc.name!r}; its agents are {ids}")
+        forge.append((victim, _step(step, f"--forge-as {victim}", sc.steps)))
     faults = Faults(
         delay_steps=parse_steps(args.delay_steps) if args.delay_steps else frozenset(),
         delay_s=args.delay_by,
         crash_at=args.crash_at,
         inject_bad=args.inject_bad,
         fail_steps=parse_steps(args.fail_steps) if args.fail_steps else frozenset(),
+        forge=tuple(forge),
     )
     say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
     ros = ros_bridge(args)
@@ -229,16 +235,27 @@ def cmd_launch(args: argparse.Namespace) -> int:
         if hang[aid][0] == 0:
             raise UsageError(f"--hang {aid}: the step must be >= 1 (it is stopped once its step - 1 is recorded)")
     ros_flags(args)  # checked here; the agents' --ros arguments come with the ROS side below
-    forge = {aid: _step(step, f"--forge {aid}", sc.steps) for aid, step in _pairs(args.forge, "--forge").items()}
-    for aid, step in forge.items():
-        if step == 0:
+    forge: list[tuple[str, int, str | None]] = []
+    for item in args.forge or []:  # VICTIM:STEP (no credentials) or VICTIM:STEP:BY (recorder or another agent)
+        aid, _, rest = item.partition(":")
+        step, _, by = rest.partition(":")
+        if not aid or not step:
+            raise UsageError(f"--forge: expected AGENT:STEP or AGENT:STEP:BY (e.g. a2:4 or a2:4:a1), found {item!r}")
+        k = _step(step, f"--forge {aid}", sc.steps)
+        if k == 0:
             raise UsageError(f"--forge {aid}: the step must be >= 1 (the plans go out once step - 1 is recorded)")
+        if by and (by == aid or by not in (*sc.agent_ids, "recorder")):
+            raise UsageError(
+                f"--forge {item}: {by!r} must be the recorder or another agent of {sc.name!r} "
+                f"({', '.join(sc.agent_ids)})"
+            )
+        forge.append((aid, k, by or None))
     absent = frozenset(args.absent or [])
     kill_recorder = None if args.kill_recorder is None else _step(args.kill_recorder, "--kill-recorder", sc.steps)
     for aid in extra:
         if aid not in sc.agent_ids:
             raise UsageError(f"--delay/--kill/--inject-bad: {aid!r} is not an agent of {sc.name!r}")
-    for flag, names in (("--hang", hang), ("--absent", absent), ("--forge", forge)):
+    for flag, names in (("--hang", hang), ("--absent", absent), ("--forge", [f[0] for f in forge])):
         for aid in names:
             if aid not in sc.agent_ids:
                 raise UsageError(f"{flag}: {aid!r} is not an agent of {sc.name!r}")
@@ -285,7 +302,7 @@ def _launch_run(
     absent: frozenset[str],
     hang: dict[str, tuple[int, float]],
     kill_recorder: int | None,
-    forge: dict[str, int],
+    forge: list[tuple[str, int, str | None]],
     live: Any,
 ) -> int:
     from ..report import save_run
@@ -322,7 +339,7 @@ def cmd_rebuild(args: argparse.Namespace) -> int:
 
     from ..report import save_run
     from ..run import prepare_initial
-    from ..run.distributed import rebuild_log
+    from ..run.distributed import prepared_from_logs, rebuild_log
     from ..scenario import load_scenario
     from .common import load_arg
 
@@ -339,9 +356,12 @@ def cmd_rebuild(args: argparse.Namespace) -> int:
     if not out_given(args):
         raise UsageError("--rebuild: give the run folder to write with --out")
     method = args.method or run.get("method")
-    prepared = prepare_initial(sc, method, force=bool(args.force or run.get("force")))
+    # the initial plan as the agents received it (partial start: parked robots included); else computed again
+    prepared = prepared_from_logs(sc, logs, method) or prepare_initial(
+        sc, method, force=bool(args.force or run.get("force"))
+    )
     notes_file = logs / "launcher_events.json"
-    notes = json.loads(notes_file.read_text()) if notes_file.is_file() else []
+    notes = json.loads(notes_file.read_text()) if notes_file.is_file() else None
     log = rebuild_log(sc, prepared, logs, run_id=str(args.run or run.get("run_id", "")), notes=notes)
     out = Path(args.out)
     save_run(log, out, figures=not args.no_figures)
@@ -479,6 +499,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--inject-bad", type=int, metavar="STEP", help="fault injection: publish malformed plans")
     p.add_argument("--fail-steps", metavar="STEPS", help="fault injection: the solver fails at these steps")
     p.add_argument("--bad-record", type=int, metavar="STEP", help="fault injection: publish a malformed record")
+    p.add_argument("--forge-as", action="append", metavar="VICTIM:STEP", help="drill: publish plans under VICTIM's key")
     p.add_argument("--log-dir", metavar="DIR", help="keep this agent's own records in DIR/<id>.records")
     p.add_argument("--quiet", action="store_true", help="no per-step lines")
     ros_args(p, agent=True)
@@ -507,7 +528,12 @@ def add_commands(sub: Any) -> None:
         "--hang", action="append", metavar="AGENT:STEP:SECONDS", help="drill: SIGSTOP an agent at a step, then SIGCONT"
     )
     p.add_argument("--kill-recorder", metavar="STEP", help="drill: the recorder stops at this step as if killed")
-    p.add_argument("--forge", action="append", metavar="AGENT:STEP", help="drill: publish plans under AGENT's key")
+    p.add_argument(
+        "--forge",
+        action="append",
+        metavar="AGENT:STEP[:BY]",
+        help="drill: plans under AGENT's key from a process with no credentials, or BY's (recorder, another agent)",
+    )
     p.add_argument("--timeout", type=float, help="give up waiting for the agents after this many seconds")
     p.add_argument("--logs", metavar="DIR", help="write each agent's output to DIR/<id>.log")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

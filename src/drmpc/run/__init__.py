@@ -21,7 +21,7 @@ from .distributed import (
     own_start,
     prepare_initial,
 )
-from .faults import Faults, bad_messages, failure_steps, fault_rng, parse_steps
+from .faults import Faults, bad_messages, failure_steps, fault_rng, forged_plans, parse_steps
 from .loop import disturbance_crc32, run
 from .methods import CONTROLLERS, PERIODS, ControllerFactory, prepare, substeps_of
 from .team import DistributedTeam, TeamController
@@ -51,6 +51,7 @@ __all__ = [
     "disturbance_crc32",
     "failure_steps",
     "fault_rng",
+    "forged_plans",
     "free_ports",
     "import_pyrvo",
     "initial_message",

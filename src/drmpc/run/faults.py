@@ -2,8 +2,9 @@
 
 * the scenario's ``faults`` (:func:`failure_steps`, seeded by :func:`fault_rng`): solves forced to fail, the
   same in ``drmpc run`` and ``drmpc launch``;
-* the runtime's :class:`Faults` (``drmpc agent --delay-steps/--crash-at/--inject-bad``, parsed with
-  :func:`parse_steps`) and the malformed messages it publishes (:func:`bad_messages`).
+* the runtime's :class:`Faults` (``drmpc agent --delay-steps/--crash-at/--inject-bad/--forge-as``, parsed with
+  :func:`parse_steps`), the malformed messages it publishes (:func:`bad_messages`) and the forged plans of the
+  forgery drill (:func:`forged_plans`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..design import AgentParams
 from ..errors import ScenarioError
 from ..exchange import AssumedPlan, encode_plan
 from ..scenario import Scenario
@@ -50,6 +52,9 @@ class Faults:
     deadline), past the neighbours' deadline. ``crash_at``: the process kills itself (SIGKILL, no clean-up)
     right after publishing its plan of that step. ``inject_bad``: at that step the agent also publishes one
     malformed message of each kind under its own key. ``fail_steps``: its solver fails at these steps.
+    ``forge``: ``(victim, step)`` pairs - at that step the agent also publishes, with its own session and
+    credentials, :func:`forged_plans` under the victim's key (a team member that lies: with the access rules of
+    ``drmpc launch`` its certificate may not publish there).
     """
 
     delay_steps: frozenset[int] = frozenset()
@@ -57,6 +62,7 @@ class Faults:
     crash_at: int | None = None
     inject_bad: int | None = None
     fail_steps: frozenset[int] = frozenset()
+    forge: tuple[tuple[str, int], ...] = ()
 
 
 def parse_steps(text: str) -> frozenset[int]:
@@ -96,3 +102,16 @@ def bad_messages(plan: AssumedPlan, fingerprint: str, t: int) -> dict[str, bytes
         "body": encode_plan(replace(plan, body=plan.body.grow(0.05)), fingerprint),
     }
     return out
+
+
+def forged_plans(
+    scenario: Scenario, p: AgentParams, states: np.ndarray, step: int, steps: int, n: int = 5
+) -> list[bytes]:
+    """The forgery drill's messages: agent ``p.id``'s part of the initial plan (``states``, its t = 0 plan)
+    replayed as its plans of steps ``step`` .. ``step + n - 1`` (well-formed, right fingerprint, sender and
+    margins: only a receiver that checks consistency with the sender's previous announcement, or access rules,
+    can refuse them)."""
+    X = np.asarray(states, float)
+    fp = scenario.fingerprint()
+    steps_forged = range(step, min(step + n, steps))
+    return [encode_plan(AssumedPlan(p.id, t, X.copy(), p.s.copy(), p.body), fp) for t in steps_forged]

@@ -9,7 +9,7 @@ from the agents' own record files (:func:`rebuild_log`). The faults it injects a
 from __future__ import annotations
 
 from .inbox import Inbox, Neighbour
-from .initial import Prepared, initial_message, own_start, prepare_initial
+from .initial import Prepared, initial_log_path, initial_message, own_start, prepare_initial, prepared_from_logs
 from .launch import free_ports, launch
 from .node import MAX_EVENTS_PER_KIND, AgentNode
 from .recorder import (
@@ -35,10 +35,12 @@ __all__ = [
     "append_record",
     "check_record",
     "free_ports",
+    "initial_log_path",
     "initial_message",
     "launch",
     "own_start",
     "prepare_initial",
+    "prepared_from_logs",
     "read_records",
     "rebuild_log",
     "record_log_path",

@@ -15,14 +15,17 @@ the reason is said.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ...agents import TRIES, ranked_guesses, warm_to_tree
-from ...design import AgentParams, Report, require_guarantees
-from ...exchange import INITIAL, AssumedPlan, encode_tree
+from ...agents import TRIES, InitialPlan, ranked_guesses, warm_to_tree
+from ...core import write_with
+from ...design import AgentParams, Condition, Report, derive_params, require_guarantees
+from ...exchange import INITIAL, AssumedPlan, CodecError, decode_tree, encode_tree
 from ...scenario import Scenario
 from ..team import DistributedTeam
 
@@ -36,6 +39,7 @@ class Prepared:
     build_s: float
     agents: list[Any] | None = None  # the team's drmpc.agents.Agent objects (to re-plan a partial start)
     parked: dict[str, str] = field(default_factory=dict)  # agent id -> why it is parked (network.start: partial)
+    missing: list[str] = field(default_factory=list)  # not up at the start (from the agents' logs, on a rebuild)
 
 
 def prepare_initial(scenario: Scenario, method: str | None = None, *, force: bool = False) -> Prepared:
@@ -220,6 +224,71 @@ def initial_message(
         "missing": list(missing),
         "method": prepared.method,
         "status": str(prepared.init.status),
+        "plan_method": str(prepared.init.method),
+        "time_s": float(prepared.init.time_s),
+        "iterations": int(prepared.init.iterations),
+        "report": prepared.report.as_dict(),  # with the initial plan's own conditions (for a rebuild)
         **partial_tree(prepared),
     }
     return encode_tree(INITIAL, scenario.fingerprint(), "recorder", 0, tree)
+
+
+def initial_log_path(log_dir: str | os.PathLike[str], agent_id: str) -> Path:
+    """Where agent ``agent_id`` keeps the INITIAL message it started from: ``<log_dir>/<id>.initial``."""
+    return Path(log_dir) / f"{agent_id}.initial"
+
+
+def save_initial(log_dir: str | os.PathLike[str], agent_id: str, payload: bytes) -> None:
+    """Keep the INITIAL message an agent started from next to its records (written atomically)."""
+    write_with(initial_log_path(log_dir, agent_id), lambda tmp: tmp.write_bytes(bytes(payload)))
+
+
+def prepared_from_logs(scenario: Scenario, logs: str | os.PathLike[str], method: str | None = None) -> Prepared | None:
+    """The initial plan a run started from, as its agents received it (their ``<id>.initial`` files, each checked
+    against the scenario's fingerprint): every agent's t = 0 plan, each agent's own inputs, the plan's method,
+    status, time and iterations, the parked robots of a partial start with their reasons and the missing ones
+    (``Prepared.missing``); parameters and the §8 report from :func:`~drmpc.design.derive_params`. ``None`` when
+    no agent left one (older logs, or a run that never started: :func:`prepare_initial` then)."""
+    ids = list(scenario.agent_ids)
+    trees: dict[str, dict[str, Any]] = {}
+    for aid in ids:
+        path = initial_log_path(logs, aid)
+        if not path.is_file():
+            continue
+        try:
+            tree, _ = decode_tree(path.read_bytes(), scenario.fingerprint(), INITIAL)
+        except CodecError:
+            continue
+        if "X" in tree and not tree.get("abort"):
+            trees[aid] = tree
+    if not trees:
+        return None
+    first = next(iter(trees.values()))
+    method = method or str(first.get("method") or scenario.controller.method)
+    params, report = derive_params(scenario, method)
+    if isinstance(first.get("report"), dict):  # the report as the recorder had it, initial plan's conditions too
+        doc = first["report"]
+        report = Report(
+            conditions=[
+                Condition(c["id"], c["name"], bool(c["pass"]), c["detail"], c.get("agent"), dict(c.get("values") or {}))
+                for c in doc.get("conditions", [])
+            ],
+            notes=list(doc.get("notes", [])),
+            mode=str(doc.get("mode", report.mode)),
+        )
+    X = np.asarray(first["X"], float)
+    U = np.zeros((len(ids), scenario.horizon, 2))
+    for aid, tree in trees.items():
+        U[ids.index(aid)] = np.asarray(tree["U"], float)
+    init = InitialPlan(
+        X=X,
+        U=U,
+        warm=[{} for _ in ids],
+        method=str(first.get("plan_method", method)),
+        status=str(first.get("status", "")),
+        time_s=float(first.get("time_s", 0.0)),
+        iterations=int(first.get("iterations", 0)),
+    )
+    parked = {str(k): str(v) for k, v in dict(first.get("parked") or {}).items()}
+    missing = [str(a) for a in first.get("missing", [])]
+    return Prepared(params, report, init, method, 0.0, parked=parked, missing=missing)

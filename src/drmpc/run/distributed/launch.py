@@ -30,11 +30,13 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import RuntimeFailure
-from ...exchange import AssumedPlan, check_run_id, encode_plan, plan_topic
+from ...exchange import check_run_id, plan_topic
 from ...log import RunLog
 from ...scenario import Scenario
+from ..faults import forged_plans
 from .initial import prepare_initial
 from .recorder import Recorder
+from .refusals import ACL_LOG, count_refusals
 
 
 def free_ports(n: int) -> list[int]:
@@ -68,6 +70,12 @@ def _terminate(procs: list[subprocess.Popen[Any]], grace: float = 3.0) -> None:
             p.wait(timeout=5)
 
 
+def _write_notes(logs: Path, notes: list[dict[str, Any]]) -> None:
+    """The events from outside the agents (the launcher's drills, the recorder's start, refusals) next to the
+    agents' logs, for ``drmpc record --rebuild``."""
+    (logs / "launcher_events.json").write_text(json.dumps(notes, indent=1, default=str) + "\n", encoding="utf-8")
+
+
 def _signal(proc: subprocess.Popen[Any], sig: int) -> None:
     if proc.poll() is None:
         try:
@@ -83,16 +91,24 @@ def _wait(proc: subprocess.Popen[Any], seconds: float) -> None:
         pass
 
 
-def forged_plans(scenario: Scenario, prepared: Any, agent_id: str, step: int, steps: int, n: int = 5) -> list[bytes]:
-    """The forgery drill's messages: ``agent_id``'s part of the initial plan replayed as its plans of steps
-    ``step`` .. ``step + n - 1`` (well-formed, right fingerprint, sender and margins: only a receiver that
-    checks consistency with the sender's previous announcement, or access rules, can refuse them)."""
-    i = list(scenario.agent_ids).index(agent_id)
-    p = prepared.params[i]
-    X = prepared.init.X[i]
+def forger_endpoints(configs: dict[str, str] | None, eps: dict[str, str] | None, ports: list[int]) -> list[str]:
+    """Where the forgery drill's process without credentials tries to connect: every process's endpoint, as
+    plain TCP and as TLS without a certificate (with ``--insecure``: the plain TCP endpoints, which take it)."""
+    if eps is not None:
+        return list(eps.values())
     out = []
-    for t in range(step, min(step + n, steps)):
-        out.append(encode_plan(AssumedPlan(agent_id, t, X.copy(), p.s.copy(), p.body), scenario.fingerprint()))
+    for port in ports:
+        out += [f"tcp/127.0.0.1:{port}", f"tls/127.0.0.1:{port}"]
+    if not out and configs is not None:  # given configuration files: their listen endpoints, read as JSON
+        for path in configs.values():
+            try:
+                lines = Path(path).read_text(encoding="utf-8").splitlines()
+                text = "\n".join(ln for ln in lines if not ln.strip().startswith("//"))
+                for ep in json.loads(text).get("listen", {}).get("endpoints", []):
+                    addr = str(ep).partition("/")[2]
+                    out += [f"tcp/{addr}", f"tls/{addr}"]
+            except (OSError, ValueError, AttributeError):
+                continue
     return out
 
 
@@ -113,7 +129,7 @@ def launch(
     absent: frozenset[str] = frozenset(),
     hang: dict[str, tuple[int, float]] | None = None,
     kill_recorder: int | None = None,
-    forge: dict[str, int] | None = None,
+    forge: list[tuple[str, int, str | None]] | None = None,
     live: Any = None,
 ) -> RunLog:
     """Run ``scenario`` as one ``drmpc agent`` process per robot plus this process as the recorder, over Zenoh
@@ -132,8 +148,16 @@ def launch(
     stopped (SIGSTOP) when its record of step - 1 arrives and continued (SIGCONT) ``seconds`` later;
     ``kill_recorder``: the recorder stops at that step as if killed, the agents go on, and
     :class:`RuntimeFailure` is raised once they are done (rebuild the folder from their logs).
-    ``forge[id] = step``: once a record of step - 1 arrives, this process publishes well-formed plans under
-    id's key for the next steps (:func:`forged_plans`; with access rules its own credentials forbid it).
+    ``forge``: ``(victim, step, by)`` drills, each publishing the victim's part of the initial plan as its plans
+    of steps step.. under the victim's key (:func:`~drmpc.run.faults.forged_plans`): ``by = None`` - a Zenoh
+    session of this process with no credentials, opened at the start, which tries every endpoint as plain TCP
+    and as TLS without a certificate (under mutual TLS it connects to nobody; with ``insecure`` to everybody),
+    once a record of step - 1 arrives; ``by = "recorder"`` - the recorder's own session (its valid
+    certificate); ``by = <agent id>`` - that agent's process with its own session and certificate, at its step
+    ``step`` (``drmpc agent --forge-as``). With the access rules only the victim's certificate may publish there.
+    With access rules, the agents' processes log Zenoh's access-control decisions (``RUST_LOG``, TRACE level of
+    the access-control interceptor, into their ``<id>.log``), and every message an agent's process refused is
+    counted from its log into ``meta["network"]["access_refused"]`` (:func:`count_refusals`).
     ``live``: an object whose ``record(agent, step, record)`` is called with every record kept, as it arrives
     (``drmpc launch --foxglove``: :class:`drmpc.ros.LiveView`).
     """
@@ -154,11 +178,14 @@ def launch(
 
     scen_file = work / "scenario.yaml"
     scen_file.write_text(yaml.safe_dump(plain(scenario.to_dict(), finite=False), sort_keys=False), encoding="utf-8")
+    ports: list[int] = []
+    eps: dict[str, str] | None = None
     if configs is None and not insecure:  # secure by default: per-run certificates and access rules
         from ...exchange import write_configs
 
         t_tls = time.perf_counter()
-        paths = write_configs(ids, work / "zenoh", run_id=run_id, tls=True, ports=free_ports(len(ids) + 1))
+        ports = free_ports(len(ids) + 1)
+        paths = write_configs(ids, work / "zenoh", run_id=run_id, tls=True, ports=ports)
         configs = {name: str(paths[name]) for name in ["recorder", *ids]}
         log(
             f"mutual TLS and access control: configurations and certificates of this run in {work / 'zenoh'} "
@@ -176,10 +203,16 @@ def launch(
     run_doc = {"run_id": run_id, "method": method, "steps": T, "force": bool(force)}
     (logs / "run.json").write_text(json.dumps(run_doc, indent=1) + "\n", encoding="utf-8")
     procs_by_id: dict[str, subprocess.Popen[Any]] = {}
+    forge = list(forge or [])
+    agent_args = {k: list(v) for k, v in (agent_args or {}).items()}
+    for victim, at, by in forge:
+        if by is not None and by != "recorder":
+            agent_args.setdefault(by, []).extend(["--forge-as", f"{victim}:{at}"])
+    acl = configs is not None and any("access_control" in Path(c).read_text(encoding="utf-8") for c in configs.values())
     notes: list[dict[str, Any]] = []
     hang = dict(hang or {})
     killed = False
-    bus = None
+    bus = forger = None
     try:
         if configs is None:
             bus = ZenohBus(run_id, None, listen=[eps["recorder"]], connect=[eps[a] for a in ids])
@@ -187,6 +220,8 @@ def launch(
             bus = ZenohBus(run_id, configs["recorder"])
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
+        if acl:  # Zenoh's only trace of a refused message: a TRACE line of its access-control interceptor
+            env["RUST_LOG"] = ",".join(x for x in (os.environ.get("RUST_LOG", ""), ACL_LOG) if x)
         for aid in ids:
             if aid in absent:
                 notes.append({"step": 0, "agent": aid, "kind": "drill_absent", "detail": f"{aid} never started"})
@@ -204,18 +239,28 @@ def launch(
             procs_by_id[aid] = procs[-1]
             fh.close()
 
-        forge = dict(forge or {})
+        outside = [f for f in forge if f[2] in (None, "recorder")]
+        if any(f[2] is None for f in outside):  # a process with no credentials (a separate Zenoh session)
+            forger = ZenohBus(run_id, None, listen=["tcp/127.0.0.1:0"], connect=forger_endpoints(configs, eps, ports))
 
         def on_record(aid: str, step: int) -> None:
             if live is not None:
                 live.record(aid, step, rec.records[aid][step])
-            for victim, at in list(forge.items()):
-                if step == at - 1 and bus is not None:
-                    forge.pop(victim)
-                    payloads = forged_plans(scenario, prepared, victim, at, T)
+            for item in list(outside):
+                victim, at, by = item
+                via = forger if by is None else bus
+                if step == at - 1 and via is not None:
+                    outside.remove(item)
+                    j = ids.index(victim)
+                    payloads = forged_plans(scenario, prepared.params[j], prepared.init.X[j], at, T)
                     for payload in payloads:
-                        bus.publish(plan_topic(victim), payload)
-                    why = f"drill: this process published {len(payloads)} plans under {victim}'s key (steps {at}+)"
+                        via.publish(plan_topic(victim), payload)
+                    if by is None:
+                        peers = len(list(via.session.info.peers_zid()))
+                        who = f"a process with no credentials (connected to {peers} of the {len(ids) + 1} processes)"
+                    else:
+                        who = "the recorder's session (its own certificate)"
+                    why = f"drill: {who} published {len(payloads)} plans under {victim}'s key (steps {at}+)"
                     notes.append({"step": at, "agent": victim, "kind": "drill_forge", "detail": why})
                     log(why)
             if aid in hang and step == hang[aid][0] - 1 and aid in procs_by_id:
@@ -271,7 +316,7 @@ def launch(
                     ),
                 }
             )
-            (logs / "launcher_events.json").write_text(json.dumps(notes, indent=1) + "\n", encoding="utf-8")
+            _write_notes(logs, [*rec.notes, *notes])
             t_end = time.time() + limit
             for p in procs:
                 _wait(p, max(t_end - time.time(), 0.1))
@@ -282,8 +327,17 @@ def launch(
         if not interrupted:
             for p in procs:
                 _wait(p, 10)
+        else:  # the agents stop now; what they recorded up to here is in their own logs
+            _terminate(procs)
         rec.notes.extend(notes)
-        merged = rec.merge_logs(logs) if not interrupted else 0
+        if acl:
+            rec.access_refused = count_refusals(logs, [a for a in ids if a in procs_by_id], run_id)
+            for aid, d in rec.access_refused.items():
+                for name, n in sorted(d["by"].items()):
+                    why = f"{n} messages refused by the access rules ({name}), from Zenoh's log of {aid}'s process"
+                    rec.notes.append({"step": 0, "agent": aid, "kind": "access_refused", "detail": why, "count": n})
+        _write_notes(logs, rec.notes)
+        merged = rec.merge_logs(logs)
         if merged:
             log(f"recorder: {merged} records taken from the agents' own logs")
         runlog = rec.runlog(
@@ -299,6 +353,8 @@ def launch(
         _terminate(procs)
         if bus is not None:
             bus.close()
+        if forger is not None:
+            forger.close()
         codes = [p.returncode for p in procs]
         if agent_log_dir is not None or (not killed and codes and all(c == 0 for c in codes)):
             import shutil

@@ -59,10 +59,10 @@ from ...exchange import (
 )
 from ...plant import Plant
 from ...scenario import Scenario
-from ..faults import Faults, bad_messages
+from ..faults import Faults, bad_messages, forged_plans
 from .brake import BRAKE_TOL, choose_brake, plan_worst
 from .inbox import Inbox
-from .initial import own_start, prepare_initial
+from .initial import own_start, prepare_initial, save_initial
 from .recorder import append_record, record_log_path
 
 #: keep at most this many events of one kind per agent in the log (all are counted)
@@ -122,6 +122,8 @@ class AgentNode:
         self.parked = False  # network.start: partial - this robot does not start (it never gets a command)
         self.team_step: dict[str, int] = {}  # the newest step each neighbour announced a plan for (headers)
         self._rec_file = None
+        self.log_dir = log_dir
+        self._initial_payload: bytes | None = None  # the INITIAL message as it came (kept next to the records)
         if log_dir is not None:
             path = record_log_path(log_dir, agent_id)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -155,6 +157,7 @@ class AgentNode:
         if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
             raise RuntimeFailure(f"initial plan of shape {X.shape}/{U.shape}, expected {(A, N + 1, 3)}/{(N, 2)}")
         self.agent.initialise(X[self.index], U, **warm_from_tree(dict(tree.get("warm") or {})))
+        self.initial_states = X  # every agent's t = 0 plan (the forgery drill replays a victim's)
         # every agent's first announced plan is its part of the initial plan, known to all
         self.start_time = float(tree.get("start_time", time.time()))
         self.inbox.seed(X, self.params, at=self.start_time)
@@ -186,6 +189,7 @@ class AgentNode:
             if data is not None:
                 try:
                     tree, h = decode_tree(data, self.fingerprint, INITIAL)
+                    self._initial_payload = bytes(data)
                     return tree
                 except CodecError as exc:
                     last = str(exc)
@@ -214,6 +218,9 @@ class AgentNode:
             self.bus.publish(plan_topic(self.id), payload)
         if self.faults.inject_bad == t:
             self._inject_bad(t, payload)
+        for victim, at in self.faults.forge:
+            if at == t:
+                self._forge(t, victim)
         if self.faults.crash_at == t:
             self.log(f"{self.id}: fault injection: crashing at step {t}")
             sys.stdout.flush()
@@ -225,6 +232,17 @@ class AgentNode:
         for payload in bad.values():
             self.bus.publish(plan_topic(self.id), payload)
         self.event(t, "injected_bad", f"fault injection: published {len(bad)} malformed plans: {', '.join(bad)}")
+
+    def _forge(self, t: int, victim: str) -> None:
+        """Drill: with this agent's own session (and certificate), publish ``victim``'s part of the initial plan
+        as its plans of steps t.. under ``victim``'s key (:func:`~drmpc.run.faults.forged_plans`)."""
+        ids = list(self.scenario.agent_ids)
+        j = ids.index(victim)
+        payloads = forged_plans(self.scenario, self.params[j], self.initial_states[j], t, self.steps)
+        for fake in payloads:
+            self.bus.publish(plan_topic(victim), fake)
+        why = f"drill: {self.id} published {len(payloads)} plans under {victim}'s key with its own credentials"
+        self.event(t, "drill_forge", f"{why} (steps {t}+)", victim=victim)
 
     # ---------------------------------------------------------------------------------------- loop
     def assumed_neighbours(self, t: int) -> dict[str, AssumedPlan]:
@@ -448,6 +466,9 @@ class AgentNode:
         self.bus.declare_alive(self.id)
         if initial is None:
             initial = self.compute_initial() if local else self.fetch_initial(3 * self.scenario.network.first_deadline)
+        if self.log_dir is not None and not initial.get("abort"):  # for drmpc record --rebuild
+            payload = self._initial_payload or encode_tree(INITIAL, self.fingerprint, self.id, 0, initial)
+            save_initial(self.log_dir, self.id, payload)
         self.initialise(initial)
 
     def _on_plan(self, topic: str, payload: bytes) -> None:

@@ -34,6 +34,7 @@ from ...exchange import RECORD, CodecError, PlanBus, decode_header, decode_tree
 from ...log import RunLog
 from ...scenario import Scenario
 from .initial import Prepared, initial_message, plan_around_parked
+from .refusals import ACL_LOG, count_refusals
 
 #: the statuses an agent may report for a step
 STATUSES = ("ok", "fallback", "stopped")
@@ -181,6 +182,8 @@ class Recorder:
         self._lock = threading.Lock()
         self.t_ready = time.time()
         self.t_first: float | None = None  # when the first agent came up
+        #: messages the agents' processes refused by the access rules (the launcher counts them from their logs)
+        self.access_refused: dict[str, dict[str, Any]] | None = None
 
     def start(self) -> None:
         assert self.bus is not None, "a recorder without a bus only rebuilds"
@@ -479,6 +482,8 @@ class Recorder:
         net["bad_messages"] = sum(int(a["counters"].get("bad_messages", 0)) for a in net["agents"].values())
         net["lost_agents"] = sorted(lost | set(self.ever_lost))
         net["rejoined_agents"] = sorted({e["agent"] for e in self.rejoined})
+        if self.access_refused is not None:
+            net["access_refused"] = self.access_refused
         return RunLog.from_records(
             sc,
             pre.method,
@@ -505,16 +510,36 @@ def rebuild_log(
 ) -> RunLog:
     """The run's log from the agents' own record files in ``logs`` (``<id>.records``), when the recorder is
     gone: every record is validated as the recorder does; an agent whose file ends before its final record is
-    lost from there on. ``notes``: events from outside the agents (the launcher's drills)."""
+    lost from there on; an agent that the INITIAL messages name as missing (a partial start, ``prepared.missing``
+    from :func:`~drmpc.run.distributed.initial.prepared_from_logs`) is missing, as the recorder had it.
+    ``notes``: events from outside the agents (the launcher's drills and the recorder's own, from
+    ``launcher_events.json``); ``None``: only the partial start's, said again from ``prepared``."""
     rec = Recorder(scenario, None, prepared, steps=steps, run_id=run_id)
+    missing = list(prepared.missing)  # not up at a partial start (from the agents' INITIAL messages)
+    if notes is None and missing:  # no launcher's events: the start's, as the recorder said them
+        why = ", ".join(missing)
+        notes = [{"step": 0, "agent": "recorder", "kind": "partial_start", "detail": f"{why} not up (start: partial)"}]
+        notes += [
+            {"step": 0, "agent": a, "kind": "goal_blocked", "detail": f"{a} does not start: {r}"}
+            for a, r in prepared.parked.items()
+            if a not in missing
+        ]
     rec.notes.extend(notes or [])
     for aid in rec.ids:
         path = record_log_path(logs, aid)
         if path.is_file():
             for payload in read_records(path):
                 rec.add(aid, payload)
-        if aid not in rec.final:
+        if aid in missing:
+            rec.missing.append(aid)
+        elif aid not in rec.final:
             rec.lost[aid] = 0.0
             if not rec.records[aid]:
                 rec.missing.append(aid)
+    if any(
+        ACL_LOG.split("=")[0] in p.read_text(encoding="utf-8", errors="replace")
+        for p in Path(logs).glob("*.log")
+        if p.stem in rec.ids
+    ):  # the agents logged Zenoh's access-control decisions: count the refused messages as the launcher does
+        rec.access_refused = count_refusals(logs, rec.ids, run_id)
     return rec.runlog({"rebuilt_from": str(logs)})
