@@ -1,15 +1,25 @@
-"""The drills of ``drmpc launch`` on ``paper`` and ``swap`` (short runs over Zenoh on loopback, with the default
-mutual TLS and with ``--insecure``): every drill ends with the documented exit code, a run folder with every
-step up to the fault (or rebuilt from the agents' own records), every event the agents recorded in
-summary.json, and - checked by the run's own verdict (by step index, between samples, and on the states
-aligned by wall-clock time) and by an independent geometry check (:func:`drmpc.core.signed_distance` at the
-recorded states and along each step's exact arc, :func:`drmpc.core.arc_poses`) - no collision and no d_min
-violation.
+"""The drill matrix of ``drmpc launch``: every drill on ``paper`` and ``swap``, with the default mutual TLS and with
+``--insecure`` (short runs over Zenoh on loopback). Every drill ends with the documented exit code, a run folder
+with every step up to the fault (or rebuilt from the agents' own records), every event the agents recorded in
+summary.json, and - checked by the run's own verdict (by step index, between samples, and on the states aligned
+by wall-clock time) and by an independent geometry check (:func:`drmpc.core.signed_distance` at the recorded
+states and along each step's exact arc, :func:`drmpc.core.arc_poses`) - no collision and no d_min violation.
 
-The matrix: the drills whose outcome is an event of one agent (a malformed record, a forged plan, a killed
-agent) run together in one launch per scenario and transport mode (paper and swap, TLS and --insecure: four
-launches); the hang drill runs on paper (paced, --insecure) and on swap (lockstep, TLS); the killed recorder,
-the absent agent, the partial start and SIGTERM once each.
+Drills that do not interfere share a launch (each on its own agent or at its own step), four launches per
+scenario and mode (16 in all):
+
+* ``absent``: ``--absent`` with the default ``network.start: all`` - exit 3, nobody moved;
+* ``partial``: ``--absent --start partial`` - exit 0, the missing robot parked; the folder rebuilt from the
+  agents' logs equals the recorder's (initial plan, parked robots, report, events, every step);
+* ``faults``: ``--bad-record``, ``--inject-bad``, ``--delay``, ``--forge`` without credentials, ``--forge`` with
+  another agent's certificate (its own process), ``--kill`` and, last, ``--kill-recorder`` - exit 3, the
+  recorder's folder has every step up to its kill, the folder rebuilt from the agents' logs every step;
+* ``hang``: ``--hang`` and then SIGTERM to the launcher - exit 130, the folder written with every step the
+  agents recorded.
+
+They cannot all share one launch: the absent agent stops the start (nobody moves), a partial start parks the
+robots the others' goals need, the recorder's kill and SIGTERM each end the run their own way (exit 3 and 130),
+and a hung agent must stay alone in its fault for its neighbours' braking to be the thing tested.
 
 Exit codes: 0 safe, 1 unsafe, 2 a bad flag (refused before any process starts), 3 the distributed run failed
 (the team did not come up: nobody moved; the recorder was killed: rebuild the folder), 130 interrupted.
@@ -20,11 +30,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +54,7 @@ zenoh = pytest.importorskip("zenoh", reason='the distributed runtime needs the z
 
 pytestmark = pytest.mark.slow
 
-STEPS = 8
+STEPS = 9
 TIMEOUT = 180
 #: between-samples check of the test: sub-samples per step along the exact arc (plus the blend of what it misses)
 SUBSTEPS = 6
@@ -175,6 +186,53 @@ def same_as_simulator(folder: Path, steps: int = STEPS, base: str = "paper") -> 
     assert (traj["status"][:, :steps] == ref.status[:, :steps]).all()
 
 
+CASES = [("paper", "tls"), ("paper", "insecure"), ("swap", "tls"), ("swap", "insecure")]
+
+
+@dataclass(frozen=True)
+class Drills:
+    """One scenario's drills, each on its own agent or at its own step (``faults``: one launch)."""
+
+    absent: str  # never started (abort; partial start)
+    bad: tuple[str, int]  # --bad-record
+    inject: tuple[str, int]  # --inject-bad
+    delay: tuple[str, str]  # --delay
+    forge: tuple[str, int]  # --forge VICTIM:STEP (no credentials)
+    forge_by: tuple[str, int, str]  # --forge VICTIM:STEP:BY (BY's own process and certificate)
+    kill: tuple[str, int]  # --kill
+    kill_recorder: int  # --kill-recorder, after the drills of the launcher's own process (the forgery)
+    hang: tuple[str, int, float]  # --hang, then SIGTERM
+
+
+DRILLS = {
+    "paper": Drills(
+        "a2", ("a1", 2), ("a4", 2), ("a3", "2-3"), ("a2", 3), ("a1", 4, "a4"), ("a2", 6), 5, ("a3", 3, 2.5)
+    ),
+    "swap": Drills(
+        "right",
+        ("left", 2),
+        ("right", 2),
+        ("left", "2-3"),
+        ("left", 3),
+        ("right", 4, "left"),
+        ("right", 6),
+        5,
+        ("right", 3, 2.5),
+    ),
+}
+
+
+def scene(tmp_path: Path, base: str, **network) -> str:
+    return scenario_file(tmp_path, base, base, **network) if network or base != "paper" else base
+
+
+def rebuild(tmp_path: Path, logs: Path, name: str = "rebuilt") -> Path:
+    """``drmpc record --rebuild LOGS`` (in this process: no solve, the initial plan comes from the agents' logs)."""
+    out = tmp_path / name
+    assert main(["record", "--rebuild", str(logs), "--out", str(out), "--no-figures"]) == 0
+    return out
+
+
 def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys):
     for flags, message in (
         (["--delay", "a2:5-3"], "expected an increasing range"),
@@ -186,6 +244,9 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
         (["--absent", "a9"], "'a9' is not an agent"),
         (["--kill-recorder", "-1"], "the step must be >= 0"),
         (["--forge", "a2:0"], "--forge a2: the step must be >= 1"),
+        (["--forge", "a2:3:a2"], "'a2' must be the recorder or another agent"),
+        (["--forge", "a2:3:zz"], "'zz' must be the recorder or another agent"),
+        (["--forge", "a9:3"], "--forge: 'a9' is not an agent"),
         (["--run", "bad id!"], "--run: run id 'bad id!'"),
     ):
         logs = tmp_path / "logs"
@@ -195,208 +256,203 @@ def test_bad_drill_values_are_refused_before_any_process_starts(tmp_path, capsys
         assert not logs.exists() and not (tmp_path / "o").exists()  # nothing was spawned, nothing written
     assert main(["agent", "paper", "--id", "a1", "--crash-at", "-5", "--listen", "tcp/127.0.0.1:0"]) == 2
     assert "--crash-at: the step must be >= 0" in capsys.readouterr().err
+    assert main(["agent", "paper", "--id", "a1", "--forge-as", "a1:3", "--listen", "tcp/127.0.0.1:0"]) == 2
+    assert "--forge-as: 'a1' is not another agent" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("mode", ["tls"])
-def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, mode):
-    sc = scenario_file(tmp_path, "quick_start", first_deadline=4.0)
-    code, out = launch(spawn, tmp_path, "absent", sc, "--absent", "a2", *mode_flags(mode))
+@pytest.mark.parametrize(("base", "mode"), CASES)
+def test_an_absent_agent_stops_the_start_and_nobody_moves(spawn, tmp_path, base, mode):
+    absent = DRILLS[base].absent
+    sc = scenario_file(tmp_path, "quick_start", base, first_deadline=4.0)
+    code, out = launch(spawn, tmp_path, "absent", sc, "--absent", absent, *mode_flags(mode))
     assert code == 3, out
-    assert "a2 not up within network.first_deadline = 4 s; nobody moved" in out
+    assert f"{absent} not up within network.first_deadline = 4 s; nobody moved" in out
     assert not (tmp_path / "absent" / "trajectory.csv").exists()
     logs = tmp_path / "absent-logs"
-    for aid in ("a1", "a3", "a4"):
+    for aid in load_scenario(base).agent_ids:
+        if aid == absent:
+            assert not (logs / f"{aid}.log").exists()
+            continue
         assert (logs / f"{aid}.records").stat().st_size == 0  # not one step
-        assert "the run does not start: a2 not up" in (logs / f"{aid}.log").read_text()
-    assert not (logs / "a2.log").exists()
+        assert f"the run does not start: {absent} not up" in (logs / f"{aid}.log").read_text()
 
 
-@pytest.mark.parametrize("mode", ["tls"])
-def test_a_killed_recorder_leaves_the_steps_so_far_and_the_folder_is_rebuilt(spawn, tmp_path, mode):
-    code, out = launch(spawn, tmp_path, "krec", "paper", "--kill-recorder", "5", *mode_flags(mode))
-    assert code == 3, out
-    assert "the recorder was killed at step 5" in out
-    folder, logs = tmp_path / "krec", tmp_path / "krec-logs"
-    done = json.loads((folder / "progress.json").read_text())["completed_steps"]
-    assert done >= 5, done
-    partial = read_trajectory_csv(folder / "trajectory.csv")
-    assert partial["states"].shape[1] == done + 1
-    same_as_simulator(folder, done)  # every step up to the fault, as the simulator has it
-    assert not (folder / "summary.json").exists()
-    # the agents went on and kept their records: the whole run comes back from them
-    rebuilt = tmp_path / "rebuilt"
-    code, out = drmpc(
-        spawn, tmp_path, "rebuild", "record", "--rebuild", str(logs), "--out", str(rebuilt), "--no-figures"
-    )
+#: the recorder's summary.json keys that only a live recorder has (the launcher's processes, the bus's statistics)
+LIVE_ONLY = ("wall_s", "agent_exit_codes", "build_s", "records_from_agent_logs", "rebuilt_from")
+
+
+def comparable(folder: Path) -> dict:
+    s = summary(folder)
+    for key in LIVE_ONLY:
+        s["meta"].pop(key, None)
+    for key in ("plan_bytes", "plan_latency_ms"):
+        s["meta"]["network"]["recorder"].pop(key)
+    return s
+
+
+@pytest.mark.parametrize(("base", "mode"), CASES)
+def test_a_partial_start_parks_the_absent_robot_and_the_rebuilt_folder_equals_the_recorders(
+    spawn, tmp_path, base, mode
+):
+    """network.start: partial (--start partial): the absent robot is parked at its start and the initial plan is
+    made around it (docs/formulation.md §4.4). paper without a2: a4's goal is a2's start, so a4 is parked too and
+    the summary says why (goal_blocked, agent_parked); a1 and a3 reach their goals' terminal sets. swap without
+    right: left's goal is right's start, so nobody moves. Exit 0, safe by the verdict and the geometry check, the
+    parked robots held exactly at their starts, every event in summary.json; and ``drmpc record --rebuild`` of
+    the agents' logs gives the recorder's folder: the same trajectory, plans, events, report, initial plan (with
+    its parked robots) and network statistics, only the live recorder's own (its processes, the bus) apart."""
+    absent = DRILLS[base].absent
+    sc = scenario_file(tmp_path, "partial", base, first_deadline=4.0)
+    steps = 14 if base == "paper" else 4
+    extra = ["--absent", absent, "--start", "partial", *mode_flags(mode)]
+    code, out = launch(spawn, tmp_path, "partial", sc, *extra, steps=steps)
+    folder, logs = tmp_path / "partial", tmp_path / "partial-logs"
+    s = summary(folder)
+    ids = list(load_scenario(base).agent_ids)
+    parked = {"paper": {"a2", "a4"}, "swap": {"left", "right"}}[base]
+    blocked = next(iter(parked - {absent}))
+    missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")
+    assert missing == sorted((a, b) for a in ids if a != absent for b in parked if b != a), out
+    kinds = {(e["agent"], e["kind"]) for e in s["events"]}
+    assert {("recorder", "partial_start"), (blocked, "goal_blocked"), (blocked, "agent_parked")} <= kinds
+    assert (absent, "drill_absent") in kinds
+    why = next(e for e in s["events"] if e["kind"] == "goal_blocked")["detail"]
+    assert f"start of {absent}, which is parked there" in why and why.startswith(f"{blocked} does not start")
+    assert s["meta"]["network"]["lost_agents"] == [absent]
+    assert f"parked {sorted(parked)}" in s["meta"]["initial_plan"]["status"]
+    paper = load_scenario(base)
+    traj = read_trajectory_csv(folder / "trajectory.csv")
+    X = traj["states"]
+    assert X.shape[1] == steps + 1
+    for i in [ids.index(a) for a in parked]:  # never commanded: exactly at the start
+        assert np.all(X[i] == np.asarray(paper.agents[i].start_array)), i
+    b = ids.index(blocked)
+    assert (traj["status"][b] == "stopped").all() and np.all(traj["inputs"][b] == 0.0)
+    for aid in set(ids) - parked:  # inside their terminal sets
+        assert s["metrics"]["final_goal_distance"][aid] <= s["params"]["agents"][aid]["beta"], aid
+    assert_every_step(folder, steps, {absent: 0})
+    assert_events_complete(folder, logs)
+    assert_safe(folder)
     assert code == 0, out
-    same_as_simulator(rebuilt)
+    rebuilt = rebuild(tmp_path, logs)
+    assert summary(rebuilt)["meta"]["rebuilt_from"] == str(logs)
+    assert comparable(rebuilt) == comparable(folder)
+    for name in ("trajectory.csv", "plans.csv", "scenario.yaml"):
+        assert (rebuilt / name).read_bytes() == (folder / name).read_bytes(), name
+
+
+@pytest.mark.parametrize(("base", "mode"), CASES)
+def test_bad_records_malformed_late_and_forged_plans_a_killed_agent_and_a_killed_recorder(spawn, tmp_path, base, mode):
+    """One launch, seven drills: agent B publishes a record of step 2 with wrong shapes (the recorder drops it with a
+    reason and keeps the real one); agent I publishes one malformed plan of each kind at step 2 (every receiver
+    drops each); agent D's plans of steps 2-3 go out two deadlines late (its neighbours use its shifted plan); a
+    process with no credentials publishes replays of agent F's initial plan as F's plans of steps 3-7 (under mutual
+    TLS it connects to nobody; with --insecure every receiver drops each: its checks, or as stale, and none
+    replaces a real plan); agent G's own process publishes replays under agent V's key at step 4 (with access
+    rules its certificate may not: every receiver's Zenoh refuses them, counted from its log; with --insecure the
+    receivers' checks drop them); the recorder is killed at step 5 (exit 3: its folder holds every step up to
+    there, the agents go on); agent K's process is killed (SIGKILL) at step 6 (the others avoid the set it can
+    reach). The folder rebuilt from the agents' logs has every step, every agent's records up to its fault, every
+    recorded event and every drill, and is safe. Until the first drill that changes what anybody does (the late
+    plans, step 2) the run is the simulator's, bit for bit (paper)."""
+    d = DRILLS[base]
+    (bad, at_bad), (inj, at_inj), (late, late_steps) = d.bad, d.inject, d.delay
+    (forged, at_forge), (victim, at_by, by), (killed, at_kill) = d.forge, d.forge_by, d.kill
+    extra = ["--bad-record", f"{bad}:{at_bad}", "--inject-bad", f"{inj}:{at_inj}", "--delay", f"{late}:{late_steps}"]
+    extra += ["--forge", f"{forged}:{at_forge}", "--forge", f"{victim}:{at_by}:{by}", "--kill", f"{killed}:{at_kill}"]
+    extra += ["--kill-recorder", str(d.kill_recorder)]
+    code, out = launch(spawn, tmp_path, "drills", scene(tmp_path, base), *extra, *mode_flags(mode))
+    assert code == 3, out
+    assert f"the recorder was killed at step {d.kill_recorder}" in out
+    folder, logs = tmp_path / "drills", tmp_path / "drills-logs"
+    progress = json.loads((folder / "progress.json").read_text())
+    assert progress["completed_steps"] >= d.kill_recorder, progress["completed_steps"]
+    assert read_trajectory_csv(folder / "trajectory.csv")["states"].shape[1] == progress["completed_steps"] + 1
+    assert not (folder / "summary.json").exists()
+    rec = [e for e in progress["events"] if e["kind"] == "bad_record"]  # the recorder's own drops, up to its kill
+    assert len(rec) == 1 and (rec[0]["agent"], rec[0]["step"], rec[0]["reason"]) == (bad, at_bad, "content"), rec
+    assert progress["bad_records"] == {"content": 1}
+    rebuilt = rebuild(tmp_path, logs)
     s = summary(rebuilt)
-    assert any(e["kind"] == "drill_recorder_killed" and e["step"] == 5 for e in s["events"])
-    assert s["meta"]["rebuilt_from"] == str(logs)
-    assert_every_step(rebuilt, STEPS)
+    ev = s["events"]
+    net = s["meta"]["network"]
+    kinds = {(e["agent"], e["kind"]) for e in ev}
+    assert {(bad, "injected_bad_record"), (inj, "injected_bad"), (late, "delayed_plan")} <= kinds
+    assert {(forged, "drill_forge"), (by, "drill_forge"), ("recorder", "drill_recorder_killed")} <= kinds
+    assert any(e["kind"] == "late_plan" and e.get("neighbour") == late and e["step"] in (2, 3) for e in ev), ev
+    nocred = next(e for e in ev if e["kind"] == "drill_forge" and e["agent"] == forged)["detail"]
+    peers = int(re.search(r"connected to (\d+) of", nocred).group(1))
+    assert peers == 0 if mode == "tls" else peers >= 1, nocred  # no certificate: no connection under TLS
+    assert killed in net["lost_agents"] and (killed, "agent_lost") in kinds
+    honest = [a for a in net["agents"] if a not in (by, killed)]
+    for aid in honest:
+        c = net["agents"][aid]["counters"]
+        assert c["replaced_plans"] == 0, (aid, c)  # no forgery ever replaced a real plan
+        drops = [e for e in ev if e["kind"] == "bad_message" and e["agent"] == aid]
+        if aid != inj:  # the malformed plans: every one dropped
+            assert sum(e.get("topic") == f"agent/{inj}/plan" for e in drops) >= 10, (aid, drops)
+        # everything else dropped: forged plans (--insecure), or - when a receiver missed the plans of a sender
+        # that braked in between - an honest plan its check cannot tie to the older plan it has (treated as late)
+        others = [e for e in drops if e.get("topic") != f"agent/{inj}/plan"]
+        assert all(e["reason"] in ("incompatible", "future") for e in others), (aid, others)
+        if mode == "tls":
+            assert all(e["reason"] == "incompatible" for e in others), (aid, others)
+    if mode == "tls":  # another agent's certificate under the victim's key: refused by every receiver's Zenoh
+        refused = net["access_refused"]
+        for aid in [a for a in net["agents"] if a != by]:
+            assert refused[aid]["by"].get(f"{by} put agent/{victim}/plan", 0) >= 1, (aid, refused)
+        assert any(e["kind"] == "access_refused" for e in ev)
+    else:
+        assert "access_refused" not in net
+    if base == "paper" and not any(e["kind"] == "solve_budget" and e["step"] < 2 for e in ev):
+        same_as_simulator(rebuilt, 2, base)
+    assert_every_step(rebuilt, STEPS, {killed: at_kill})
     assert_events_complete(rebuilt, logs)
     assert_safe(rebuilt)
 
 
-@pytest.mark.parametrize(
-    ("base", "clock", "mode", "hung"), [("paper", "period", "insecure", "a3"), ("swap", "lockstep", "tls", "right")]
-)
-def test_a_hung_agent_stops_its_robot_and_leaves_the_team(spawn, tmp_path, base, clock, mode, hung):
-    """SIGSTOP an agent at step 4 for 6 s on paper with a 2 s period, or for 4 s on swap in lockstep with 0.5 s
-    deadlines (its Zenoh token stays, the lease is 10 s): its neighbours avoid, from the first missed deadline
-    on, both its last plan shifted and where its robot can be if it stopped (docs/formulation.md §4.4), and
-    brake when their shifted plan enters that (docs/theory.md, "A peer that hangs"). When it resumes it is
-    behind schedule (more than a period, or its neighbours already two steps ahead), stops its robot for the
-    rest of the run and leaves the team; the folder has every step (its steps from its own records), every
-    event, and is safe by its verdict (time-aligned too: its late steps are compared with where the others
-    were at that time) and by the independent geometry check. (The period leaves room for the deadline plus an
-    infeasible solve, about 1 s on a loaded machine: with less the neighbours overrun too and stop, which is
-    safe but another drill.)"""
-    sc = scenario_file(tmp_path, "paced", base, period=2.0) if clock == "period" else base
-    steps = 8
-    hang = f"{hung}:4:6" if clock == "period" else f"{hung}:4:4"  # 3 periods; or >= 2 steps of 0.5 s deadlines
-    code, out = launch(spawn, tmp_path, "hang", sc, "--hang", hang, *mode_flags(mode), steps=steps)
-    assert code == 0, out
-    folder = tmp_path / "hang"
-    s = summary(folder)
-    kinds = {(e["agent"], e["kind"]) for e in s["events"]}
-    assert (hung, "drill_hang") in kinds
-    traj = read_trajectory_csv(folder / "trajectory.csv")
-    silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == hung and e["step"] > 0]
-    assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
-    # with a period it resumes 6 s = three periods late and must stop; in lockstep it stops when its
-    # neighbours got two steps ahead meanwhile, which on a loaded machine (solves of several seconds) they may not
-    h = list(load_scenario(base).agent_ids).index(hung)
-    if clock == "period" or (hung, "overrun") in kinds:
-        assert {(hung, "overrun"), (hung, "agent_stopped"), (hung, "agent_lost")} <= kinds
-        stopped = np.flatnonzero(traj["status"][h] == "stopped")
-        assert stopped.size and (traj["status"][h, stopped[0] :] == "stopped").all(), traj["status"][h]
-        assert np.all(traj["inputs"][h, stopped[0] :] == 0.0)
-        assert hung in s["meta"]["network"]["lost_agents"]
-    if clock == "period":  # its late steps happened seconds after the others' steps of the same index
-        assert s["metrics"]["time_aligned"]["max_skew_s"] >= 2.0, s["metrics"]["time_aligned"]  # > a period
-    assert_every_step(folder, steps)
-    assert_events_complete(folder, tmp_path / "hang-logs")
-    assert_safe(folder)
-
-
-#: per scenario: (bad record, forge, kill) drills of one launch, as (agent, step)
-DRILLS = {"paper": (("a1", 2), ("a3", 3), ("a2", 5)), "swap": (("left", 2), ("right", 3), ("right", 5))}
-
-
-@pytest.mark.parametrize(
-    ("base", "mode"), [("paper", "tls"), ("paper", "insecure"), ("swap", "tls"), ("swap", "insecure")]
-)
-def test_a_bad_record_forged_plans_and_a_killed_agent_in_one_run(spawn, tmp_path, base, mode):
-    """One launch, three drills: agent B publishes a record of step 2 with wrong shapes (the recorder drops it
-    with a reason and keeps the real one); this process publishes replays of agent F's initial plan as F's plans
-    of steps 3-7 under F's key (with the default mutual TLS and access rules its own certificate may not publish
-    there, so no receiver sees them; with --insecure every receiver drops each one: its checks, or as stale when
-    it arrives after its step, and none replaces a real plan); agent K's process is killed (SIGKILL) at step 5
-    (held in the folder from its last record; the others avoid the set it can reach). Until the first drill that
-    can change what anybody does (the forgery, step 3) the run is the simulator's, bit for bit (paper); the folder has
-    every step, every agent's records up to its fault, every recorded event, and is safe."""
-    (bad, at_bad), (forged, at_forge), (killed, at_kill) = DRILLS[base]
-    sc = base if base == "paper" else scenario_file(tmp_path, base, base)
-    extra = ["--bad-record", f"{bad}:{at_bad}", "--forge", f"{forged}:{at_forge}", "--kill", f"{killed}:{at_kill}"]
-    code, out = launch(spawn, tmp_path, "drills", sc, *extra, *mode_flags(mode))
-    assert code == 0, out
-    folder, logs = tmp_path / "drills", tmp_path / "drills-logs"
-    s = summary(folder)
-    ev = s["events"]
-    rec = [e for e in ev if e["kind"] == "bad_record"]
-    assert len(rec) == 1 and (rec[0]["agent"], rec[0]["step"], rec[0]["reason"]) == (bad, at_bad, "content"), rec
-    assert any(e["kind"] == "injected_bad_record" and e["agent"] == bad for e in ev)
-    assert s["meta"]["network"]["recorder"]["bad_records"] == {"content": 1}
-    assert any(e["kind"] == "drill_forge" and e["agent"] == forged and e["step"] == at_forge for e in ev)
-    assert killed in s["meta"]["network"]["lost_agents"]
-    assert any(e["kind"] == "agent_lost" and e["agent"] == killed for e in ev)
-    agents = s["meta"]["network"]["agents"]
-    for aid, a in agents.items():
-        if aid == forged:
-            continue
-        c = a["counters"]
-        assert c["replaced_plans"] == 0, (aid, c)
-        if mode == "tls":
-            assert c["bad_messages"] == 0, (aid, c)  # refused by the access rules before any receiver saw them
-        else:
-            assert set(c["bad_by_reason"]) <= {"incompatible", "future"}, (aid, c)
-    if mode == "insecure":
-        # the forged plans are dropped by some receiver's checks or as stale - or, where the forged agent is a
-        # receiver's only neighbour (swap), their headers (steps ahead of it) make that receiver stop its robot
-        # by the lockstep overrun rule before it reads them: safe, but a denial of service without TLS
-        total = sum(
-            a["counters"]["bad_messages"] + a["counters"]["stale_plans"] for k, a in agents.items() if k != forged
-        )
-        overrun = any(e["kind"] == "overrun" and e["agent"] != forged for e in ev)
-        assert total >= 1 or overrun, agents
-    # until the forgery the run is the simulator's, unless a solve hit the solve budget (timing); on paper only
-    # (swap's simulator costs a build of its N = 36 solvers, and its 160 ms budget is often hit under load)
-    if base == "paper" and not any(e["kind"] == "solve_budget" and e["step"] < at_forge for e in ev):
-        same_as_simulator(folder, at_forge, base)
-    assert_every_step(folder, STEPS, {killed: at_kill})
-    assert_events_complete(folder, logs)
-    assert_safe(folder)
-
-
-def test_an_absent_agent_with_a_partial_start_is_parked_and_the_others_reach_their_goals(spawn, tmp_path):
-    """network.start: partial (here from --start partial): a2 never starts; after first_deadline the recorder
-    parks it at its start and makes the initial plan around it (docs/formulation.md §4.4). a4's goal is a2's
-    start, so a4 is parked too and the summary says why (goal_blocked, agent_parked); a1 and a3 reach their
-    goals' terminal sets. Exit 0, safe by the verdict and the geometry check, a2 and a4 held exactly at their
-    starts in the folder, every event in summary.json."""
-    sc = scenario_file(tmp_path, "partial", first_deadline=4.0)
-    steps = 14
-    code, out = launch(
-        spawn, tmp_path, "partial", sc, "--absent", "a2", "--start", "partial", "--insecure", steps=steps
-    )
-    folder = tmp_path / "partial"
-    s = summary(folder)
-    missing = sorted((e["agent"], e["neighbour"]) for e in s["events"] if e["kind"] == "neighbour_missing")
-    assert missing == [("a1", "a2"), ("a1", "a4"), ("a3", "a2"), ("a3", "a4"), ("a4", "a2")], out
-    kinds = {(e["agent"], e["kind"]) for e in s["events"]}
-    assert {
-        ("recorder", "partial_start"),
-        ("a4", "goal_blocked"),
-        ("a4", "agent_parked"),
-        ("a2", "drill_absent"),
-    } <= kinds
-    blocked = next(e for e in s["events"] if e["kind"] == "goal_blocked")
-    assert "its goal is 0 m from the start of a2" in blocked["detail"]
-    assert s["meta"]["network"]["lost_agents"] == ["a2"]
-    paper = load_scenario("paper")
-    traj = read_trajectory_csv(folder / "trajectory.csv")
-    X = traj["states"]
-    assert X.shape[1] == steps + 1
-    for i in (1, 3):  # never commanded: exactly at the start
-        assert np.all(X[i] == np.asarray(paper.agents[i].start_array)), i
-    assert (traj["status"][3] == "stopped").all() and np.all(traj["inputs"][3] == 0.0)
-    dist = s["metrics"]["final_goal_distance"]
-    for aid in ("a1", "a3"):  # inside their terminal sets
-        assert dist[aid] <= s["params"]["agents"][aid]["beta"], (aid, dist[aid])
-    assert_every_step(folder, steps, {"a2": 0})
-    assert_events_complete(folder, tmp_path / "partial-logs")
-    assert_safe(folder)
-    assert code == 0, out
-
-
-def test_sigterm_writes_the_folder_and_exits_130(spawn, tmp_path):
-    sc = scenario_file(tmp_path, "paced", period=0.6)
-    out_dir = tmp_path / "term"
-    p = spawn(
-        [sys.executable, "-m", "drmpc", "launch", sc, "--steps", "30", "--out", str(out_dir), "--no-figures"],
-        tmp_path / "term.out",
-    )
+@pytest.mark.parametrize(("base", "mode"), CASES)
+def test_a_hung_agent_stops_its_robot_and_sigterm_writes_the_folder(spawn, tmp_path, base, mode):
+    """SIGSTOP agent H at step 3 for 2.5 s (lockstep, 0.5 s deadlines; its Zenoh token stays, the lease is 10 s):
+    its neighbours avoid, from the first missed deadline on, both its last plan shifted and where its robot can be
+    if it stopped (docs/formulation.md §4.4), and brake when their plan enters that (docs/theory.md, "A peer that
+    hangs"). When it resumes with its neighbours two steps ahead it stops its robot for the rest of the run and
+    leaves the team (on a loaded machine they may not be two steps ahead; then it goes on). Then SIGTERM to the
+    launcher: exit 130, the folder written with every step the agents recorded (the agents are stopped first,
+    their own records merged), every event, and safe by the verdict (time-aligned too: H's late steps are compared
+    with where the others were at that time) and by the independent geometry check."""
+    hung, at, seconds = DRILLS[base].hang
+    steps = 30
+    out_dir, logs = tmp_path / "hang", tmp_path / "hang-logs"
+    cmd = ["launch", scene(tmp_path, base), "--steps", str(steps), "--out", str(out_dir), "--no-figures"]
+    cmd += ["--logs", str(logs), "--hang", f"{hung}:{at}:{seconds:g}", *mode_flags(mode)]
+    p = spawn([sys.executable, "-m", "drmpc", *cmd], tmp_path / "hang.out")
     t_end = time.time() + TIMEOUT
-    while time.time() < t_end:
+    while time.time() < t_end and p.poll() is None:  # past the hang: H recorded again, or was lost
         progress = out_dir / "progress.json"
-        if progress.is_file() and json.loads(progress.read_text())["completed_steps"] >= 3:
+        if progress.is_file() and json.loads(progress.read_text())["completed_steps"] >= at + 3:
             break
-        time.sleep(0.1)
+        time.sleep(0.05)
     p.send_signal(signal.SIGTERM)
-    assert p.wait(timeout=60) == 130, (tmp_path / "term.out").read_text()
+    assert p.wait(timeout=60) == 130, (tmp_path / "hang.out").read_text()
     s = summary(out_dir)
     assert s["meta"]["stopped_by"] == "signal or Ctrl-C"
-    done = min(a["completed_steps"] for a in s["meta"]["network"]["agents"].values())
-    assert 3 <= done < 30
+    agents = s["meta"]["network"]["agents"]
+    done = min(a["completed_steps"] for a in agents.values())
+    assert at + 3 <= done < steps, done
+    kinds = {(e["agent"], e["kind"]) for e in s["events"]}
+    assert (hung, "drill_hang") in kinds
+    silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == hung and e["step"] > 0]
+    assert silent and all("where its robot can be if it stopped" in e["detail"] for e in silent)
+    if (hung, "overrun") in kinds:  # it resumed behind the team: stopped, zero input, lost
+        h = list(load_scenario(base).agent_ids).index(hung)
+        traj = read_trajectory_csv(out_dir / "trajectory.csv")
+        assert {(hung, "agent_stopped"), (hung, "agent_lost")} <= kinds
+        stopped = np.flatnonzero(traj["status"][h] == "stopped")
+        assert stopped.size and (traj["status"][h, stopped[0] : done] == "stopped").all(), traj["status"][h]
+        assert np.all(traj["inputs"][h, stopped[0] : done] == 0.0)
+        assert hung in s["meta"]["network"]["lost_agents"]
+        assert s["metrics"]["time_aligned"]["max_skew_s"] >= 1.0, s["metrics"]["time_aligned"]  # its late steps
+    assert_every_step(out_dir, steps, {a: done for a in agents})
+    assert_events_complete(out_dir, logs)
     assert_safe(out_dir)

@@ -76,6 +76,16 @@ def _write_notes(logs: Path, notes: list[dict[str, Any]]) -> None:
     (logs / "launcher_events.json").write_text(json.dumps(notes, indent=1, default=str) + "\n", encoding="utf-8")
 
 
+def _refusals(rec: Recorder, logs: Path, ids: list[str], run_id: str) -> None:
+    """Count the messages the agents' processes refused by the access rules (:func:`count_refusals`) into the
+    recorder's log: ``meta.network.access_refused`` and one ``access_refused`` event per receiver and kind."""
+    rec.access_refused = count_refusals(logs, ids, run_id)
+    for aid, d in rec.access_refused.items():
+        for name, n in sorted(d["by"].items()):
+            why = f"{n} messages refused by the access rules ({name}), from Zenoh's log of {aid}'s process"
+            rec.notes.append({"step": 0, "agent": aid, "kind": "access_refused", "detail": why, "count": n})
+
+
 def _signal(proc: subprocess.Popen[Any], sig: int) -> None:
     if proc.poll() is None:
         try:
@@ -316,10 +326,12 @@ def launch(
                     ),
                 }
             )
-            _write_notes(logs, [*rec.notes, *notes])
             t_end = time.time() + limit
             for p in procs:
                 _wait(p, max(t_end - time.time(), 0.1))
+            if acl:
+                _refusals(rec, logs, [a for a in ids if a in procs_by_id], run_id)
+            _write_notes(logs, [*rec.notes, *notes])
             raise RuntimeFailure(
                 f"drill: the recorder was killed at step {kill_recorder}; the run folder holds steps up to "
                 f"{rec.written - 1}; rebuild it with: drmpc record --rebuild {logs} --out DIR"
@@ -331,11 +343,7 @@ def launch(
             _terminate(procs)
         rec.notes.extend(notes)
         if acl:
-            rec.access_refused = count_refusals(logs, [a for a in ids if a in procs_by_id], run_id)
-            for aid, d in rec.access_refused.items():
-                for name, n in sorted(d["by"].items()):
-                    why = f"{n} messages refused by the access rules ({name}), from Zenoh's log of {aid}'s process"
-                    rec.notes.append({"step": 0, "agent": aid, "kind": "access_refused", "detail": why, "count": n})
+            _refusals(rec, logs, [a for a in ids if a in procs_by_id], run_id)
         _write_notes(logs, rec.notes)
         merged = rec.merge_logs(logs)
         if merged:

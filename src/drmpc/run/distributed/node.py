@@ -15,7 +15,8 @@ With no faults every agent computes exactly what the simulator computes for it, 
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
 
 Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule (in lockstep:
-every live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
+every live neighbour has already announced a plan two or more steps ahead of it - a plan that passes the receiver's
+checks against the newest one held of it, so a forged header alone does not count), or that loses every neighbour
 (two or more) in the same step, stops its robot and leaves the team: from then on it applies
 zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
 neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
@@ -50,6 +51,7 @@ from ...exchange import (
     PlanBus,
     PlanCheck,
     decode_header,
+    decode_plan,
     decode_tree,
     encode_plan,
     encode_tree,
@@ -124,6 +126,7 @@ class AgentNode:
         self._rec_file = None
         self.log_dir = log_dir
         self._initial_payload: bytes | None = None  # the INITIAL message as it came (kept next to the records)
+        self._forged: set[bytes] = set()  # the forgery drill's messages this agent published (--forge-as)
         if log_dir is not None:
             path = record_log_path(log_dir, agent_id)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -239,6 +242,7 @@ class AgentNode:
         ids = list(self.scenario.agent_ids)
         j = ids.index(victim)
         payloads = forged_plans(self.scenario, self.params[j], self.initial_states[j], t, self.steps)
+        self._forged.update(payloads)  # the liar does not read its own lies (they come back on its own session)
         for fake in payloads:
             self.bus.publish(plan_topic(victim), fake)
         why = f"drill: {self.id} published {len(payloads)} plans under {victim}'s key with its own credentials"
@@ -473,6 +477,8 @@ class AgentNode:
 
     def _on_plan(self, topic: str, payload: bytes) -> None:
         """Bus callback: note how far ahead the neighbour is (header only), then queue it for the inbox."""
+        if self._forged and bytes(payload) in self._forged:
+            return
         parts = topic.split("/")
         if len(parts) == 3 and parts[1] in self.inbox.nb:
             try:
@@ -480,9 +486,23 @@ class AgentNode:
             except CodecError:
                 h = None
             if h is not None and h.sender == parts[1] and h.fingerprint == self.fingerprint and h.step < self.steps:
-                if h.step > self.team_step.get(h.sender, -1):
+                if h.step > self.team_step.get(h.sender, -1) and self._plausible(h.sender, payload):
                     self.team_step[h.sender] = int(h.step)
         self.inbox.on_plan(topic, payload)
+
+    def _plausible(self, sender: str, payload: bytes) -> bool:
+        """Whether a plan counts as evidence that ``sender`` is ahead (the lockstep overrun rule): only one that
+        passes the receiver's checks against the newest plan held of it (:meth:`Inbox.check_plan`: margins,
+        workspace, dynamics, and the compatibility bound summed over the steps between), so that a forged header
+        of a future step - anyone can send one without TLS - cannot make this agent stop its robot."""
+        nb = self.inbox.nb.get(sender)
+        if nb is None or nb.lost_at is not None:
+            return False
+        try:
+            plan, _ = decode_plan(payload, self.check, sender)
+            return self.inbox.check_plan(nb, plan) is None
+        except Exception:  # noqa: BLE001 - a malformed message, or the inbox changing under this bus thread
+            return False
 
     def close(self) -> None:
         for tm in self._timers:

@@ -332,6 +332,7 @@ class Recorder:
         e.g. of an agent that stopped and left the team): each is validated as if it came over the bus, and a
         step already held is not touched. Returns how many records were added."""
         added = 0
+        self.kill_at = None  # the run is over: the kill drill is the live recorder's
         for aid in self.ids:
             path = record_log_path(logs, aid)
             if not path.is_file():
