@@ -279,3 +279,27 @@ def test_hold_mode_senders_hold_point_may_move_at_most_delta_per_step():
     assert late.hold_spread >= 2 * lim.hold_step - 1e-12
     stop = inbox.stops[params[1].id]
     assert np.linalg.norm(stop.hold_point - late.hold_point) + stop.hold_spread <= late.hold_spread + 1e-12
+
+
+def test_only_a_plausible_plan_counts_as_a_neighbour_being_ahead(setup):
+    """The lockstep overrun rule (an agent stops its robot when every live neighbour announced a plan two or more
+    steps ahead) reads only plans that pass the receiver's checks against the newest plan it holds: a replay of
+    a2's initial plan with a future step in its header (what anyone can send without TLS) does not move a1's
+    view of a2's step; a2's consistent plan of that step does; a1's own forgeries under a2's key are ignored."""
+    from drmpc.exchange import MemoryHub
+    from drmpc.run import AgentNode, forged_plans
+
+    sc, params = setup
+    node = AgentNode(sc, "a1", MemoryHub().connect("a1"))
+    X0 = np.stack([plan_of(setup, j, 0).states for j in range(sc.n_agents)])
+    node.initialise({"X": X0, "U": np.zeros((sc.horizon, 2)), "warm": {}, "start_time": time.time()})
+    fp = sc.fingerprint()
+    for fake in forged_plans(sc, params[1], X0[1], 5, sc.steps):
+        node._on_plan("agent/a2/plan", fake)
+    assert node.team_step.get("a2", -1) == -1  # header steps 5..9, none plausible
+    node._on_plan("agent/a2/plan", encode_plan(plan_of(setup, 1, 5), fp))
+    assert node.team_step["a2"] == 5
+    node._forged.update(forged_plans(sc, params[1], plan_of(setup, 1, 7).states, 7, sc.steps))
+    for fake in node._forged:
+        node._on_plan("agent/a2/plan", fake)
+    assert node.team_step["a2"] == 5 and node.inbox.queue.qsize() == 6  # a1's own lies never reach its inbox

@@ -175,3 +175,37 @@ def test_an_agent_whose_liveliness_goes_and_comes_back_is_recorded_as_lost_and_r
     ev = {(e["agent"], e["kind"], e["step"]) for e in log.events}
     assert {("a2", "agent_lost", 1), ("a2", "agent_rejoined", 1)} <= ev
     again.close()
+
+
+def test_refusals_are_counted_from_zenoh_trace_lines_and_only_messages_count(tmp_path):
+    """count_refusals reads the TRACE lines of Zenoh's access-control interceptor in each agent's log: a put under
+    a plan or record key and a query of an initial plan count; the checks Zenoh logs when a peer declares a key,
+    and liveliness tokens peers pass on, do not; lines of another run do not."""
+    from drmpc.run.distributed.refusals import count_refusals
+
+    head = "2026-12-15T08:47:08.144954Z TRACE rx-1 ThreadId(12) zenoh::net::routing::interceptor::access_control: "
+    who = "9fa7 on Interface(lo)+CertCommonName({cn})+Transport(Tls)+9fa7 is {verdict} to {what} (ingress) on {key}"
+    lines = [
+        head + who.format(cn="a4", verdict="unauthorized", what="Put", key="drmpc/r1/agent/a1/plan"),
+        head + who.format(cn="a4", verdict="unauthorized", what="Put", key="drmpc/r1/agent/a1/plan"),
+        head + who.format(cn="a3", verdict="unauthorized", what="Put", key="drmpc/r1/agent/a2/record"),
+        head + who.format(cn="a3", verdict="unauthorized", what="Query", key="drmpc/r1/initial/a2"),
+        head + who.format(cn="a4", verdict="authorized", what="Put", key="drmpc/r1/agent/a4/plan"),
+        head + who.format(cn="a2", verdict="unauthorized", what="Delete", key="drmpc/r1/agent"),
+        head + who.format(cn="a2", verdict="unauthorized", what="Put", key="drmpc/r1/alive/a1"),
+        head
+        + who.format(
+            cn="a2", verdict="unauthorized", what="Declare/Undeclare Liveliness Token", key="drmpc/r1/alive/a1"
+        ),
+        head + who.format(cn="a4", verdict="unauthorized", what="Put", key="drmpc/r2/agent/a1/plan"),
+        "a1: step 3 ok solve 12.0 ms",
+    ]
+    (tmp_path / "a1.log").write_text("\n".join(lines) + "\n")
+    (tmp_path / "a2.log").write_text("\x1b[2m" + lines[4] + "\x1b[0m\n")
+    got = count_refusals(tmp_path, ["a1", "a2", "a3"], "r1")
+    assert got == {
+        "a1": {
+            "total": 4,
+            "by": {"a4 put agent/a1/plan": 2, "a3 put agent/a2/record": 1, "a3 query initial/a2": 1},
+        }
+    }

@@ -8,8 +8,11 @@ The start is all or nothing: if an agent is not up within ``network.first_deadli
 :func:`launch` raises :class:`~drmpc.errors.RuntimeFailure` naming it. Drills (see :func:`launch`): ``absent``
 agents are never started, ``hang`` stops an agent's process (SIGSTOP) for some seconds at a step,
 ``kill_recorder`` makes the recorder stop at a step as if killed (the run folder then holds the steps before;
-the agents go on and keep their records for ``drmpc record --rebuild``). SIGTERM or Ctrl-C: the agents are
-stopped and the log of what arrived is returned (interrupted).
+the agents go on and keep their records for ``drmpc record --rebuild``), ``forge`` publishes plans under an
+agent's key from a session with no credentials, the recorder's, or another agent's own. With access rules
+the agents log Zenoh's access-control decisions and the refused messages are counted from their logs
+(:mod:`~drmpc.run.distributed.refusals`). SIGTERM or Ctrl-C: the agents are stopped, their own records merged,
+and the log of what arrived is returned (interrupted).
 """
 
 from __future__ import annotations
