@@ -438,8 +438,9 @@ def test_a_hung_agent_stops_its_robot_and_sigterm_writes_the_folder(spawn, tmp_p
     s = summary(out_dir)
     assert s["meta"]["stopped_by"] == "signal or Ctrl-C"
     agents = s["meta"]["network"]["agents"]
-    done = min(a["completed_steps"] for a in agents.values())
-    assert at + 3 <= done < steps, done
+    done = {a: v["completed_steps"] for a, v in agents.items()}
+    # the others went on past the hang; H recorded every step up to it (and, stopped, more until the SIGTERM)
+    assert all(at + 3 <= done[a] < steps for a in agents if a != hung) and done[hung] >= at, done
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
     assert (hung, "drill_hang") in kinds
     silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == hung and e["step"] > 0]
@@ -449,10 +450,10 @@ def test_a_hung_agent_stops_its_robot_and_sigterm_writes_the_folder(spawn, tmp_p
         traj = read_trajectory_csv(out_dir / "trajectory.csv")
         assert {(hung, "agent_stopped"), (hung, "agent_lost")} <= kinds
         stopped = np.flatnonzero(traj["status"][h] == "stopped")
-        assert stopped.size and (traj["status"][h, stopped[0] : done] == "stopped").all(), traj["status"][h]
-        assert np.all(traj["inputs"][h, stopped[0] : done] == 0.0)
+        assert stopped.size and (traj["status"][h, stopped[0] : done[hung]] == "stopped").all(), traj["status"][h]
+        assert np.all(traj["inputs"][h, stopped[0] : done[hung]] == 0.0)
         assert hung in s["meta"]["network"]["lost_agents"]
         assert s["metrics"]["time_aligned"]["max_skew_s"] >= 1.0, s["metrics"]["time_aligned"]  # its late steps
-    assert_every_step(out_dir, steps, {a: done for a in agents})
+    assert_every_step(out_dir, steps, done)
     assert_events_complete(out_dir, logs)
     assert_safe(out_dir)
