@@ -15,7 +15,8 @@ With no faults every agent computes exactly what the simulator computes for it, 
 reproduces ``drmpc run`` (same seed) to the last bit. Fault injection: :class:`~drmpc.run.faults.Faults`.
 
 Wall-clock honesty: an agent that finds itself more than one ``network.period`` behind schedule (in lockstep:
-every live neighbour has already announced a plan two or more steps ahead of it), or that loses every neighbour
+every live neighbour has already announced a plan two or more steps ahead of it - a plan that passes the receiver's
+checks against the newest one held of it, so a forged header alone does not count), or that loses every neighbour
 (two or more) in the same step, stops its robot and leaves the team: from then on it applies
 zero input (its plant keeps the disturbance) and closes its bus connection, so its liveliness token goes and its
 neighbours treat it as lost (the set it can reach from its newest plan, braking); it still records every step
@@ -50,6 +51,7 @@ from ...exchange import (
     PlanBus,
     PlanCheck,
     decode_header,
+    decode_plan,
     decode_tree,
     encode_plan,
     encode_tree,
@@ -59,10 +61,10 @@ from ...exchange import (
 )
 from ...plant import Plant
 from ...scenario import Scenario
-from ..faults import Faults, bad_messages
+from ..faults import Faults, bad_messages, forged_plans
 from .brake import BRAKE_TOL, choose_brake, plan_worst
 from .inbox import Inbox
-from .initial import own_start, prepare_initial
+from .initial import own_start, prepare_initial, save_initial
 from .recorder import append_record, record_log_path
 
 #: keep at most this many events of one kind per agent in the log (all are counted)
@@ -122,6 +124,9 @@ class AgentNode:
         self.parked = False  # network.start: partial - this robot does not start (it never gets a command)
         self.team_step: dict[str, int] = {}  # the newest step each neighbour announced a plan for (headers)
         self._rec_file = None
+        self.log_dir = log_dir
+        self._initial_payload: bytes | None = None  # the INITIAL message as it came (kept next to the records)
+        self._forged: set[bytes] = set()  # the forgery drill's messages this agent published (--forge-as)
         if log_dir is not None:
             path = record_log_path(log_dir, agent_id)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -155,6 +160,7 @@ class AgentNode:
         if X.shape != (A, N + 1, 3) or U.shape != (N, 2):
             raise RuntimeFailure(f"initial plan of shape {X.shape}/{U.shape}, expected {(A, N + 1, 3)}/{(N, 2)}")
         self.agent.initialise(X[self.index], U, **warm_from_tree(dict(tree.get("warm") or {})))
+        self.initial_states = X  # every agent's t = 0 plan (the forgery drill replays a victim's)
         # every agent's first announced plan is its part of the initial plan, known to all
         self.start_time = float(tree.get("start_time", time.time()))
         self.inbox.seed(X, self.params, at=self.start_time)
@@ -186,6 +192,7 @@ class AgentNode:
             if data is not None:
                 try:
                     tree, h = decode_tree(data, self.fingerprint, INITIAL)
+                    self._initial_payload = bytes(data)
                     return tree
                 except CodecError as exc:
                     last = str(exc)
@@ -214,6 +221,9 @@ class AgentNode:
             self.bus.publish(plan_topic(self.id), payload)
         if self.faults.inject_bad == t:
             self._inject_bad(t, payload)
+        for victim, at in self.faults.forge:
+            if at == t:
+                self._forge(t, victim)
         if self.faults.crash_at == t:
             self.log(f"{self.id}: fault injection: crashing at step {t}")
             sys.stdout.flush()
@@ -225,6 +235,18 @@ class AgentNode:
         for payload in bad.values():
             self.bus.publish(plan_topic(self.id), payload)
         self.event(t, "injected_bad", f"fault injection: published {len(bad)} malformed plans: {', '.join(bad)}")
+
+    def _forge(self, t: int, victim: str) -> None:
+        """Drill: with this agent's own session (and certificate), publish ``victim``'s part of the initial plan
+        as its plans of steps t.. under ``victim``'s key (:func:`~drmpc.run.faults.forged_plans`)."""
+        ids = list(self.scenario.agent_ids)
+        j = ids.index(victim)
+        payloads = forged_plans(self.scenario, self.params[j], self.initial_states[j], t, self.steps)
+        self._forged.update(payloads)  # the liar does not read its own lies (they come back on its own session)
+        for fake in payloads:
+            self.bus.publish(plan_topic(victim), fake)
+        why = f"drill: {self.id} published {len(payloads)} plans under {victim}'s key with its own credentials"
+        self.event(t, "drill_forge", f"{why} (steps {t}+)", victim=victim)
 
     # ---------------------------------------------------------------------------------------- loop
     def assumed_neighbours(self, t: int) -> dict[str, AssumedPlan]:
@@ -448,10 +470,15 @@ class AgentNode:
         self.bus.declare_alive(self.id)
         if initial is None:
             initial = self.compute_initial() if local else self.fetch_initial(3 * self.scenario.network.first_deadline)
+        if self.log_dir is not None and not initial.get("abort"):  # for drmpc record --rebuild
+            payload = self._initial_payload or encode_tree(INITIAL, self.fingerprint, self.id, 0, initial)
+            save_initial(self.log_dir, self.id, payload)
         self.initialise(initial)
 
     def _on_plan(self, topic: str, payload: bytes) -> None:
         """Bus callback: note how far ahead the neighbour is (header only), then queue it for the inbox."""
+        if self._forged and bytes(payload) in self._forged:
+            return
         parts = topic.split("/")
         if len(parts) == 3 and parts[1] in self.inbox.nb:
             try:
@@ -459,9 +486,23 @@ class AgentNode:
             except CodecError:
                 h = None
             if h is not None and h.sender == parts[1] and h.fingerprint == self.fingerprint and h.step < self.steps:
-                if h.step > self.team_step.get(h.sender, -1):
+                if h.step > self.team_step.get(h.sender, -1) and self._plausible(h.sender, payload):
                     self.team_step[h.sender] = int(h.step)
         self.inbox.on_plan(topic, payload)
+
+    def _plausible(self, sender: str, payload: bytes) -> bool:
+        """Whether a plan counts as evidence that ``sender`` is ahead (the lockstep overrun rule): only one that
+        passes the receiver's checks against the newest plan held of it (:meth:`Inbox.check_plan`: margins,
+        workspace, dynamics, and the compatibility bound summed over the steps between), so that a forged header
+        of a future step - anyone can send one without TLS - cannot make this agent stop its robot."""
+        nb = self.inbox.nb.get(sender)
+        if nb is None or nb.lost_at is not None:
+            return False
+        try:
+            plan, _ = decode_plan(payload, self.check, sender)
+            return self.inbox.check_plan(nb, plan) is None
+        except Exception:  # noqa: BLE001 - a malformed message, or the inbox changing under this bus thread
+            return False
 
     def close(self) -> None:
         for tm in self._timers:
