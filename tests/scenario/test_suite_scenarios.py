@@ -102,3 +102,28 @@ def test_warehouse_goals_are_far():
     far = [math.dist(a.start[:2], a.goal) for a in sc.agents]
     assert len(sc.obstacles) == 9 and min(far) >= 10.0 and max(far) <= 18.0
     assert min(far) > sc.horizon * sc.dt * max(a.robot.v_max for a in sc.agents)  # beyond one horizon
+
+
+@pytest.mark.parametrize("name", ("corridor", "circle16", "doorway4"))
+def test_sizes_are_the_real_design(name, gen, sizes):
+    """The generator's sizes are what derive_params gives for the scene itself (not an estimate)."""
+    from drmpc.design import derive_params, hold_distance, obstacle_clearance
+
+    sc = load_scenario(name)
+    params, _ = derive_params(sc)
+    for p in params:
+        assert p.mode == "hold"
+        assert obstacle_clearance(p, sc.controller.d_min) == pytest.approx(sizes["R_obs"], abs=1e-12)
+        assert hold_distance(p, p, sc.controller.d_min) == pytest.approx(sizes["D"], abs=1e-12)
+        assert float(p.beta) == pytest.approx(sizes["beta"], abs=1e-12)
+
+
+@pytest.mark.parametrize("name", NAV)
+def test_step_limit_follows_the_stated_rule(name, gen, sizes):
+    """The step limit is ceil((1.5 x forced path / cruise + 10 s) / dt), and the description states it."""
+    sc = load_scenario(name)
+    assert f"Step limit {sc.steps} = ceil(" in sc.description
+    path = float(sc.description.split("Step limit")[1].split(" x ")[1].split(" m /")[0])
+    assert sc.steps == math.ceil((gen.LIMIT_FACTOR * path / gen.cruise(sizes) + gen.LIMIT_SLACK) / sc.dt - 1e-9)
+    # the forced path is at least the straight trip of every robot
+    assert path >= max(math.dist(a.start[:2], a.goal) for a in sc.agents) - 0.01
