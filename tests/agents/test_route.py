@@ -252,3 +252,43 @@ def test_a_stall_with_a_neighbour_ahead_is_yielded_by_the_later_agent_only():
     r, plans = routers[1]
     assert r.D["a1"] > 3.0 + 1.0 and "waits" in modes[1][1][0]["detail"]
     assert np.allclose(r.last["ref"], params[1].start[:2])
+
+
+def test_a_yield_ends_when_the_neighbour_holds_at_its_goal():
+    """A yield to a1 ends ("holds at its goal") as soon as a1's plan ends within its goal zone, before a1 has
+    'passed' by the geometric test (a neighbour parked on its goal is a still disc, not a route to keep off);
+    with a1 still on its way it does not end."""
+    sc = make_scenario(obstacles=(), workspace=(-10.0, 15.0, -10.0, 15.0), controller=ControllerSpec(route="on"))
+    params = derive_params(sc)[0]
+    x = params[1].start[:2]
+    to_goal = (params[1].goal - x) / np.linalg.norm(params[1].goal - x)
+    ends = {}
+    for where in ("on its way", "at its goal"):
+        r = Router(sc, params, 1)
+        plans = {"a1": _still_plan("a1", x + 1.0 * to_goal)}
+        r.reference(0, params[1].start, plans)
+        assert r.yielding is not None and r.yielding.jid == "a1"
+        r.pop_events()
+        if where == "at its goal":
+            plans = {"a1": _still_plan("a1", np.asarray(params[0].goal, float))}
+        r.reference(1, params[1].start, plans)
+        ends[where] = [e["detail"] for e in r.pop_events() if e["kind"] == "yield_end"]
+    assert ends["on its way"] == [] and ends["at its goal"] == ["a1: holds at its goal"]
+
+
+def test_a_roundabout_ring_must_keep_clear_of_a_parked_neighbour():
+    """The ring is taken when its corners are free; a still neighbour whose plan ends on the ring (within D + pad
+    of a corner) makes it refused (a parked robot would stop the ring turning: measured on doorway4)."""
+    from drmpc.agents.meeting import YIELD_PAD, hub_radius
+
+    sc = load_scenario("circle8")
+    params = derive_params(sc)[0]
+    r = Router(sc, params, 0)
+    x = np.asarray(params[0].start[:2], float)
+    D = r.D["c4"]
+    radius = hub_radius(8, D)
+    assert r.hub_route(x, np.zeros(2), radius)
+    on_ring = radius * np.array([0.0, 1.0])  # the ring's top, a quarter turn from c0's entry at angle 0
+    assert not r.hub_route(x, np.zeros(2), radius, ((on_ring, D),))
+    far = (radius + D + YIELD_PAD + 0.01) * np.array([0.0, 1.0])  # just beyond the reach of every corner
+    assert r.hub_route(x, np.zeros(2), radius, ((far, D),))

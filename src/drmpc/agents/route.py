@@ -44,7 +44,6 @@ and the problems feasible whatever reference the cost tracks. Progress is measur
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +55,7 @@ from ..exchange import AssumedPlan
 from ..scenario import Scenario
 from .meeting import (
     HUB_GAPS,
+    YIELD_PAD,
     crossing,
     find_hub,
     free_hold_point,
@@ -64,6 +64,7 @@ from .meeting import (
     roundabout,
     yield_point,
 )
+from .progress import ProgressMonitor
 from .roadmap import Route, blocked, grown_set, plan_route, route_levels
 
 #: lookahead L as a fraction of the horizon's reach N delta s_bar
@@ -165,31 +166,6 @@ class _Yield:
     until: int  # last step of the yield
 
 
-class ProgressMonitor:
-    """Stall detection: over every ``window`` steps the distance to go must drop by ``min_progress``."""
-
-    def __init__(self, window: int, min_progress: float) -> None:
-        self.window = int(window)
-        self.min_progress = float(min_progress)
-        self.history: deque[float] = deque(maxlen=self.window + 1)
-
-    def record(self, to_go: float) -> None:
-        self.history.append(float(to_go))
-
-    @property
-    def progress(self) -> float:
-        """The drop of the distance to go over the window (inf before a whole window is recorded)."""
-        if len(self.history) <= self.window:
-            return np.inf
-        return self.history[0] - min(list(self.history)[1:])
-
-    def stalled(self) -> bool:
-        return self.progress < self.min_progress
-
-    def reset(self) -> None:
-        self.history.clear()
-
-
 class Router:
     """One agent's route, carrot, re-planning, right-hand rule and progress monitor."""
 
@@ -251,12 +227,18 @@ class Router:
         """q may be a hold point of this agent (hold box, R_obs from every obstacle)."""
         return free_hold_point(q, self.box, self.obstacles, self.R_obs)
 
-    def hub_route(self, x: np.ndarray, centre: np.ndarray, radius: float) -> bool:
+    def hub_route(
+        self, x: np.ndarray, centre: np.ndarray, radius: float, parked: tuple[tuple[np.ndarray, float], ...] = ()
+    ) -> bool:
         """Take the roundabout about ``centre`` (:func:`drmpc.agents.meeting.roundabout`) from x, when every
-        corner of its ring may hold a hold point and every leg is in sight; True when taken."""
+        corner of its ring may hold a hold point, keeps D + pad from every ``parked`` neighbour's plan end
+        (point, D_ij: a still neighbour on the ring would stop it turning) and every leg is in sight; True when
+        taken."""
         pts = roundabout(x, self.goal, centre, radius)
         ring = pts[1:-1]
         if not all(self.free_hold(q) for q in ring):
+            return False
+        if any(float(np.linalg.norm(q - c)) < D + YIELD_PAD for q in ring for c, D in parked):
             return False
         polys = self.sight_polys(x)
         if bool(np.any(blocked(pts[:-1], pts[1:], polys))):
@@ -267,10 +249,13 @@ class Router:
         self.hub = (np.asarray(centre, float).copy(), float(radius), float(route.arc[-2]))
         return True
 
-    def find_hub(self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray]) -> None:
+    def find_hub(
+        self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray], still: frozenset[str] = frozenset()
+    ) -> None:
         """The roundabout rule (module docstring): every ``window`` steps, the crossings of the neighbours'
         routes with this one's; a group of them within a hold distance of each other (3 agents or more) is a
-        hub, driven around counter-clockwise on the ring where they all fit."""
+        hub, driven around counter-clockwise on the ring where they all fit, clear of the plan ends of the
+        ``still`` neighbours (ids)."""
         if self.hub is not None or self.yielding is not None or t - self.hub_checked < self.cfg.window:
             return
         self.hub_checked = t
@@ -294,7 +279,8 @@ class Router:
         centre, group = found
         for gap in HUB_GAPS:
             radius = hub_radius(len(group) + 1, max(self.D[j] for j in group), gap)
-            if self.hub_route(x, centre, radius):
+            parked = tuple((leads[j], self.D[j]) for j in sorted(still) if j in leads)
+            if self.hub_route(x, centre, radius, parked):
                 break
         else:
             return
@@ -449,6 +435,9 @@ class Router:
         if y is not None:
             got = self.other_route(y.jid, leads[y.jid]) if y.jid in leads else None
             done = got is None or t > y.until
+            home = got is not None and float(np.linalg.norm(leads[y.jid] - self.goal_of[y.jid])) <= self.cfg.goal_zone
+            if home and not done:  # it holds at its goal: no longer a route to keep off (a still neighbour)
+                done = True
             if got is not None and not done:
                 R_j, s_j = got
                 s_star = R_j.project(y.anchor)[0]
@@ -460,7 +449,8 @@ class Router:
                 return q.copy()
             self.yielding = None
             self.passed[y.jid] = t
-            self._event("yield_end", f"{y.jid} passed" if t <= y.until else f"{y.jid}: time out")
+            why = "time out" if t > y.until else ("holds at its goal" if home else "passed")
+            self._event("yield_end", f"{y.jid}: {why}" if why != "passed" else f"{y.jid} passed")
             self.plan(x, reason="after yielding")
             self.monitor.reset()
             return None
@@ -553,7 +543,7 @@ class Router:
         leads = {
             jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id and jid in self.D
         }
-        self.find_hub(t, x, s_lead, leads)
+        self.find_hub(t, x, s_lead, leads, frozenset(nb.id for nb in nbrs if nb.still))
         if self.hub is not None and self.s_proj >= self.hub[2]:
             self.hub = None  # off the ring: the rest of the route leads to the goal
             self.hub_checked = t
