@@ -117,3 +117,32 @@ def test_the_yield_point_is_free_off_the_routes_yielded_to_and_away_from_the_oth
     # nothing free: a box too small for any point off the route
     narrow = lambda q: abs(q[1]) < 1.0  # noqa: E731
     assert yield_point(np.array([1.5, 0.0]), np.array([-1.0, 0.0]), [(theirs, 0.0, 1.8)], [], narrow, [], mine) is None
+
+
+def test_the_vectorised_route_distance_is_distance_to():
+    from drmpc.agents.meeting import _distances
+
+    rng = np.random.default_rng(3)
+    R = Route(points=rng.uniform(0.0, 5.0, (6, 2)), inflation=0.1, level=0)
+    P = rng.uniform(-1.0, 6.0, (40, 2))
+    for lo in (0.0, 0.7, 3.0, R.length):
+        assert np.allclose(_distances(P, R, lo), [R.distance_to(p, lo) for p in P], atol=1e-12)
+
+
+def test_the_team_roundabout_is_the_same_for_every_agent_and_none_for_two():
+    """circle8: all eight routes cross at the centre, every router takes the same ring at the start (the
+    computation needs no communication: the routes from the starts); a two-robot corridor has no hub."""
+    from drmpc.agents import Router
+    from drmpc.agents.meeting import team_roundabout
+    from drmpc.design import derive_params
+    from drmpc.scenario import load_scenario
+
+    sc = load_scenario("circle8")
+    params = derive_params(sc)[0]
+    centre, members, _ = team_roundabout(sc, params)
+    assert np.allclose(centre, 0.0, atol=1e-9) and members == tuple(range(8))
+    hubs = [Router(sc, params, k).hub for k in range(8)]
+    assert all(h is not None for h in hubs)
+    assert all(np.allclose(h[0], hubs[0][0]) and h[1] == hubs[0][1] for h in hubs)
+    cor = load_scenario("corridor")
+    assert team_roundabout(cor, derive_params(cor)[0]) is None

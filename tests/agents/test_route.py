@@ -292,3 +292,22 @@ def test_a_roundabout_ring_must_keep_clear_of_a_parked_neighbour():
     assert not r.hub_route(x, np.zeros(2), radius, ((on_ring, D),))
     far = (radius + D + YIELD_PAD + 0.01) * np.array([0.0, 1.0])  # just beyond the reach of every corner
     assert r.hub_route(x, np.zeros(2), radius, ((far, D),))
+
+
+def test_a_stall_on_a_roundabout_ring_keeps_the_ring():
+    """circle8 (hold mode): c0 takes the team ring at the start; a stalled plan end on it keeps the ring (no side
+    waypoint, which would break the ring for its neighbours); off a ring a stall takes a side waypoint."""
+    sc = load_scenario("circle8")
+    params = derive_params(sc)[0]
+    kinds = {}
+    for on_ring in (True, False):
+        r = Router(sc, params, 0)
+        assert r.hub is not None
+        if not on_ring:
+            r.hub = None
+        start = np.asarray(params[0].start, float)
+        for t in range(r.cfg.window + 2):
+            r.reference(t, start, {}, lead=start[:2])
+        kinds[on_ring] = [e["detail"] for e in r.pop_events() if e["kind"] == "stall"]
+    assert kinds[True] and all(d.endswith("keeps the ring") for d in kinds[True])
+    assert kinds[False] and "side waypoint" in kinds[False][0]

@@ -9,8 +9,11 @@
   :func:`roundabout` the route around the hub, counter-clockwise (everyone keeps right, so the ring turns as
   one and every pair's distance is kept while it turns).
 
-Pure numpy, no state. Nothing here enters a guarantee: the reference is the cost's; the rows keep the robots
-safe whatever it is.
+* **team roundabout**: :func:`team_hub` is the hub of the routes planned from every start, the same for every
+  agent (:func:`team_roundabout` plans them and keeps the answer per scenario).
+
+Pure numpy; the one state is :func:`team_roundabout`'s cache. Nothing here enters a guarantee: the reference
+is the cost's; the rows keep the robots safe whatever it is.
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import Polytope
-from ..design import closest_point
-from .roadmap import Route, blocked
+from ..design import AgentParams, closest_point, hold_distance
+from ..scenario import Scenario
+from .roadmap import Route, blocked, plan_route, route_levels
 
 #: the stretch of each route (m, from the plans' ends) that :func:`meets` compares, and the pad on D_ij
 YIELD_WINDOW = 0.5
@@ -99,12 +103,27 @@ def crossing(mine: Route, s_i: float, other: Route, s_j: float, D: float) -> np.
         return None
     s = np.append(np.arange(s_i, mine.length, HUB_STEP), mine.length)
     pts = mine.points_at(s)
-    near = np.array([other.distance_to(p, s_j) for p in pts]) < D
+    near = _distances(pts, other, s_j) < D
     if not near.any():
         return None
     first = int(np.argmax(near))
     last = first + (int(np.argmin(near[first:])) - 1 if not near[first:].all() else len(near) - first - 1)
     return mine.at(0.5 * (s[first] + s[last]))
+
+
+def _distances(P: np.ndarray, route: Route, lo: float) -> np.ndarray:
+    """The distance of every point of P to the part of ``route`` from arc length lo on (vectorised
+    ``route.distance_to(p, lo)``)."""
+    lo = min(max(lo, 0.0), route.length)
+    V = np.vstack([route.at(lo), route.points[route.arc > lo + 1e-12]])
+    if len(V) == 1:
+        return np.linalg.norm(P - V[0], axis=1)
+    a, b = V[:-1], V[1:]
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    t = np.clip(np.einsum("mij,ij->mi", P[:, None, :] - a[None], ab) / L2, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(P[:, None, :] - closest, axis=2), axis=1)
 
 
 def find_hub(points: dict[str, np.ndarray], reach: float) -> tuple[np.ndarray, tuple[str, ...]] | None:
@@ -145,3 +164,58 @@ def roundabout(x: np.ndarray, goal: np.ndarray, centre: np.ndarray, radius: floa
     pts = np.vstack([x, ring, goal])
     keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
     return pts[keep]
+
+
+def team_hub(routes: list[Route], D: float) -> tuple[np.ndarray, tuple[int, ...]] | None:
+    """The team's roundabout, the same for every agent that computes it from the same routes (the routes planned
+    from the starts: every agent knows every start and goal): for each agent a in order, the crossings of its
+    route with every other (:func:`crossing`, hold distance D) grouped by :func:`find_hub`; the largest group
+    (ties: the first agent) with a in it. (centre, sorted agent indices) or None."""
+    best: tuple[int, np.ndarray, tuple[int, ...]] | None = None
+    for a, R_a in enumerate(routes):
+        points = {}
+        for b, R_b in enumerate(routes):
+            if b != a:
+                c = crossing(R_a, 0.0, R_b, 0.0, D)
+                if c is not None:
+                    points[f"{b:06d}"] = c
+        found = find_hub(points, D)
+        if found is None:
+            continue
+        centre, group = found
+        members = tuple(sorted({a, *(int(g) for g in group)}))
+        if best is None or len(members) > best[0]:
+            best = (len(members), centre, members)
+    return None if best is None else (best[1], best[2])
+
+
+#: team roundabouts by scenario (:func:`team_roundabout`): every agent of a process computes the same one
+_TEAM_HUBS: dict[tuple, tuple[np.ndarray, tuple[int, ...], float] | None] = {}
+
+
+def team_roundabout(scenario: Scenario, params: list[AgentParams]) -> tuple[np.ndarray, tuple[int, ...], float] | None:
+    """(centre, member indices, the largest D_ij of the team) of :func:`team_hub` on the routes planned from every
+    start with every agent's radii, or None; computed once per scenario and process."""
+    d_min = float(scenario.controller.d_min)
+    obstacles = [o.polytope for o in scenario.obstacles]
+    key = (
+        tuple((tuple(np.round(q.start[:2], 9)), tuple(np.round(q.goal, 9)), route_levels(q, d_min)) for q in params),
+        tuple(tuple(map(tuple, np.round(O.vertices, 9))) for O in obstacles),
+        tuple(scenario.workspace),
+        d_min,
+    )
+    if key not in _TEAM_HUBS:
+        routes = [
+            plan_route(
+                np.asarray(q.start[:2], float),
+                np.asarray(q.goal, float),
+                obstacles,
+                route_levels(q, d_min),
+                scenario.workspace,
+            )
+            for q in params
+        ]
+        D_max = max((hold_distance(a, b, d_min) for a in params for b in params if a.id != b.id), default=0.0)
+        found = None if len(params) < HUB_MIN or any(R is None for R in routes) else team_hub(routes, D_max)  # type: ignore[arg-type]
+        _TEAM_HUBS[key] = None if found is None else (found[0], found[1], D_max)
+    return _TEAM_HUBS[key]

@@ -35,8 +35,9 @@
   rule acts only on earlier neighbours;
 * **roundabouts**: when three or more routes cross at one place (:func:`drmpc.agents.meeting.find_hub`),
   the route goes counter-clockwise around it on the ring where all their hold points fit with a gap
-  (the ring turns as one; carrot lookahead ``HUB_LOOKAHEAD`` there). docs/formulation.md §9.1 has the
-  numbers.
+  (the ring turns as one; carrot lookahead ``HUB_LOOKAHEAD`` there; a stall there keeps the ring); in the
+  hold mode the team roundabout of the routes from every start is taken at the start
+  (:meth:`drmpc.agents.hubs.RoundaboutRules.team_hub`). docs/formulation.md §9.1 has the numbers.
 
 Nothing here enters a guarantee: the local problem's rows and the terminal ingredient keep the robots safe
 and the problems feasible whatever reference the cost tracks. Progress is measured, not proven.
@@ -53,15 +54,10 @@ from ..core import Polytope
 from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
+from .hubs import RoundaboutRules
 from .meeting import (
-    HUB_GAPS,
-    YIELD_PAD,
-    crossing,
-    find_hub,
     free_hold_point,
-    hub_radius,
     meets,
-    roundabout,
     yield_point,
 )
 from .progress import ProgressMonitor
@@ -166,7 +162,7 @@ class _Yield:
     until: int  # last step of the yield
 
 
-class Router:
+class Router(RoundaboutRules):
     """One agent's route, carrot, re-planning, right-hand rule and progress monitor."""
 
     def __init__(self, scenario: Scenario, params: list[AgentParams], index: int) -> None:
@@ -207,6 +203,7 @@ class Router:
         self.hub_checked = -(10**9)  # the step of the last hub search
         self.hubs = 0
         self.plan(np.asarray(p.start[:2], float), reason="start")
+        self.team_hub(params, scenario)
 
     # ---------------------------------------------------------------------------------------------- route
     def plan(self, x: np.ndarray, reason: str, discs: tuple[tuple[np.ndarray, float], ...] = ()) -> bool:
@@ -226,68 +223,6 @@ class Router:
     def free_hold(self, q: np.ndarray) -> bool:
         """q may be a hold point of this agent (hold box, R_obs from every obstacle)."""
         return free_hold_point(q, self.box, self.obstacles, self.R_obs)
-
-    def hub_route(
-        self, x: np.ndarray, centre: np.ndarray, radius: float, parked: tuple[tuple[np.ndarray, float], ...] = ()
-    ) -> bool:
-        """Take the roundabout about ``centre`` (:func:`drmpc.agents.meeting.roundabout`) from x, when every
-        corner of its ring may hold a hold point, keeps D + pad from every ``parked`` neighbour's plan end
-        (point, D_ij: a still neighbour on the ring would stop it turning) and every leg is in sight; True when
-        taken."""
-        pts = roundabout(x, self.goal, centre, radius)
-        ring = pts[1:-1]
-        if not all(self.free_hold(q) for q in ring):
-            return False
-        if any(float(np.linalg.norm(q - c)) < D + YIELD_PAD for q in ring for c, D in parked):
-            return False
-        polys = self.sight_polys(x)
-        if bool(np.any(blocked(pts[:-1], pts[1:], polys))):
-            return False
-        route = Route(points=pts, inflation=self.cfg.levels[0], level=0)
-        self.route = route
-        self.s_proj = self.s_carrot = 0.0
-        self.hub = (np.asarray(centre, float).copy(), float(radius), float(route.arc[-2]))
-        return True
-
-    def find_hub(
-        self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray], still: frozenset[str] = frozenset()
-    ) -> None:
-        """The roundabout rule (module docstring): every ``window`` steps, the crossings of the neighbours'
-        routes with this one's; a group of them within a hold distance of each other (3 agents or more) is a
-        hub, driven around counter-clockwise on the ring where they all fit, clear of the plan ends of the
-        ``still`` neighbours (ids)."""
-        if self.hub is not None or self.yielding is not None or t - self.hub_checked < self.cfg.window:
-            return
-        self.hub_checked = t
-        R = self.route
-        assert R is not None
-        points = {}
-        for jid, lj in leads.items():
-            if float(np.linalg.norm(lj - self.goal_of[jid])) <= self.cfg.goal_zone:
-                continue
-            got = self.other_route(jid, lj)
-            if got is None:
-                continue
-            c = crossing(R, s_lead, got[0], got[1], self.D[jid])
-            if c is not None:
-                points[jid] = c
-        if not points:
-            return
-        found = find_hub(points, max(self.D[j] for j in points))
-        if found is None:
-            return
-        centre, group = found
-        for gap in HUB_GAPS:
-            radius = hub_radius(len(group) + 1, max(self.D[j] for j in group), gap)
-            parked = tuple((leads[j], self.D[j]) for j in sorted(still) if j in leads)
-            if self.hub_route(x, centre, radius, parked):
-                break
-        else:
-            return
-        self.hubs += 1
-        self._event(
-            "hub", f"roundabout about {np.round(centre, 3).tolist()} radius {radius:.2f} m with {', '.join(group)}"
-        )
 
     def _event(self, kind: str, detail: str) -> None:
         self.events.append({"kind": kind, "detail": detail})
@@ -566,9 +501,10 @@ class Router:
             self.stalls += 1
             progress = f"progress {self.monitor.progress:.3f} m in {self.cfg.window} steps; "
             self.monitor.reset()
-            first = self.priority_ahead(x, ref, nbrs)
-            if first:
-                self._event("stall", progress + "keeps its way (priority over the neighbours ahead)")
+            first = self.hub is not None or self.priority_ahead(x, ref, nbrs)
+            if first:  # on a roundabout's ring the ring is the convention: a side step would break it
+                why = "keeps the ring" if self.hub is not None else "keeps its way (priority over the neighbours ahead)"
+                self._event("stall", progress + why)
                 self.last.update(mode="route", ref=ref.copy())
                 return ref
             q = self.side_waypoint(x, ref, polys)
