@@ -127,3 +127,20 @@ def test_step_limit_follows_the_stated_rule(name, gen, sizes):
     assert sc.steps == math.ceil((gen.LIMIT_FACTOR * path / gen.cruise(sizes) + gen.LIMIT_SLACK) / sc.dt - 1e-9)
     # the forced path is at least the straight trip of every robot
     assert path >= max(math.dist(a.start[:2], a.goal) for a in sc.agents) - 0.01
+
+
+def test_the_forest_keeps_a_clearing_for_the_roundabout_where_the_flows_cross(gen, sizes):
+    """Every straight start-goal line runs through the field's centre; no tree comes within the team ring's
+    radius + R_obs + CLEAR of it (the ring of :func:`drmpc.agents.meeting.hub_radius` fits there)."""
+    from drmpc.agents.meeting import HUB_GAPS, hub_radius
+
+    sc = load_scenario("forest")
+    x0, x1, y0, y1 = sc.workspace
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+    for a in sc.agents:  # the line from start to goal passes the centre
+        s, g = np.asarray(a.start[:2], float), np.asarray(a.goal, float)
+        u, v = g - s, centre - s
+        assert abs(u[0] * v[1] - u[1] * v[0]) / np.linalg.norm(u) < 1e-9
+    clearing = hub_radius(len(sc.agents), sizes["D"], HUB_GAPS[0]) + sizes["R_obs"] + gen.CLEAR
+    assert min(point_polygon_distance(centre, o.polytope) for o in sc.obstacles) >= clearing - 1e-9
+    assert len(sc.obstacles) >= 5
