@@ -9,17 +9,36 @@ Every scene uses dt = 0.2 s, N = 20 (a 4 s horizon), the default robot body (0.4
 (5 mm and 2 mrad per 0.6 s step, i.e. 1.67 mm and 0.67 mrad per 0.2 s step): the default's numbers per step at
 dt = 0.2 s would be three times the paper's disturbance per second.
 
-Sizes follow the hold-set terminal ingredient (issue #11): a robot holding at h occupies the disc of radius
-R_obs = beta + rho + m(N) + d_min around h (orientation free), and two hold points keep
-D_ij = 2 (beta + rho) + d_min + m(N) + s(N) apart. m(N), s(N), rho come from :mod:`drmpc.design` for these
-settings; beta is estimated with the hold rule (1.5 x the smallest kappa-invariant radius at the gain that
-minimises beta + s(N), conditions 2-3 passing). :func:`hold_sizes` prints them; the rules every scene obeys:
+Sizes come from the real design (issue #11), not an estimate: :func:`hold_sizes` builds a one-robot scene with
+these settings whose goal is beyond a horizon's reach (so ``terminal: auto`` takes the hold mode, as in every suite
+scene) and reads rho, m(N), s(N), beta and k_f from :func:`drmpc.design.derive_params` (what ``drmpc check``
+prints); every generated scene is checked to derive the same numbers (:func:`check_rules`). A robot holding at h
+occupies the disc of radius R_obs = beta + rho + m(N) + d_min around h (orientation free), and two hold points keep
+D_ij = 2 (beta + rho) + d_min + m(N) + s(N) apart (``--sizes`` prints them). The rules every scene obeys:
 
 * starts, and goals, pairwise at least ``SPACING`` x D_ij apart; every start and goal at least R_obs + 0.2 m
   (``CLEAR``) from every obstacle (so the stationary initial plan is feasible with room to spare);
 * a door or a corridor is one lane: wider than 2 R_obs + ``LANE_SLACK`` and narrower than 2 R_obs + D_ij (two
-  robots cannot hold side by side in it); a passing bay is wider than 2 R_obs + D_ij + ``LANE_SLACK``;
+  robots cannot hold side by side in it); a passing bay is wider than 2 R_obs + D_ij + ``LANE_SLACK``, and as long
+  as it is wide;
 * walls are obstacles 0.3-0.4 m thick that reach past the workspace, so no body slips around a wall end.
+
+Step limits (physically achievable, not tuned to a result): steps = ceil((``LIMIT_FACTOR`` x P / c +
+``LIMIT_SLACK``) / dt), with the cruise speed c = ``CRUISE`` x v_max (0.8 m/s: the speed the hold tail is designed
+for) and P the path the scene forces:
+
+* circles: in to the roundabout's ring (radius (D_ij + g) / (2 sin(pi/n)), g the first of
+  :data:`drmpc.agents.meeting.HUB_GAPS`, capped at the circle's radius), half its circumference, and out;
+* doorways: the trip plus one serial passage per robot after the first (they pass one at a time), a passage being
+  the wall's thickness + 2 D_ij (the next one's hold point keeps D_ij from the passer's on both sides);
+* corridor: the trip, the step into the bay and out (2 D_ij), and one serial passage of the bay (its length
+  + 2 D_ij: one robot waits in it while the other passes);
+* warehouse: the longest roadmap route (:func:`drmpc.agents.plan_route` with the router's growth radii); no
+  serial passages are counted there (no single lane every robot must share);
+* forest: the longer of that route and the roundabout trip about the centre where the flows cross (as the
+  circles: in to the ring, half round it, out).
+
+Each YAML's description states its step limit with the numbers.
 
 The forest is drawn from ``numpy.random.default_rng(FOREST_SEED)`` (rejection sampling, see :func:`forest`);
 :func:`forest` with other robot counts is the dense scaling family of ``benchmarks/run.py``.
@@ -36,16 +55,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from drmpc.agents import plan_route, route_levels
+from drmpc.agents.meeting import HUB_GAPS, hub_radius
 from drmpc.core import convex_hull, from_vertices, point_polygon_distance, polygon_distance
-from drmpc.design import (
-    agent_tubes,
-    announced_margins,
-    candidate_deviation,
-    compatibility,
-    compatibility_min,
-    contraction_at,
-    gain_grid,
-)
+from drmpc.design import derive_params, hold_distance, obstacle_clearance
 from drmpc.scenario import load_scenario
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "drmpc" / "scenario" / "builtin"
@@ -54,9 +67,13 @@ DISTURBANCE = {"position": 0.0016667, "heading": 0.00066667}  # the per-second r
 SPACING = 1.25  # starts (and goals) at least SPACING x D_ij apart
 CLEAR = 0.2  # starts and goals at least R_obs + CLEAR from every obstacle (half a lane's slack)
 LANE_SLACK = 0.4  # a lane is at least 2 R_obs + LANE_SLACK wide
-HOLD_FACTOR = 1.5  # hold-mode beta = HOLD_FACTOR x the smallest invariant radius (the hold rule)
+WALL = 0.4  # the doorway's wall thickness (m)
+CRUISE = 0.8  # cruise speed / v_max in the step-limit rule (the hold tail's design speed, design.hold HOLD_TAIL)
+LIMIT_FACTOR = 1.5  # step limit: LIMIT_FACTOR x the forced path / cruise speed ...
+LIMIT_SLACK = 10.0  # ... + LIMIT_SLACK seconds
 FOREST_SEED = 11
 FOREST_DENSITY = 0.1  # obstacles per m^2 of the obstacle band x in [3, 13]
+CLEARING_MAX = 0.4  # the forest's clearing (roundabout ring + R_obs + CLEAR) only when at most this x the band
 HEADER = "# generated by benchmarks/make_suite.py: edit the script and re-run it, not this file\n"
 NAMES = ("circle8", "circle16", "circle32", "doorway", "doorway4", "warehouse", "forest", "corridor")
 
@@ -65,61 +82,93 @@ NAMES = ("circle8", "circle16", "circle32", "doorway", "doorway4", "warehouse", 
 # sizes
 
 
-def hold_sizes(dt: float = DT, horizon: int = HORIZON, disturbance: dict[str, float] | None = None) -> dict[str, float]:
-    """rho, m(N), s(N), the estimated hold beta and gain, and R_obs and D_ij for the default body."""
-    sc = load_scenario(
-        {
-            "name": "sizes",
-            "dt": dt,
-            "horizon": horizon,
-            "disturbance": dict(disturbance or DISTURBANCE),
-            "agents": [{"id": "a", "start": [0, 0, 0], "goal": [1, 0]}],
-        }
-    )
-    a = agent_tubes(sc, "robust")[0]
-    d, _ = candidate_deviation(a)
-    best: tuple[float, float, float, float] | None = None
-    for k_f in gain_grid(dt):
-        b = d  # the smallest invariant radius: the fixed point of rho_kappa(b + d)(b + d) = b
-        for _ in range(500):
-            b = contraction_at(a, k_f, b, dt) * (b + d)
-        beta = min(HOLD_FACTOR * b, a.c_adm / k_f - d)
-        if beta <= 0 or contraction_at(a, k_f, beta, dt) * (beta + d) > beta:
-            continue
-        eps = compatibility(sc.controller.compatibility, compatibility_min(a, k_f, beta, dt))
-        s_N = float(announced_margins(a, eps)[-1])
-        if best is None or beta + s_N < best[0]:
-            best = (beta + s_N, beta, float(k_f), s_N)
-    assert best is not None, "no gain passes conditions 2-3"
-    _, beta, k_f, s_N = best
-    m_N, rho, d_min = float(a.m[-1]), float(a.rho), float(sc.controller.d_min)
+def _probe(dt: float, horizon: int, disturbance: dict[str, float] | None) -> dict:
+    """A one-robot scene with these settings whose goal is beyond one horizon's reach (so ``terminal: auto``
+    takes the hold mode, as in every suite scene) in open space."""
     return {
-        "rho": rho,
-        "m_N": m_N,
-        "s_N": s_N,
-        "beta": beta,
-        "k_f": k_f,
-        "d_min": d_min,
-        "R_obs": beta + rho + m_N + d_min,
-        "D": 2 * (beta + rho) + d_min + m_N + s_N,
+        "name": "sizes",
+        "dt": dt,
+        "horizon": horizon,
+        "disturbance": dict(disturbance or DISTURBANCE),
+        "workspace": [-20.0, 20.0, -20.0, 20.0],
+        "agents": [{"id": "a", "start": [0, 0, 0], "goal": [10, 0]}],
     }
+
+
+def design_sizes(scenario: Any) -> dict[str, float]:
+    """The hold-mode sizes of a scenario's first agent as :func:`drmpc.design.derive_params` derives them (what
+    ``drmpc check`` prints): rho, m(N), s(N), beta, k_f, d_min, R_obs and D_ij (the agent with itself)."""
+    params, _ = derive_params(scenario)
+    p = params[0]
+    d_min = float(scenario.controller.d_min)
+    return {
+        "rho": float(p.rho),
+        "m_N": float(p.m[-1]),
+        "s_N": float(p.s[-1]),
+        "beta": float(p.beta),
+        "k_f": float(p.k_f),
+        "d_min": d_min,
+        "v_max": float(p.v_max),
+        "R_obs": float(obstacle_clearance(p, d_min)),
+        "D": float(hold_distance(p, p, d_min)),
+    }
+
+
+def hold_sizes(dt: float = DT, horizon: int = HORIZON, disturbance: dict[str, float] | None = None) -> dict[str, float]:
+    """rho, m(N), s(N), beta, k_f, R_obs and D_ij of the real design (:func:`design_sizes` of a probe scene with
+    these settings and the default body; every generated scene is checked to derive the same numbers)."""
+    return design_sizes(load_scenario(_probe(dt, horizon, disturbance)))
 
 
 def _ceil(x: float, step: float = 0.1) -> float:
     return round(math.ceil(x / step - 1e-9) * step, 3)
 
 
-def _steps(distance: float) -> int:
-    """Step limit: 1.5 x the time at full speed plus 10 s (waiting at doors, detours)."""
-    return int(math.ceil((1.5 * distance + 10.0) / DT))
+def cruise(z: dict[str, float]) -> float:
+    """The cruise speed of the step-limit rule: ``CRUISE`` x v_max (the hold tail's design speed)."""
+    return CRUISE * z["v_max"]
+
+
+def _steps(path: float, z: dict[str, float]) -> int:
+    """The step limit of a scene whose forced path is ``path`` metres (the module docstring's rule):
+    ceil((``LIMIT_FACTOR`` x path / cruise + ``LIMIT_SLACK``) / dt)."""
+    return int(math.ceil((LIMIT_FACTOR * path / cruise(z) + LIMIT_SLACK) / DT - 1e-9))
+
+
+def _limit(path: float, how: str, z: dict[str, float]) -> str:
+    """The sentence of a description that states the step limit and where its forced path comes from."""
+    return (
+        f"Step limit {_steps(path, z)} = ceil(({LIMIT_FACTOR:g} x {path:.2f} m / {cruise(z):g} m/s + "
+        f"{LIMIT_SLACK:g} s) / dt): the forced path is {how}"
+    )
+
+
+def route_length(doc: dict) -> float:
+    """The longest roadmap route of a scene's robots (:func:`drmpc.agents.plan_route` from each start with the
+    router's growth radii, :func:`drmpc.agents.route_levels`)."""
+    sc = load_scenario(doc)
+    params, _ = derive_params(sc)
+    obstacles = [o.polytope for o in sc.obstacles]
+    out = 0.0
+    for p in params:
+        R = plan_route(
+            np.asarray(p.start[:2], float),
+            np.asarray(p.goal, float),
+            obstacles,
+            route_levels(p, sc.controller.d_min),
+            sc.workspace,
+        )
+        assert R is not None, (doc["name"], p.id, "no route")
+        out = max(out, float(R.length))
+    return out
 
 
 def _rule(z: dict[str, float]) -> str:
     return (
-        f"Sizes (hold-set terminal, dt {DT:g} s, N {HORIZON}): rho {z['rho']:.3f} m, m(N) {z['m_N']:.3f} m, "
-        f"s(N) {z['s_N']:.3f} m, hold beta ~ {z['beta']:.3f} m (estimate), so the hold disc radius "
-        f"R_obs = beta + rho + m(N) + d_min ~ {z['R_obs']:.3f} m and hold points D_ij = 2 (beta + rho) + d_min "
-        f"+ m(N) + s(N) ~ {z['D']:.3f} m apart; starts and goals >= {SPACING:g} D_ij apart and >= R_obs + "
+        f"Sizes (the design drmpc check derives: hold-set terminal, dt {DT:g} s, N {HORIZON}): rho {z['rho']:.3f} m, "
+        f"m(N) {z['m_N']:.3f} m, s(N) {z['s_N']:.3f} m, beta {z['beta']:.3f} m, so the hold disc radius "
+        f"R_obs = beta + rho + m(N) + d_min = {z['R_obs']:.3f} m and hold points D_ij = 2 (beta + rho) + d_min "
+        f"+ m(N) + s(N) = {z['D']:.3f} m apart; starts and goals >= {SPACING:g} D_ij apart and >= R_obs + "
         f"{CLEAR:g} m from obstacles"
     )
 
@@ -177,7 +226,14 @@ def circle(n: int, z: dict[str, float] | None = None) -> dict:
         f"cross at the centre; no obstacles). The radius is max(3 m, {SPACING:g} D_ij / (2 sin(pi/{n}))) so "
         f"neighbouring starts are {SPACING:g} D_ij apart. {_rule(z)}."
     )
-    return _doc(f"circle{n}", desc, _steps(2 * radius), [-w, w, -w, w], agents, [])
+    ring = min(radius, hub_radius(n, z["D"], HUB_GAPS[0]))
+    path = 2 * (radius - ring) + math.pi * ring
+    how = (
+        f"in to the roundabout's ring (radius (D_ij + {HUB_GAPS[0]:g}) / (2 sin(pi/{n})) = {ring:.2f} m, capped at the "
+        f"circle), half its circumference, and out: 2 ({radius:g} - {ring:.2f}) + pi {ring:.2f} m"
+    )
+    desc += f" {_limit(path, how, z)}."
+    return _doc(f"circle{n}", desc, _steps(path, z), [-w, w, -w, w], agents, [])
 
 
 def doorway(n: int, z: dict[str, float] | None = None) -> dict:
@@ -186,8 +242,8 @@ def doorway(n: int, z: dict[str, float] | None = None) -> dict:
     door, _ = _lane(z)
     X, H = 3.5, 4.0
     obstacles = [
-        _rect("wall_lo", -0.2, 0.2, -H - 1.0, -door / 2),
-        _rect("wall_hi", -0.2, 0.2, door / 2, H + 1.0),
+        _rect("wall_lo", -WALL / 2, WALL / 2, -H - 1.0, -door / 2),
+        _rect("wall_hi", -WALL / 2, WALL / 2, door / 2, H + 1.0),
     ]
     if n == 2:
         agents = [_agent("a1", -X, 0.0, 0.0, X, 0.0), _agent("a2", X, 0.0, math.pi, -X, 0.0)]
@@ -204,8 +260,14 @@ def doorway(n: int, z: dict[str, float] | None = None) -> dict:
         f"is one lane: 2 R_obs + {LANE_SLACK:g} m rounded up, below 2 R_obs + D_ij, so the robots must pass one "
         f"at a time. {_rule(z)}."
     )
-    dist = 2 * X
-    return _doc("doorway" if n == 2 else f"doorway{n}", desc, _steps(dist), [-5.0, 5.0, -H, H], agents, obstacles)
+    passage = WALL + 2 * z["D"]
+    path = 2 * X + (n - 1) * passage
+    how = (
+        f"the trip ({2 * X:g} m) plus {n - 1} serial passage(s) of the door (the robots pass one at a time; a "
+        f"passage is the wall's thickness + 2 D_ij = {passage:.2f} m)"
+    )
+    desc += f" {_limit(path, how, z)}."
+    return _doc("doorway" if n == 2 else f"doorway{n}", desc, _steps(path, z), [-5.0, 5.0, -H, H], agents, obstacles)
 
 
 def warehouse(z: dict[str, float] | None = None) -> dict:
@@ -237,17 +299,30 @@ def warehouse(z: dict[str, float] | None = None) -> dict:
         f"{lane:g} m: one lane each), docks left and right; eight robots with goals {min(far):.1f}-{max(far):.1f} m "
         f"away (beyond one horizon's reach, N dt v_max = {HORIZON * DT:g} m). {_rule(z)}."
     )
-    return _doc("warehouse", desc, _steps(max(far) * 1.3), [0.0, 20.0, 0.0, 12.0], agents, obstacles)
+    doc = _doc("warehouse", desc, 1, [0.0, 20.0, 0.0, 12.0], agents, obstacles)
+    path = route_length(doc)
+    doc["steps"] = _steps(path, z)
+    doc["description"] = (
+        desc + f" {_limit(path, 'the longest roadmap route (plan_route, the router growth radii)', z)}."
+    )
+    return doc
 
 
 def forest(n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = None, name: str | None = None) -> dict:
     """n robots crossing a field of seeded random convex obstacles: half start on the left edge, half on the
     right, each to the far side at the mirrored height (the flows cross).
 
-    Field: 16 m wide, max(10, 2.5 n / 2) m high; obstacles at FOREST_DENSITY = 0.1 per m^2 in x in [3, 13], each
-    the convex hull of 6 points at radius U(0.4, 1.0) m and angles U(0, 2 pi) around a centre drawn uniformly;
+    Field: 16 m wide, max(10, 2.5 n / 2) m high; obstacles at FOREST_DENSITY = 0.1 per m^2 of the band x in
+    [3, 13] outside the clearing, each the convex hull of 6 points at radius U(0.4, 1.0) m and angles U(0, 2 pi)
+    around a centre drawn uniformly;
     a draw is rejected when it comes within R_obs + CLEAR of a start or goal or within 2 R_obs + LANE_SLACK of
-    another obstacle (so every gap is passable); 20000 draws at most.
+    another obstacle (so every gap is passable), or inside the clearing; 20000 draws at most.
+
+    The clearing: every straight start-goal line runs through the field's centre, so the flows cross there, and
+    the crossing is resolved by a roundabout (docs/formulation.md §9.1) whose ring (radius (D_ij + g) /
+    (2 sin(pi/n)), :func:`drmpc.agents.meeting.hub_radius`) must be free of trees by R_obs + CLEAR. No tree
+    comes within that ring radius + R_obs + CLEAR of the centre, when that clearing fits the field
+    (radius <= ``CLEARING_MAX`` x min(band width, H)); otherwise (many robots) there is none.
     """
     z = z or hold_sizes()
     W, H = 16.0, max(10.0, 2.5 * n / 2)
@@ -257,8 +332,12 @@ def forest(n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = Non
     agents = [_agent(f"f{k}", 1.0, y, 0.0, W - 1.0, H - y) for k, y in enumerate(ys_l)]
     agents += [_agent(f"f{half + k}", W - 1.0, y, math.pi, 1.0, H - y) for k, y in enumerate(ys_r)]
     points = [np.array(a["start"][:2]) for a in agents] + [np.array(a["goal"]) for a in agents]
+    centre = np.array([W / 2, H / 2])
+    clearing = hub_radius(n, z["D"], HUB_GAPS[0]) + z["R_obs"] + CLEAR
+    clearing = clearing if clearing <= CLEARING_MAX * min(10.0, H) else 0.0
     rng = np.random.default_rng(seed)
-    target = int(round(FOREST_DENSITY * 10.0 * H))
+    # the density is per m^2 of the band outside the clearing (the clearing lies inside the band)
+    target = int(round(FOREST_DENSITY * (10.0 * H - math.pi * clearing**2)))
     polys: list[np.ndarray] = []
     draws = 0
     while len(polys) < target and draws < 20000:
@@ -266,10 +345,14 @@ def forest(n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = Non
         c = np.array([rng.uniform(3.0, 13.0), rng.uniform(0.0, H)])
         r = rng.uniform(0.4, 1.0, size=6)
         ang = rng.uniform(0.0, 2 * math.pi, size=6)
+        if clearing > 0 and float(np.linalg.norm(c - centre)) < clearing - 1.0:
+            continue  # every vertex within 1 m of c: inside the clearing (the test below, without the hull)
         V = convex_hull(np.round(c + np.c_[r * np.cos(ang), r * np.sin(ang)], 3))
         if len(V) < 3:
             continue
         P = from_vertices(V)
+        if clearing > 0 and point_polygon_distance(centre, P) < clearing:
+            continue
         if any(point_polygon_distance(p, P) < z["R_obs"] + CLEAR for p in points):
             continue
         if any(polygon_distance(P, Q) < 2 * z["R_obs"] + LANE_SLACK for Q in polys):
@@ -281,16 +364,38 @@ def forest(n: int = 8, seed: int = FOREST_SEED, z: dict[str, float] | None = Non
         f"Forest: {n} robots cross a {W:g} m x {H:g} m field of {len(polys)} random convex obstacles, drawn by "
         f"benchmarks/make_suite.py forest(n={n}, seed={seed}) with numpy.random.default_rng({seed}) "
         f"({draws} draws: hulls of 6 points at radius U(0.4, 1.0) m, rejected within R_obs + {CLEAR:g} m of a "
-        f"start or goal or 2 R_obs + {LANE_SLACK:g} m of another obstacle). {_rule(z)}."
+        f"start or goal or 2 R_obs + {LANE_SLACK:g} m of another obstacle"
+        + (
+            f", or within {clearing:.2f} m of the centre ({W / 2:g}, {H / 2:g}), where every straight line from start "
+            f"to goal crosses: a clearing for the roundabout's ring (radius (D_ij + {HUB_GAPS[0]:g}) / (2 sin(pi/{n})) "
+            f"+ R_obs + {CLEAR:g} m)"
+            if clearing > 0
+            else ""
+        )
+        + f"). {_rule(z)}."
     )
-    return _doc(name or ("forest" if n == 8 else f"forest{n}"), desc, _steps(far), [0.0, W, 0.0, H], agents, obstacles)
+    doc = _doc(name or ("forest" if n == 8 else f"forest{n}"), desc, 1, [0.0, W, 0.0, H], agents, obstacles)
+    route = max(far, route_length(doc))
+    ring = hub_radius(n, z["D"], HUB_GAPS[0])
+    out = max(math.dist(a["start"][:2], centre) for a in agents)
+    trip = 2 * max(out - ring, 0.0) + math.pi * ring  # in to the ring, half round it, out (as the circles)
+    path = max(route, trip)
+    how = (
+        f"the longer of the longest roadmap route (plan_route, the router growth radii: {route:.2f} m) and the "
+        f"roundabout trip about the centre (in to the ring of radius {ring:.2f} m, half round it, out: {trip:.2f} m)"
+    )
+    doc["steps"] = _steps(path, z)
+    doc["description"] = desc + f" {_limit(path, how, z)}."
+    return doc
 
 
 def corridor(z: dict[str, float] | None = None) -> dict:
-    """Two robots meet head-on in a one-lane corridor 14 m long with a passing bay in the middle."""
+    """Two robots meet head-on in a one-lane corridor 14 m long with a passing bay in the middle, as long as it
+    is wide (room to hold side by side, and to step in and out of it)."""
     z = z or hold_sizes()
     lane, bay = _lane(z)
-    L, b0, b1 = 14.0, 5.5, 8.5
+    L = 14.0
+    b0, b1 = round((L - bay) / 2, 3), round((L + bay) / 2, 3)
     lo, hi, top = -lane / 2, lane / 2, round(-lane / 2 + bay, 3)
     obstacles = [
         _rect("wall_s", -1.0, L + 1.0, round(lo - 0.4, 3), lo),
@@ -301,11 +406,17 @@ def corridor(z: dict[str, float] | None = None) -> dict:
     agents = [_agent("a1", 1.0, 0.0, 0.0, L - 1.0, 0.0), _agent("a2", L - 1.0, 0.0, math.pi, 1.0, 0.0)]
     desc = (
         f"Corridor: two robots meet head-on in a {L:g} m corridor {lane:g} m wide (one lane: 2 R_obs + "
-        f"{LANE_SLACK:g} m rounded up, below 2 R_obs + D_ij) with a passing bay {b1 - b0:g} m long in the middle "
-        f"where it is {bay:g} m wide (2 R_obs + D_ij + {LANE_SLACK:g} m rounded up: room to hold side by side). "
-        f"{_rule(z)}."
+        f"{LANE_SLACK:g} m rounded up, below 2 R_obs + D_ij) with a passing bay in the middle, {bay:g} m long and "
+        f"{bay:g} m wide (2 R_obs + D_ij + {LANE_SLACK:g} m rounded up: room to hold side by side). {_rule(z)}."
     )
-    return _doc("corridor", desc, _steps(L - 2.0), [0.0, L, lo, top], agents, obstacles)
+    passage = (b1 - b0) + 2 * z["D"]
+    path = (L - 2.0) + 2 * z["D"] + passage
+    how = (
+        f"the trip ({L - 2.0:g} m), the step into the bay and out (2 D_ij) and one serial passage of the bay "
+        f"(one robot waits in it while the other passes: its length + 2 D_ij = {passage:.2f} m)"
+    )
+    desc += f" {_limit(path, how, z)}."
+    return _doc("corridor", desc, _steps(path, z), [0.0, L, lo, top], agents, obstacles)
 
 
 def suite_docs() -> dict[str, dict]:
@@ -325,6 +436,8 @@ def suite_docs() -> dict[str, dict]:
 
 def check_rules(doc: dict, z: dict[str, float]) -> None:
     """Assert the spacing and clearance rules of the module docstring on a generated document."""
+    real = design_sizes(load_scenario(doc))
+    assert all(abs(real[k] - z[k]) <= 1e-9 for k in z), (doc["name"], "sizes differ from the scene's design", real)
     obstacles = [from_vertices(o["vertices"]) for o in doc.get("obstacles", [])]
     for key in ("start", "goal"):
         points = [np.asarray(a[key][:2], float) for a in doc["agents"]]
