@@ -422,7 +422,9 @@ def test_a_hung_agent_stops_its_robot_and_sigterm_writes_the_folder(spawn, tmp_p
     their own records merged), every event, and safe by the verdict (time-aligned too: H's late steps are compared
     with where the others were at that time) and by the independent geometry check."""
     hung, at, seconds = DRILLS[base].hang
-    steps = 30
+    # long enough that the SIGTERM, sent once the team is 3 steps past the hang, comes before the end even on an
+    # idle machine (in CI, idle, both swap cases once ran all 30 steps before it: two robots in lockstep are fast)
+    steps = 200
     out_dir, logs = tmp_path / "hang", tmp_path / "hang-logs"
     cmd = ["launch", scene(tmp_path, base), "--steps", str(steps), "--out", str(out_dir), "--no-figures"]
     cmd += ["--logs", str(logs), "--hang", f"{hung}:{at}:{seconds:g}", *mode_flags(mode)]
