@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import random
+import socket
+
 import numpy as np
 
 from drmpc.core import box
@@ -47,3 +50,25 @@ def make_scenario(**over: object) -> Scenario:
 def random_convex(rng: np.random.Generator, n: int = 8, scale: float = 1.0, center=(0.0, 0.0)) -> geo.Polytope:
     pts = rng.normal(size=(n, 2)) * scale + np.asarray(center)
     return geo.from_vertices(geo.convex_hull(pts))
+
+
+def free_port_block(n: int) -> int:
+    """A base port with base .. base + n - 1 all free on 127.0.0.1 now, for configs with consecutive ports
+    (``zenoh-config --base-port``): drawn below Linux's ephemeral range (32768-60999), so that no outgoing
+    connection of a concurrent test takes one of them (one free port plus its neighbours did collide in CI)."""
+    rng = random.Random()
+    for _ in range(500):
+        base = rng.randrange(20000, 32768 - n)
+        socks: list[socket.socket] = []
+        try:
+            for k in range(n):
+                sk = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                socks.append(sk)
+                sk.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for sk in socks:
+                sk.close()
+    raise RuntimeError(f"no block of {n} free ports found")

@@ -19,11 +19,11 @@ pytest.importorskip("cryptography")
 
 from rmw_listener import TS, RmwListener  # noqa: E402
 
+from builders import free_port_block  # noqa: E402
 from drmpc.cli import main  # noqa: E402
 from drmpc.exchange import MemoryHub  # noqa: E402
 from drmpc.ros import RosBridge, messages, wire  # noqa: E402
 from drmpc.run import AgentNode  # noqa: E402
-from drmpc.run.distributed.launch import free_ports  # noqa: E402
 from drmpc.scenario import load_scenario  # noqa: E402
 
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -31,7 +31,7 @@ POSE = "geometry_msgs/msg/PoseStamped"
 
 @pytest.mark.parametrize("rules", [True, False], ids=["with-access-rules", "control-without"])
 def test_ros_access_rules(tmp_path, rules):
-    base = free_ports(1)[0]
+    base = free_port_block(6)
     out = tmp_path / "cfg"
     assert main(["zenoh-config", "paper", "--tls", "--ros", "--out", str(out), "--base-port", str(base)]) == 0
     ros = out / "ros"

@@ -25,6 +25,7 @@ pytest.importorskip("rosbags", reason='needs the ros extra: pip install "drmpc[r
 
 from rmw_listener import TS, RmwListener, dds_name  # noqa: E402
 
+from builders import free_port_block  # noqa: E402
 from drmpc.cli import main  # noqa: E402
 from drmpc.log import read_plans_csv, read_trajectory_csv  # noqa: E402
 from drmpc.ros import messages, wire  # noqa: E402
@@ -51,7 +52,7 @@ def yaw(q) -> float:
 
 def test_launch_paper_ros_is_seen_by_an_rmw_zenoh_subscriber(tmp_path):
     cfg = tmp_path / "cfg"
-    base = free_ports(1)[0]  # the mesh on base..base+4, the ROS router on base+5
+    base = free_port_block(6)  # the mesh on base..base+4, the ROS router on base+5
     assert main(["zenoh-config", "paper", "--tls", "--ros", "--out", str(cfg), "--base-port", str(base)]) == 0
     router = zenoh.open(zenoh.Config.from_json5(json.dumps(read_json5(cfg / "ros" / "router.json5"))))
     ros = RmwListener(None, config=str(cfg / "ros" / "client.json5"))

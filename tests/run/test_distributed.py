@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
+from builders import free_port_block  # noqa: E402
 from drmpc.cli import main
 from drmpc.log import read_trajectory_csv
 from drmpc.run import run
@@ -174,9 +175,10 @@ def test_late_plans_use_grown_sets_and_the_team_resynchronises(spawn, tmp_path):
 @pytest.mark.slow
 def test_recorder_and_agents_started_separately_as_on_several_machines(spawn, tmp_path):
     """drmpc record + one drmpc agent per robot, each with its own generated (plain TCP) config."""
-    base = free_ports(1)[0]
     cfg = tmp_path / "cfg"
-    write_configs(load_scenario("paper").agent_ids, cfg, run_id="multi", base_port=base)
+    # every listening port checked free (consecutive ports from one free one collided with an ephemeral port in CI)
+    ids = load_scenario("paper").agent_ids
+    write_configs(ids, cfg, run_id="multi", ports=free_ports(len(ids) + 1))
     out = tmp_path / "rec"
     common = ["--steps", "4", "--run", "multi"]
     scenario = patient_paper(tmp_path)
@@ -216,10 +218,10 @@ def _json5(path: Path) -> dict:
 def test_access_control_refuses_an_agent_publishing_under_another_agents_key(tmp_path):
     """mTLS + ACL: the receivers drop what a2 publishes under a1's keys, whatever a2's own config says; a peer
     with a certificate from another CA cannot even connect; without the ACL the forgery would get through."""
-    base = free_ports(1)[0]
     ids = load_scenario("paper").agent_ids
-    write_configs(ids, tmp_path, run_id="acl", tls=True, base_port=base)
-    ep = {n: f"tls/127.0.0.1:{base + k}" for k, n in enumerate(["recorder", *ids])}
+    ports = free_ports(len(ids) + 1)  # every listening port checked free
+    write_configs(ids, tmp_path, run_id="acl", tls=True, ports=ports)
+    ep = {n: f"tls/127.0.0.1:{ports[k]}" for k, n in enumerate(["recorder", *ids])}
 
     def received(victim_cfg: dict, attacker_cfg: dict) -> tuple[list[str], set[str]]:
         got: list[str] = []
@@ -271,7 +273,7 @@ def test_access_control_refuses_an_agent_publishing_under_another_agents_key(tmp
 
 @pytest.mark.slow
 def test_launch_with_mutual_tls_and_access_control_reproduces_the_simulator(spawn, tmp_path):
-    base = free_ports(1)[0]
+    base = free_port_block(5)
     cfg = tmp_path / "tls"
     assert main(["zenoh-config", "paper", "--tls", "--out", str(cfg), "--run", "tlsrun", "--base-port", str(base)]) == 0
     code, out, summary = launch(
