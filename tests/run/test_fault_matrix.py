@@ -441,8 +441,16 @@ def test_a_hung_agent_stops_its_robot_and_sigterm_writes_the_folder(spawn, tmp_p
     assert s["meta"]["stopped_by"] == "signal or Ctrl-C"
     agents = s["meta"]["network"]["agents"]
     done = {a: v["completed_steps"] for a, v in agents.items()}
-    # the others went on past the hang; H recorded every step up to it (and, stopped, more until the SIGTERM)
-    assert all(at + 3 <= done[a] < steps for a in agents if a != hung) and done[hung] >= at, done
+    # the others went on past the hang; H recorded every step up to it (and, stopped, more until the SIGTERM).
+    # The SIGTERM stops the agents one after another, so the last one may first see all its neighbours go at once:
+    # it then stops its robot (the documented rule, an agent_stopped event past the hang) and records its stopped
+    # steps to the end (seen in CI: a2 stopped at step 7 and recorded all 200)
+    stopped_at = {e["agent"]: e["step"] for e in s["events"] if e["kind"] == "agent_stopped"}
+
+    def went_on(a: str) -> bool:
+        return at + 3 <= done[a] < steps or (done[a] == steps and stopped_at.get(a, -1) >= at + 3)
+
+    assert all(went_on(a) for a in agents if a != hung) and done[hung] >= at, (done, stopped_at)
     kinds = {(e["agent"], e["kind"]) for e in s["events"]}
     assert (hung, "drill_hang") in kinds
     silent = [e for e in s["events"] if e["kind"] == "late_plan" and e.get("neighbour") == hung and e["step"] > 0]
