@@ -72,3 +72,34 @@ def free_port_block(n: int) -> int:
             for sk in socks:
                 sk.close()
     raise RuntimeError(f"no block of {n} free ports found")
+
+
+#: two robots driving straight at each other under CAPF with every repulsion and consensus gain zero: nothing
+#: steers them apart, so they drive through each other to their goals (reached, but collided)
+HEAD_ON = {
+    "name": "headon",
+    "dt": 0.6,
+    "horizon": 8,
+    "steps": 14,
+    "workspace": [-3.0, 3.0, -2.0, 2.0],
+    "agents": [
+        {"id": "a1", "start": [-2.0, 0.0, 0.0], "goal": [2.0, 0.0]},
+        {"id": "a2", "start": [2.0, 0.0, 3.1416], "goal": [-2.0, 0.0]},
+    ],
+    "controller": {"capf": {"k_a": 1.0, "k_c": 0.0, "k_r": 0.0, "influence": 0.1, "swirl": 0.0}},
+}
+
+
+def team_after_step0(sc: Scenario):
+    """A started DistributedTeam of ``sc`` after its closed-loop step 0: (team, step-0 results, the states at
+    t = 1 without disturbance)."""
+    from drmpc.core import step_np
+    from drmpc.run import DistributedTeam
+
+    team = DistributedTeam(sc)
+    team.plan_initial()
+    team.start()
+    states = np.array([a.start_array for a in sc.agents])
+    r0 = team.step(0, states)
+    nxt = np.array([step_np(ag.model, states[i], r0[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
+    return team, r0, nxt

@@ -7,22 +7,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from builders import make_scenario
+from builders import make_scenario, team_after_step0
 from drmpc.agents import Agent, SolverPool
 from drmpc.core import step_np
 from drmpc.design import derive_params
-from drmpc.run import DistributedTeam
 
 
 def _team_after_step0():
     sc = make_scenario()
-    team = DistributedTeam(sc)
-    team.plan_initial()
-    team.start()
-    states = np.array([a.start_array for a in sc.agents])
-    r0 = team.step(0, states)
-    nxt = np.array([step_np(ag.model, states[i], r0[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
-    return sc, team, r0, nxt
+    return (sc, *team_after_step0(sc))
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from builders import team_after_step0
 from drmpc.agents import SolverPool
 from drmpc.agents.check import CHECK_TOL, accept_early, check_plan
-from drmpc.core import step_np
 from drmpc.design import derive_params
 from drmpc.report import check_iss, summarize
 from drmpc.run import DistributedTeam, run
@@ -23,12 +23,7 @@ from drmpc.solve import SolveResult
 def at_step1():
     """paper (acceleration limits on) after one closed-loop step; agent a1's inputs of step 1 and its optimum."""
     sc = dataclasses.replace(load_scenario("paper"), steps=3)
-    team = DistributedTeam(sc)
-    team.plan_initial()
-    team.start()
-    states = np.array([a.start_array for a in sc.agents])
-    r0 = team.step(0, states)
-    nxt = np.array([step_np(ag.model, states[i], r0[i].u, ag.p.ell, sc.dt) for i, ag in enumerate(team.agents)])
+    team, _, nxt = team_after_step0(sc)
     ag = team.agents[0]
     plans = {a.id: a.assumed_plan(1) for a in team.agents}
     measured = ag.unwrap(nxt[0])

@@ -7,6 +7,7 @@ import importlib.util
 import numpy as np
 import pytest
 
+from builders import HEAD_ON
 from drmpc.scenario import load_scenario
 from drmpc.studies import compare
 from drmpc.studies.compare import TABLE_COLUMNS, deadlocked_agents, path_lengths, table_markdown
@@ -77,18 +78,7 @@ def test_unsafe_runs_count_a_collision_seen_only_between_samples():
     # two robots driving straight at each other under CAPF with every repulsion gain zero: at 0.6 s samples
     # they jump past each other, so only the continuous-time verdict sees the collision; the table's unsafe
     # runs are that verdict, whatever the method
-    doc = {
-        "name": "headon",
-        "dt": 0.6,
-        "horizon": 8,
-        "steps": 14,
-        "workspace": [-3.0, 3.0, -2.0, 2.0],
-        "agents": [
-            {"id": "a1", "start": [-2.0, 0.0, 0.0], "goal": [2.0, 0.0]},
-            {"id": "a2", "start": [2.0, 0.0, 3.1416], "goal": [-2.0, 0.0]},
-        ],
-        "controller": {"capf": {"k_a": 1.0, "k_c": 0.0, "k_r": 0.0, "influence": 0.1, "swirl": 0.0}},
-    }
+    doc = HEAD_ON
     res = compare(load_scenario(doc), ["capf"], seeds=1, figures=False)
     (row,) = res.rows
     assert row["collision_instants"] == 0 and row["collisions_continuous"] > 0

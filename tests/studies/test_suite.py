@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from builders import HEAD_ON
 from drmpc.cli import main
 from drmpc.errors import ScenarioError
 from drmpc.scenario import load_scenario
@@ -21,21 +22,6 @@ from drmpc.studies import (
     suite_case,
     suite_scenarios,
 )
-
-# two robots driving straight at each other under CAPF with every repulsion and consensus gain zero: nothing
-# steers them apart, so they drive through each other to their goals (reached, but collided: no success)
-HEAD_ON = {
-    "name": "headon",
-    "dt": 0.6,
-    "horizon": 8,
-    "steps": 14,
-    "workspace": [-3.0, 3.0, -2.0, 2.0],
-    "agents": [
-        {"id": "a1", "start": [-2.0, 0.0, 0.0], "goal": [2.0, 0.0]},
-        {"id": "a2", "start": [2.0, 0.0, 3.1416], "goal": [-2.0, 0.0]},
-    ],
-    "controller": {"capf": {"k_a": 1.0, "k_c": 0.0, "k_r": 0.0, "influence": 0.1, "swirl": 0.0}},
-}
 
 
 def read_csv(path):
