@@ -17,6 +17,7 @@ import pytest
 
 from builders import ROBOT
 from drmpc.agents import Agent
+from drmpc.agents.schedule import CELL
 from drmpc.core import point_polygon_distance, polygon_distance, stagewise
 from drmpc.design import hold_box, hold_distance, obstacle_clearance, terminal_contraction
 from drmpc.report import summarize
@@ -32,7 +33,9 @@ from drmpc.scenario import (
 )
 
 
-def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="auto", route="off") -> Scenario:
+def _scene(
+    agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="auto", route="off", schedule="auto"
+) -> Scenario:
     return Scenario(
         name="hold-far",
         dt=0.2,
@@ -48,7 +51,7 @@ def _scene(agents, obstacles, steps, workspace=(-8.0, 8.0, -8.0, 8.0), mode="aut
         # no wall-clock budget: these runs assert feasibility (0 fallbacks), which must not depend on the load;
         # route: off unless a test asks (the meetings' rules resolve symmetric crossings, which without them
         # stall at hold-disc spacing, where IPOPT reaches its iteration limit: a safe fallback, not 0 of them)
-        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None, route=route),
+        controller=ControllerSpec(terminal=TerminalSpec(mode=mode), solve_budget=None, route=route, schedule=schedule),
     )
 
 
@@ -116,18 +119,32 @@ def _assert_hold_run(summary: dict, seen: list, ctrl) -> None:
     assert not bad, bad[:5]
 
 
-def test_two_robots_with_goals_12_m_away_hold_mode_safe_without_fallbacks(monkeypatch):
+@pytest.mark.parametrize("schedule", ["off", "auto"])
+def test_two_robots_with_goals_12_m_away_hold_mode_safe_without_fallbacks(monkeypatch, schedule):
     sc = _scene(
-        [("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (0.0, -6.0, 1.5708), (0.0, 6.0))], [PILLAR], steps=90, route="on"
+        [("a", (-6.0, 0.0, 0.0), (6.0, 0.0)), ("b", (0.0, -6.0, 1.5708), (0.0, 6.0))],
+        [PILLAR],
+        steps=90,
+        route="on",
+        schedule=schedule,
     )
     summary, seen, ctrl = _run_checked(sc, monkeypatch)
     _assert_hold_run(summary, seen, ctrl)
     # progress is measured, not proven: after 18 s a (first in the list) is within 1 m of its goal 12 m away
-    # (the tail runs at 0.8 v_max), b, which yielded to it at the crossing, has covered over 4 of its 12 m
+    # (the tail runs at 0.8 v_max), b, which gave way to it at the crossing, has covered over 4 of its 12 m
     a, b = ctrl.agents
     assert np.linalg.norm(a.Xhat[0, :2] - a.p.goal) < 1.0, a.Xhat[0]
     assert np.linalg.norm(b.Xhat[0, :2] - b.p.goal) < 8.0, b.Xhat[0]
-    assert b.router is not None and b.router.yields >= 1 and a.router is not None and a.router.yields == 0
+    assert a.router is not None and b.router is not None
+    if schedule == "off":  # the rules: b yields to a
+        assert b.router.yields >= 1 and a.router.yields == 0
+    else:  # the team schedule (no roundabout takes both): a first, b waits its turn, no rule acts
+        assert a.router.clock is not None and b.router.clock is not None
+        S = a.router.clock.schedule
+        first, later = (S.paths[k] for k in S.order)  # the one planned second gives way: it takes longer than
+        trip = [float(np.abs(P[-1] - P[0]).sum()) / CELL for P in (first, later)]  # a straight trip
+        assert len(first) - 1 <= np.ceil(trip[0]) + 1 and len(later) - 1 > np.ceil(trip[1]) + 1
+        assert a.router.yields == b.router.yields == 0
 
 
 def test_four_robot_crossing_with_far_goals_hold_mode_safe_without_fallbacks(monkeypatch):

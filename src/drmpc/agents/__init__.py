@@ -20,7 +20,8 @@ from .roadmap import (
     route_levels,
     shortest_path,
 )
-from .route import BIAS_MAX, ProgressMonitor, Router, RouteSettings, route_settings, routing_on
+from .route import BIAS_MAX, ProgressMonitor, Router, RouteSettings, route_settings, routing_on, uses_schedule
+from .schedule import ScheduleClock, TeamSchedule, plan_schedule, team_schedule
 from .slots import SLOT_SIZES, Key, SlotPlanner, SlotTable, assign, slot_count, slot_geometry, slot_sizes
 from .warm import SlotMemory, WarmStart, warm_from_tree, warm_to_tree
 
@@ -41,11 +42,13 @@ __all__ = [
     "RouteSettings",
     "Router",
     "SLOT_SIZES",
+    "ScheduleClock",
     "SlotMemory",
     "SlotPlanner",
     "SlotTable",
     "SolverPool",
     "TRIES",
+    "TeamSchedule",
     "WarmStart",
     "assign",
     "blocked",
@@ -59,6 +62,7 @@ __all__ = [
     "necessary_radius",
     "plan_and_report",
     "plan_route",
+    "plan_schedule",
     "ranked_guesses",
     "route_issues",
     "route_levels",
@@ -68,7 +72,9 @@ __all__ = [
     "slot_count",
     "slot_geometry",
     "slot_sizes",
+    "team_schedule",
     "track_path",
+    "uses_schedule",
     "visibility_path",
     "warm_from_tree",
     "warm_to_tree",

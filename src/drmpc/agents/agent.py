@@ -53,7 +53,7 @@ from ..scenario import Scenario, SolverSpec, neighbour_graph, solve_budget_secon
 from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
 from .check import PlanCheck, accept_early, check_plan
 from .guess import dual_guess
-from .route import Router, routing_on
+from .route import Router, routing_on, uses_schedule
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
 from .warm import SlotMemory, WarmStart
 
@@ -183,7 +183,8 @@ class Agent:
         self.D = {j: hold_distance(p, params[j], scenario.controller.d_min) for j in self.neighbours}
         self.warm = WarmStart()
         #: the point the cost tracks (:meth:`reference`); a route's carrot when routing is on (agents/route.py)
-        self.router = Router(scenario, params, index) if routing_on(scenario, p) else None
+        routed = routing_on(scenario, p) or uses_schedule(scenario, params) is not None
+        self.router = Router(scenario, params, index) if routed else None
         self.ref = p.goal
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:

@@ -58,10 +58,12 @@ from .hubs import RoundaboutRules
 from .meeting import (
     free_hold_point,
     meets,
+    team_roundabout,
     yield_point,
 )
 from .progress import ProgressMonitor
 from .roadmap import Route, blocked, grown_set, plan_route, route_levels
+from .schedule import ScheduleClock, TeamSchedule, team_schedule
 
 #: lookahead L as a fraction of the horizon's reach N delta s_bar
 LOOKAHEAD = 1.0
@@ -143,6 +145,24 @@ def routing_on(scenario: Scenario, p: AgentParams) -> bool:
     return not p.strict and bool(blocked(start, goal, [o.polytope for o in scenario.obstacles])[0])
 
 
+def uses_schedule(scenario: Scenario, params: list[AgentParams]) -> TeamSchedule | None:
+    """``controller.schedule``: the team schedule every agent of the team follows (:mod:`drmpc.agents.schedule`),
+    or None. ``auto``: when every agent is in the hold mode, routing is not ``off``, some agent routes
+    (:func:`routing_on`), the team roundabout (:func:`drmpc.agents.meeting.team_roundabout`) does not take every
+    agent (then the ring is the convention) and the search finds a schedule; ``on``: the same without the
+    roundabout test; ``off``: never."""
+    mode = scenario.controller.schedule
+    if mode == "off" or scenario.controller.route == "off" or len(params) < 2:
+        return None
+    if any(q.strict for q in params) or not any(routing_on(scenario, q) for q in params):
+        return None
+    if mode == "auto":
+        hub = team_roundabout(scenario, params)
+        if hub is not None and len(hub[1]) == len(params):  # every agent crosses at one place: the ring
+            return None
+    return team_schedule(scenario, params)
+
+
 @dataclass
 class _Neighbour:
     id: str
@@ -203,7 +223,18 @@ class Router(RoundaboutRules):
         self.hub_checked = -(10**9)  # the step of the last hub search
         self.hubs = 0
         self.plan(np.asarray(p.start[:2], float), reason="start")
-        self.team_hub(params, scenario)
+        #: the team schedule's clock (:mod:`drmpc.agents.schedule`); when set, it alone gives the reference
+        self.clock: ScheduleClock | None = None
+        schedule = uses_schedule(scenario, params)
+        if schedule is not None:
+            self.clock = ScheduleClock(schedule, index, [q.id for q in params], scenario.dt)
+            self._event(
+                "schedule",
+                f"team schedule: order {', '.join(params[k].id for k in schedule.order)}, "
+                f"makespan {schedule.makespan:.1f} s, own {schedule.step * (len(schedule.paths[index]) - 1):.1f} s",
+            )
+        else:
+            self.team_hub(params, scenario)
 
     # ---------------------------------------------------------------------------------------------- route
     def plan(self, x: np.ndarray, reason: str, discs: tuple[tuple[np.ndarray, float], ...] = ()) -> bool:
@@ -431,6 +462,12 @@ class Router(RoundaboutRules):
         # the plan's end leads in the hold mode: the route, the carrot's sight and the rules work from it
         x = robot if lead is None else np.asarray(lead, float)[:2]
         self.last = {"t": int(t)}
+        if self.clock is not None:
+            leads = {jid: np.asarray(pl.states, float)[-1, :2] for jid, pl in plans.items() if jid != self.id}
+            leads[self.id] = x
+            ref = self.clock.reference(leads)
+            self.last.update(mode="schedule", ref=ref.copy(), tau=self.clock.tau, team=self.clock.team_time())
+            return ref
         if self.route is None and not self.plan(x, reason="retry"):
             self.last["mode"] = "goal"
             return self.goal.copy()

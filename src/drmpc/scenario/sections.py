@@ -44,6 +44,7 @@ from .spec import (
     METHODS,
     MODELS,
     ROUTES,
+    SCHEDULES,
     TERMINAL_MODES,
     TUBES,
     AgentSpec,
@@ -414,6 +415,13 @@ def _route(value: object, path: str, context: object) -> str:
     return read_choice(value, path, ROUTES, "route mode")
 
 
+def _schedule(value: object, path: str, context: object) -> str:
+    """``controller.schedule``: auto, on or off (a bare on/off read as meant, as ``controller.route``)."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return read_choice(value, path, SCHEDULES, "schedule mode")
+
+
 _CONTROLLER = Section(
     ControllerSpec,
     (
@@ -429,6 +437,7 @@ _CONTROLLER = Section(
         Field.choice("model", MODELS, "prediction model"),
         Field.boolean("intersample"),
         Field("route", _route),
+        Field("schedule", _schedule),
         Field.section("solver", _SOLVER),
         Field.section("capf", _CAPF),
     ),

@@ -28,6 +28,8 @@ TERMINAL_MODES: tuple[str, ...] = ("auto", "strict", "hold")
 #: route guidance (``controller.route``), §9.1: auto = on for an agent whose goal is beyond the horizon's
 #: reach, or whose straight line to its goal an obstacle blocks when the terminal set is not the strict one
 ROUTES: tuple[str, ...] = ("auto", "on", "off")
+#: the team schedule (``controller.schedule``), §9.1: auto = in the hold mode with routing and no team roundabout
+SCHEDULES: tuple[str, ...] = ("auto", "on", "off")
 #: plant integrators (``plant.integrator``): the closed-form arc (default), the paper's Euler step, RK4
 INTEGRATORS: tuple[str, ...] = ("exact", "euler", "rk4")
 #: prediction models (``controller.model``): the closed-form arc (default) or the paper's Euler step, §1
@@ -241,6 +243,7 @@ class ControllerSpec:
     model: str = "exact"  # prediction model: "exact" (closed-form arc) or "euler" (the paper's), §1
     intersample: bool = True  # margins cover the motion between samples (sigma, §5); False: sampled instants only
     route: str = "auto"  # route guidance of the cost's reference (§9.1): "auto", "on" or "off"
+    schedule: str = "auto"  # the team schedule of the references (§9.1): "auto", "on" or "off"
     solver: SolverSpec = field(default_factory=SolverSpec)
     capf: CapfSpec = field(default_factory=CapfSpec)
 
@@ -407,6 +410,7 @@ def _controller_doc(c: ControllerSpec) -> dict[str, Any]:
         "model": c.model,
         "intersample": bool(c.intersample),
         "route": c.route,
+        "schedule": c.schedule,
         "solver": {
             "name": s.name,
             "tol": float(s.tol),
