@@ -10,10 +10,55 @@ from typing import Any
 
 import numpy as np
 
-from ..design import AgentParams
+from ..design import AgentParams, hold_box, obstacle_clearance
 from ..scenario import Scenario
-from .meeting import HUB_GAPS, YIELD_PAD, crossing, find_hub, hub_radius, roundabout, team_roundabout
-from .roadmap import Route, blocked, plan_route
+from .meeting import (
+    HUB_GAPS,
+    YIELD_PAD,
+    crossing,
+    find_hub,
+    free_hold_point,
+    hub_radius,
+    roundabout,
+    team_roundabout,
+)
+from .roadmap import Route, blocked, grown_set, plan_route
+
+#: corners of the whole ring the team roundabout is tested on
+RING_CORNERS = 36
+
+
+def team_ring(scenario: Scenario, params: list[AgentParams]) -> tuple[np.ndarray, float, tuple[int, ...]] | None:
+    """The team roundabout's ring (centre, radius, members) with the first gap of
+    :data:`~drmpc.agents.meeting.HUB_GAPS` whose whole ring (``RING_CORNERS`` corners) fits every member: each
+    corner may hold a hold point of every member (its hold box, R_obs from every obstacle) and every side is in
+    sight (obstacles grown by rho + d_min); None when there is no team roundabout or no ring fits. The same test
+    for every agent, so all agree."""
+    hub = team_roundabout(scenario, params)
+    if hub is None:
+        return None
+    centre, members, D_max = hub
+    d_min = float(scenario.controller.d_min)
+    obstacles = [o.polytope for o in scenario.obstacles]
+    a = np.arange(RING_CORNERS) * (2 * np.pi / RING_CORNERS)
+    for gap in HUB_GAPS:
+        radius = hub_radius(len(members), D_max, gap)
+        ring = centre + radius * np.column_stack([np.cos(a), np.sin(a)])
+        fits = True
+        for k in members:
+            q = params[k]
+            box, R = hold_box(q, scenario.workspace), obstacle_clearance(q, d_min)
+            polys = grown_set(
+                obstacles, float(q.rho) + d_min, (ring[0], np.asarray(q.goal, float)), scenario.workspace
+            )[0]
+            if not all(free_hold_point(c, box, obstacles, R) for c in ring) or bool(
+                np.any(blocked(ring, np.roll(ring, -1, axis=0), polys))
+            ):
+                fits = False
+                break
+        if fits:
+            return np.asarray(centre, float), float(radius), tuple(members)
+    return None
 
 
 class RoundaboutRules:
@@ -63,21 +108,16 @@ class RoundaboutRules:
         return not bool(np.any(blocked(ring[:-1], ring[1:], self.sight_polys(ring[0]))))
 
     def team_hub(self, params: list[AgentParams], scenario: Scenario) -> None:
-        """The team roundabout (:func:`drmpc.agents.meeting.team_roundabout`): a member takes its ring at the start
-        (the first gap whose ring fits, the same for every member; legs routed)."""
+        """The team roundabout (:func:`team_ring`): a member takes its ring at the start (the first gap whose
+        whole ring fits every member, the same for all; legs routed)."""
         if self.p.strict:  # the strict set: every goal within reach, the plans go round each other themselves
             return
-        hub = team_roundabout(scenario, params)
-        if hub is not None and self.index in hub[1]:
-            x = np.asarray(self.p.start[:2], float)
-            for gap in HUB_GAPS:
-                radius = hub_radius(len(hub[1]), hub[2], gap)
-                a = np.arange(36) * (2 * np.pi / 36)  # the whole ring: the same test for every member
-                if self.ring_fits(hub[0] + radius * np.column_stack([np.cos(a), np.sin(a)])):
-                    if self.hub_route(x, hub[0], radius):
-                        self.hubs += 1
-                        self._event("hub", f"team roundabout about {np.round(hub[0], 3).tolist()} r {radius:.2f} m")
-                    return
+        ring = team_ring(scenario, params)
+        if ring is not None and self.index in ring[2]:
+            centre, radius, _ = ring
+            if self.hub_route(np.asarray(self.p.start[:2], float), centre, radius):
+                self.hubs += 1
+                self._event("hub", f"team roundabout about {np.round(centre, 3).tolist()} r {radius:.2f} m")
 
     def find_hub(
         self, t: int, x: np.ndarray, s_lead: float, leads: dict[str, np.ndarray], still: frozenset[str] = frozenset()

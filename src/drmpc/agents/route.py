@@ -54,11 +54,10 @@ from ..core import Polytope
 from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..exchange import AssumedPlan
 from ..scenario import Scenario
-from .hubs import RoundaboutRules
+from .hubs import RoundaboutRules, team_ring
 from .meeting import (
     free_hold_point,
     meets,
-    team_roundabout,
     yield_point,
 )
 from .progress import ProgressMonitor
@@ -148,17 +147,17 @@ def routing_on(scenario: Scenario, p: AgentParams) -> bool:
 def uses_schedule(scenario: Scenario, params: list[AgentParams]) -> TeamSchedule | None:
     """``controller.schedule``: the team schedule every agent of the team follows (:mod:`drmpc.agents.schedule`),
     or None. ``auto``: when every agent is in the hold mode, routing is not ``off``, some agent routes
-    (:func:`routing_on`), the team roundabout (:func:`drmpc.agents.meeting.team_roundabout`) does not take every
-    agent (then the ring is the convention) and the search finds a schedule; ``on``: the same without the
-    roundabout test; ``off``: never."""
+    (:func:`routing_on`), the team roundabout's ring (:func:`drmpc.agents.hubs.team_ring`: one that fits every
+    member) does not take every agent (then the ring is the convention) and the search finds a schedule;
+    ``on``: the same without the roundabout test; ``off``: never."""
     mode = scenario.controller.schedule
     if mode == "off" or scenario.controller.route == "off" or len(params) < 2:
         return None
     if any(q.strict for q in params) or not any(routing_on(scenario, q) for q in params):
         return None
     if mode == "auto":
-        hub = team_roundabout(scenario, params)
-        if hub is not None and len(hub[1]) == len(params):  # every agent crosses at one place: the ring
+        ring = team_ring(scenario, params)
+        if ring is not None and len(ring[2]) == len(params):  # every agent crosses at one place: the ring
             return None
     return team_schedule(scenario, params)
 

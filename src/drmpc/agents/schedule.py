@@ -6,9 +6,9 @@ message (as the team roundabout).
 
 **Planning** (:func:`plan_schedule`). The workspace is cut into square cells of ``CELL`` metres; a cell is free
 for agent k when its centre is in k's hold box and at least R_obs_k - ``FREE_TOL`` from every obstacle (its start
-and goal cells always). Time runs in schedule steps of Delta = ``CELL`` / (``SPEED`` x the team's least s_bar); a
-step moves to one of the 4 neighbouring free cells along the axes or stays (so no place moves faster than
-``SPEED`` x s_bar in any direction).
+and goal cells always). Time runs in schedule steps of Delta = ``CELL`` / (``SPEED`` x the team's largest s_bar);
+a step moves to one of the 4 neighbouring free cells along the axes or stays; agent k moves only every
+ceil(s_bar_max / s_bar_k) steps (so no place moves faster than ``SPEED`` x its own s_bar in any direction).
 In priority order (changed only when an agent finds no schedule, below) agent k takes the
 earliest arrival at its goal, by a breadth-first search in space and time, that keeps its cell more than
 r_kj = D_kj + ``PAD`` from
@@ -22,8 +22,8 @@ and whose goal is free of the others from its arrival on. r_kj is at most 0.999 
 and of their goals (so the scene's own spacing is never a conflict). When agent k finds none: when a later
 agent's start alone blocks it, that agent is planned just before k; otherwise k moves one place up; the plan is
 then made again from there (at most ``RESTARTS`` x n times; an order seen before ends the search: no schedule).
-Three first orders are tried: the agent list, the longest trip first and the shortest first; the schedule with
-the least makespan (then the least sum of arrival times; then the first) is taken.
+The first orders tried are the agent list, the longest trip first, the shortest first and ``SHUFFLES`` fixed
+shuffles; the schedule with the least makespan (then the least sum of arrival times; then the first) is taken.
 
 **Execution** (:class:`ScheduleClock`). Agent i watches every agent's plan end (its announced last head point:
 in the hold mode the robot is where its plan ends a horizon later) and keeps each one's *progress* pi_j, the
@@ -66,6 +66,11 @@ WINDOW = SLACK + LEAD + 4
 #: schedule steps planned beyond the run's length; order changes at most RESTARTS x n
 EXTRA = 60
 RESTARTS = 2
+#: first orders tried besides the agent list, the longest trip first and the shortest first: SHUFFLES
+#: permutations drawn from numpy's default_rng(ORDER_SEED) (measured: 8 shuffles took warehouse's makespan from
+#: 36.2 to 35.4 s and found one for the forest without its clearing at 34.7 s instead of 39.7 s)
+SHUFFLES = 8
+ORDER_SEED = 0
 
 #: staying, and the 4 moves along the axes: a schedule's place then never moves faster than one cell per step in
 #: any direction (with diagonal moves, a detour sideways would cost no time, and a diagonal would ask for sqrt(2)
@@ -134,6 +139,20 @@ class _Grid:
         C = self.centres[sx, sy]
         return sx, sy, np.linalg.norm(C - q, axis=-1) < r
 
+    def stencil(self, r: float) -> np.ndarray:
+        """The cells whose centre is closer than r to a cell's centre, as a square mask about it."""
+        h = int(np.ceil(r / self.cell))
+        d = np.arange(-h, h + 1) * self.cell
+        return np.hypot(d[:, None], d[None, :]) < r
+
+    def stamp(self, A: np.ndarray, c: tuple[int, int], m: np.ndarray, h: int) -> None:
+        """A |= the stencil m (half width h) about cell c, clipped to the grid."""
+        i0, j0 = c[0] - h, c[1] - h
+        a0, b0 = max(0, i0), max(0, j0)
+        a1, b1 = min(self.nx, i0 + m.shape[0]), min(self.ny, j0 + m.shape[1])
+        if a1 > a0 and b1 > b0:
+            A[a0:a1, b0:b1] |= m[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0]
+
 
 def _shift(A: np.ndarray, dx: int, dy: int) -> np.ndarray:
     """A moved by (dx, dy) cells (what was at c is at c + (dx, dy)); zeros shifted in."""
@@ -160,10 +179,16 @@ def _move_masks(free: np.ndarray) -> list[np.ndarray]:
 
 
 def _earliest(
-    grid: _Grid, free: np.ndarray, occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+    grid: _Grid,
+    free: np.ndarray,
+    occ: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    every: int = 1,
 ) -> list[tuple[int, int]] | None:
     """The earliest arrival at ``goal`` from ``start`` through free cells not occupied at their time
-    (``occ[t]``), staying at the goal from then on; the cells per schedule time, or None."""
+    (``occ[t]``), staying at the goal from then on, moving only into steps t with t % every == 0 (a slower
+    robot); the cells per schedule time, or None."""
     T = occ.shape[0] - 1
     if occ[0][start]:
         return None
@@ -178,7 +203,7 @@ def _earliest(
     for t in range(1, T + 1):
         cur = reach[t - 1]
         nxt = np.zeros_like(cur)
-        for (dx, dy), m in zip(MOVES, masks, strict=True):
+        for (dx, dy), m in zip(MOVES if t % every == 0 else MOVES[:1], masks, strict=False):
             nxt |= _shift(cur & m, dx, dy)
         nxt &= ~occ[t]
         reach[t] = nxt
@@ -195,7 +220,7 @@ def _earliest(
     heading = (0, 0)
     for t in range(arrive, 0, -1):
         options = []
-        for dx, dy in MOVES:
+        for dx, dy in MOVES if t % every == 0 else MOVES[:1]:
             prev = (cur[0] - dx, cur[1] - dy)
             if not (0 <= prev[0] < grid.nx and 0 <= prev[1] < grid.ny) or not reach[t - 1][prev]:
                 continue
@@ -219,7 +244,9 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
         return None
     d_min = float(scenario.controller.d_min)
     grid = _Grid(scenario.workspace, CELL)
-    step = CELL / (SPEED * min(float(q.s_bar) for q in params))
+    fastest = max(float(q.s_bar) for q in params)
+    step = CELL / (SPEED * fastest)
+    every = [int(np.ceil(fastest / float(q.s_bar) - 1e-9)) for q in params]  # a slower robot moves every few steps
     T = int(np.ceil((horizon_s if horizon_s is not None else scenario.steps * scenario.dt) / step)) + EXTRA
     obstacles: list[Polytope] = [o.polytope for o in scenario.obstacles]
     pts = grid.centres.reshape(-1, 2)
@@ -247,23 +274,28 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             r, 0.999 * float(np.linalg.norm(starts[k] - starts[j])), 0.999 * float(np.linalg.norm(goals[k] - goals[j]))
         )
 
+    cache: dict[tuple, np.ndarray] = {}
+
+    def swept(j: int, r: float, P: list[tuple[int, int]]) -> np.ndarray:
+        """The cells within r of j's place at every schedule time within SLACK of each time (kept per path)."""
+        key = (j, r, tuple(P))
+        if key not in cache:
+            base = np.zeros((T + 1, grid.nx, grid.ny), dtype=bool)
+            m = grid.stencil(r)
+            h = m.shape[0] // 2
+            for t in range(T + 1):
+                grid.stamp(base[t], P[min(t, len(P) - 1)], m, h)
+            out = base.copy()
+            for s in range(1, SLACK + 1):  # SLACK-robust: j at any time within SLACK steps
+                out[: T + 1 - s] |= base[s:]
+                out[s:] |= base[: T + 1 - s]
+            cache[key] = out
+        return cache[key]
+
     def occupancy(k: int, before: list[int], after: list[int], paths: dict[int, list[tuple[int, int]]]) -> np.ndarray:
         occ = np.zeros((T + 1, grid.nx, grid.ny), dtype=bool)
         for j in before:
-            r = radius(k, j)
-            P = paths[j]
-            base = np.zeros_like(occ)
-            for t in range(T + 1):
-                c = P[min(t, len(P) - 1)]
-                sx, sy, m = grid.disc(grid.centres[c], r)
-                base[t, sx, sy] |= m
-            for s in range(-SLACK, SLACK + 1):  # SLACK-robust: j at any time within SLACK steps
-                if s < 0:
-                    occ[: T + 1 + s] |= base[-s:]
-                elif s > 0:
-                    occ[s:] |= base[: T + 1 - s]
-                else:
-                    occ |= base
+            occ |= swept(j, radius(k, j), paths[j])
         for j in after:  # its start until it can have left it: ceil(r / CELL) steps + 2 SLACK + 2
             r = radius(k, j)
             sx, sy, m = grid.disc(grid.centres[cells_s[j]], r)
@@ -281,7 +313,7 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             while pos < n:
                 k = order[pos]
                 occ = occupancy(k, order[:pos], order[pos + 1 :], paths)
-                got = _earliest(grid, free[k], occ, cells_s[k], cells_g[k])
+                got = _earliest(grid, free[k], occ, cells_s[k], cells_g[k], every[k])
                 if got is None:
                     failed = pos
                     break
@@ -292,10 +324,14 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             k = order[failed]
             later = order[failed + 1 :]
             blocker = None
-            if later and _earliest(grid, free[k], occupancy(k, order[:failed], [], paths), cells_s[k], cells_g[k]):
+
+            def alone(rest: list[int], k: int = k, failed: int = failed) -> bool:  # k finds one with these held
+                occ = occupancy(k, order[:failed], rest, paths)
+                return _earliest(grid, free[k], occ, cells_s[k], cells_g[k], every[k]) is not None
+
+            if later and alone([]):
                 for j in later:
-                    rest = [q for q in later if q != j]
-                    if _earliest(grid, free[k], occupancy(k, order[:failed], rest, paths), cells_s[k], cells_g[k]):
+                    if alone([q for q in later if q != j]):
                         blocker = j
                         break
             if blocker is not None:
@@ -313,10 +349,12 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
                 paths.pop(q, None)
         return None
 
-    # the orders tried: the agent list, the longest trip first, the shortest first; the least makespan wins (then
-    # the least sum of arrivals, then the first tried)
+    # the orders tried: the agent list, the longest trip first, the shortest first and SHUFFLES shuffles; the least
+    # makespan wins (then the least sum of arrivals, then the first tried)
     far = [float(np.linalg.norm(goals[k] - starts[k])) for k in range(n)]
     firsts = [list(range(n)), sorted(range(n), key=lambda k: (-far[k], k)), sorted(range(n), key=lambda k: (far[k], k))]
+    rng = np.random.default_rng(ORDER_SEED)  # a fixed seed: the same orders for every agent and every run
+    firsts += [[int(k) for k in rng.permutation(n)] for _ in range(SHUFFLES)]
     best: tuple[tuple[int, int], list[int], dict[int, list[tuple[int, int]]]] | None = None
     tried: set[tuple[int, ...]] = set()
     for first in firsts:
