@@ -129,10 +129,14 @@ def test_step_limit_follows_the_stated_rule(name, gen, sizes):
     assert path >= max(math.dist(a.start[:2], a.goal) for a in sc.agents) - 0.01
 
 
-def test_the_forest_keeps_a_clearing_for_the_roundabout_where_the_flows_cross(gen, sizes):
-    """Every straight start-goal line runs through the field's centre; no tree comes within the team ring's
-    radius + R_obs + CLEAR of it (the ring of :func:`drmpc.agents.meeting.hub_radius` fits there)."""
+def test_the_forest_has_no_clearing_where_the_flows_cross(gen, sizes):
+    """Every straight start-goal line runs through the field's centre, and trees stand there: no team ring fits
+    (drmpc.agents.hubs.team_ring), so the team schedule decides who passes where (the forest of session 5 had a
+    clearing for the ring, 6 trees instead of 10)."""
+    from drmpc.agents import uses_schedule
+    from drmpc.agents.hubs import team_ring
     from drmpc.agents.meeting import HUB_GAPS, hub_radius
+    from drmpc.design import derive_params
 
     sc = load_scenario("forest")
     x0, x1, y0, y1 = sc.workspace
@@ -141,6 +145,8 @@ def test_the_forest_keeps_a_clearing_for_the_roundabout_where_the_flows_cross(ge
         s, g = np.asarray(a.start[:2], float), np.asarray(a.goal, float)
         u, v = g - s, centre - s
         assert abs(u[0] * v[1] - u[1] * v[0]) / np.linalg.norm(u) < 1e-9
-    clearing = hub_radius(len(sc.agents), sizes["D"], HUB_GAPS[0]) + sizes["R_obs"] + gen.CLEAR
-    assert min(point_polygon_distance(centre, o.polytope) for o in sc.obstacles) >= clearing - 1e-9
-    assert len(sc.obstacles) >= 5
+    ring = hub_radius(len(sc.agents), sizes["D"], HUB_GAPS[0]) + sizes["R_obs"] + gen.CLEAR
+    assert min(point_polygon_distance(centre, o.polytope) for o in sc.obstacles) < ring
+    assert len(sc.obstacles) == 10
+    params, _ = derive_params(sc)
+    assert team_ring(sc, params) is None and uses_schedule(sc, params) is not None
