@@ -176,3 +176,25 @@ def test_schedule_field_is_read_and_checked():
     doc["controller"] = {"schedule": "sometimes"}
     with pytest.raises(ScenarioError, match="controller.schedule"):
         load_scenario(doc)
+
+
+def test_an_agent_off_its_schedule_is_not_waited_for(warehouse):
+    """An agent that left the schedule (a new goal) holds the team only AWAY_STEPS steps: then the clocks go on."""
+    from drmpc.agents.schedule import AWAY_STEPS
+
+    sc, params, S = warehouse
+    ids = [q.id for q in params]
+    clock = ScheduleClock(S, 0, ids, sc.dt)
+    gone = S.order[-1]
+    start = S.at(gone, 0.0)
+    away = start + np.array([0.0, 3.0]) if start[1] < 6 else start - np.array([0.0, 3.0])
+    taus = []
+    for step in range(AWAY_STEPS + 40):
+        leads = {q: S.at(i, clock.progress[i] + 1.0) for i, q in enumerate(ids) if i != gone}
+        leads[ids[gone]] = away
+        clock.reference(leads)
+        taus.append(clock.tau)
+        if step < AWAY_STEPS - 1:
+            assert not clock.left[gone]
+    assert clock.left[gone]
+    assert taus[-1] > taus[AWAY_STEPS] + 5  # the clock moves on without the agent that left

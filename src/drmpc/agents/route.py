@@ -250,6 +250,14 @@ class Router(RoundaboutRules):
         self.hub = None
         return True
 
+    def leave_schedule(self, why: str) -> None:
+        """Stop following the team schedule (a new goal: the schedule was planned to the old one); the rules give
+        the reference from now on. The others' clocks stop waiting for this agent once its plan end has been off
+        its schedule for a while (:meth:`drmpc.agents.schedule.ScheduleClock.observe`)."""
+        if self.clock is not None:
+            self.clock = None
+            self._event("schedule_left", why)
+
     def free_hold(self, q: np.ndarray) -> bool:
         """q may be a hold point of this agent (hold box, R_obs from every obstacle)."""
         return free_hold_point(q, self.box, self.obstacles, self.R_obs)

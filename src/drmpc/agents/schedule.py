@@ -31,7 +31,9 @@ schedule time of the point of j's schedule nearest to it (searched forward from 
 metres), or of the last step whose place is within ``ARRIVE`` of it, whichever is later; never backwards; a
 wait in the schedule is passed at once, its place being the same at every time of it. Its own clock runs at
 real time, tau_i += delta / Delta, but never past m + ``SLACK`` (m: the least progress
-of the agents not yet at the end of their schedules) nor past pi_i + ``LEAD``; its reference is its schedule at
+of the agents not yet at the end of their schedules, leaving out one whose plan end has been farther than
+``NEAR`` from its schedule for ``AWAY_STEPS`` steps in a row: it left it, e.g. for a new goal) nor past
+pi_i + ``LEAD``; its reference is its schedule at
 tau_i. Every plan end and every reference is then at a schedule time in [m, m + ``SLACK``], where the schedules
 keep every pair r_kj apart; the agent with the least progress always has its way clear.
 
@@ -60,6 +62,9 @@ PAD = 0.2
 FREE_TOL = 0.05
 #: progress counts within NEAR m of the schedule, searched over WINDOW steps ahead
 NEAR = 1.0
+#: an agent whose plan end is farther than NEAR from its schedule for AWAY_STEPS steps in a row has left it (a new
+#: goal): the clocks no longer wait for it
+AWAY_STEPS = 10
 #: a plan end within ARRIVE m of a step's place has reached that step
 ARRIVE = 0.15
 WINDOW = SLACK + LEAD + 4
@@ -421,6 +426,8 @@ class ScheduleClock:
         self.progress = np.zeros(len(ids))
         self.tau = 0.0
         self.ends = np.array([len(P) - 1 for P in schedule.paths], float)
+        self.away = np.zeros(len(ids), int)  # steps each plan end has been farther than NEAR from its schedule
+        self.left = np.zeros(len(ids), bool)  # agents off their schedules for AWAY_STEPS steps: not waited for
 
     def observe(self, j: int, lead: np.ndarray) -> None:
         """Agent j's plan end is at ``lead``: its progress moves to the schedule time of the nearest point of its
@@ -444,7 +451,11 @@ class ScheduleClock:
             return
         best = int(np.flatnonzero(dist <= dist.min() + 1e-9)[-1])
         if dist[best] > NEAR:
+            self.away[j] += 1
+            if self.away[j] >= AWAY_STEPS:  # off its schedule (a new goal, say): the team no longer waits for it
+                self.left[j] = True
             return
+        self.away[j] = 0
         got = k0 + best + float(u[best])
         at = np.flatnonzero(np.linalg.norm(P[k0 : hi + 1] - lead, axis=1) <= ARRIVE)
         if at.size:  # within ARRIVE of a step's place: that step is reached
@@ -455,7 +466,7 @@ class ScheduleClock:
 
     def team_time(self) -> float:
         """m: the least progress of the agents not yet at the end of their schedules (inf when none)."""
-        busy = self.progress < self.ends - 1e-9
+        busy = (self.progress < self.ends - 1e-9) & ~self.left
         return float(self.progress[busy].min()) if busy.any() else np.inf
 
     def reference(self, leads: dict[str, np.ndarray]) -> np.ndarray:

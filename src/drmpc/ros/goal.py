@@ -92,6 +92,7 @@ class GoalSteer:
         router = getattr(self.agent, "router", None)
         if router is None:
             return
+        router.leave_schedule("goal from ROS: the team schedule was planned to the old goal")
         router.goal = np.asarray(goal, float).copy()
         router.route = None
         router.plan(np.asarray(x, float)[:2], reason="goal from ROS")
