@@ -103,6 +103,33 @@ def test_check_prints_the_report(capsys):
     assert "PASS" in out and "HOLD" in out and "FAIL" not in out
 
 
+@pytest.mark.parametrize(
+    ("name", "says"),
+    [
+        ("warehouse", "navigation: team schedule (§9.1), priority "),
+        ("circle8", "navigation: team roundabout about (0.00, 0.00)"),
+        ("corridor", "navigation: route rules (§9.1"),
+    ],
+)
+def test_check_says_what_decides_who_goes_first_in_the_hold_mode(capsys, name, says):
+    main(["check", name, "--no-initial"])
+    out = capsys.readouterr().out
+    assert says in out, out
+
+
+def test_check_asks_for_more_steps_when_the_schedule_needs_them(tmp_path, capsys):
+    sc = load_scenario("warehouse")
+    f = tmp_path / "short.yaml"
+    builtin = Path(__file__).resolve().parents[2] / "src" / "drmpc" / "scenario" / "builtin" / "warehouse.yaml"
+    doc = yaml.safe_load(builtin.read_text())
+    doc["steps"] = 150
+    f.write_text(yaml.safe_dump(doc))
+    main(["check", str(f), "--no-initial"])
+    out = capsys.readouterr().out
+    assert "is shorter than it plus a horizon" in out and "raise steps" in out, out
+    assert sc.steps > 150
+
+
 def test_check_explains_a_failing_condition(tmp_path, capsys):
     doc = load_scenario("swap").to_dict()
     doc["plant"] = {"integrator": "rk4", "draw": "uniform", "scale": 1.0}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .agent import Agent, AgentStep, SolverPool
 from .guess import candidate_guesses, dual_guess, ranked_guesses, track_path, visibility_path
+from .hubs import RING_CORNERS, team_ring
 from .initial import ORDERS, PAIR_MARGIN, ROUNDS, TRIES, InitialPlan, JointProblem, initial_plan, plan_and_report
 from .roadmap import (
     MAX_TURN,
@@ -36,6 +37,7 @@ __all__ = [
     "ORDERS",
     "PAIR_MARGIN",
     "ProgressMonitor",
+    "RING_CORNERS",
     "ROUNDS",
     "Route",
     "RouteIssue",
@@ -72,6 +74,7 @@ __all__ = [
     "slot_count",
     "slot_geometry",
     "slot_sizes",
+    "team_ring",
     "team_schedule",
     "track_path",
     "uses_schedule",

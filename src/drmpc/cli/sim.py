@@ -143,6 +143,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             f"sigma = {p.sigma:.4g} m, m(N) = {p.m[-1]:.4g} m, s(N) = {p.s[-1]:.4g} m"
         )
     if any(p.mode == "hold" for p in ctrl.params):
+        print(f"  navigation: {navigation_line(sc, list(ctrl.params))}")
         print("  ISS region: not certified in the hold terminal mode (progress is measured, not proven)")
         return 0 if ctrl.report.all_pass else 1
     for reg in iss_regions(sc, [p for p in ctrl.params if not p.terminal_empty]):
@@ -151,6 +152,31 @@ def cmd_check(args: argparse.Namespace) -> int:
             f"V_inf = {reg.V_inf:.4g}; docs/theory.md)"
         )
     return 0 if ctrl.report.all_pass else 1
+
+
+def navigation_line(sc: Any, params: list[Any]) -> str:
+    """What decides who goes first where in the hold mode (docs/formulation.md §9.1): the team schedule, the team
+    roundabout, or the rules; with the schedule's makespan against the run's length."""
+    from ..agents import routing_on, team_ring, uses_schedule
+
+    if not any(routing_on(sc, p) for p in params) and sc.controller.schedule != "on":
+        return "no routing (every goal within reach in sight): the goals are the references"
+    schedule = uses_schedule(sc, params)
+    if schedule is not None:
+        order = ", ".join(params[k].id for k in schedule.order)
+        line = f"team schedule (§9.1), priority {order}, planned makespan {schedule.makespan:.1f} s"
+        run = sc.steps * sc.dt
+        if schedule.makespan + sc.horizon * sc.dt > run:
+            line += (
+                f"; the run ({sc.steps} steps, {run:g} s) is shorter than it plus a horizon "
+                f"({schedule.makespan + sc.horizon * sc.dt:.1f} s): raise steps to reach every goal"
+            )
+        return line
+    ring = team_ring(sc, params)
+    if ring is not None and len(ring[2]) == len(params):
+        return f"team roundabout about ({ring[0][0]:.2f}, {ring[0][1]:.2f}), radius {ring[1]:.2f} m (every robot)"
+    why = "controller.schedule: off" if sc.controller.schedule == "off" else "the schedule search found none"
+    return f"route rules (§9.1: yielding, right-hand rule, roundabouts found on the way; {why})"
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
