@@ -198,3 +198,25 @@ def test_an_agent_off_its_schedule_is_not_waited_for(warehouse):
             assert not clock.left[gone]
     assert clock.left[gone]
     assert taus[-1] > taus[AWAY_STEPS] + 5  # the clock moves on without the agent that left
+
+
+@pytest.mark.parametrize("name", ["corridor", "lcorridor_wide"])
+def test_meetings_in_a_lane_need_the_keep_right_search_and_it_keeps_every_promise(name):
+    """A corridor with a bay, an L corridor 4 m wide: with the earliest paths (both down the middle) no order
+    leaves the other robot room; keeping right, with the first one held at its start a while, does."""
+    from pathlib import Path
+
+    import drmpc.agents.schedule as schedule
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "outsider" / f"{name}.yaml"
+    sc = load_scenario(name if name == "corridor" else path)
+    params, _ = derive_params(sc)
+    S = plan_schedule(sc, params)
+    assert S is not None and S.makespan < sc.steps * sc.dt
+    _check(sc, params, S)
+    plain = schedule.RIGHT_COST
+    try:  # the keep-right passes switched off (no cost, no delays): no schedule
+        schedule.RIGHT_COST, schedule.DELAYS = 0.0, ()
+        assert plan_schedule(sc, params) is None
+    finally:
+        schedule.RIGHT_COST, schedule.DELAYS = plain, (10, 20, 40)

@@ -17,6 +17,7 @@ from drmpc.core import geometry as geo
 from drmpc.log import read_trajectory_csv
 from drmpc.scenario import builtin_scenarios, load_scenario
 
+OUTSIDER = Path(__file__).resolve().parents[2] / "benchmarks" / "outsider"
 FILES = [
     "scenario.yaml",
     "trajectory.csv",
@@ -108,7 +109,8 @@ def test_check_prints_the_report(capsys):
     [
         ("warehouse", "navigation: team schedule (§9.1), priority "),
         ("circle8", "navigation: team roundabout about (0.00, 0.00)"),
-        ("corridor", "navigation: route rules (§9.1"),
+        ("corridor", "navigation: team schedule (§9.1)"),
+        (str(OUTSIDER / "doorway2.yaml"), "navigation: route rules"),
     ],
 )
 def test_check_says_what_decides_who_goes_first_in_the_hold_mode(capsys, name, says):

@@ -50,6 +50,8 @@ import numpy as np
 from ..core import Polytope
 from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..scenario import Scenario
+from .roadmap import plan_route, route_levels
+from .spacetime import Grid, cheapest, earliest, left_of, polygon_distances
 
 #: cell size (m), the schedule's speed (one cell per step at SPEED x the least s_bar)
 CELL = 0.2
@@ -76,11 +78,13 @@ RESTARTS = 2
 #: 36.2 to 35.4 s and found one for the forest without its clearing at 34.7 s instead of 39.7 s)
 SHUFFLES = 8
 ORDER_SEED = 0
-
-#: staying, and the 4 moves along the axes: a schedule's place then never moves faster than one cell per step in
-#: any direction (with diagonal moves, a detour sideways would cost no time, and a diagonal would ask for sqrt(2)
-#: times the speed: measured, the robots fell behind their schedules and the team with them)
-MOVES = ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))
+#: the keep-right search (only when no order gives a schedule): every step costs 1, plus RIGHT_COST per metre a
+#: cell lies left of the agent's route (capped at RIGHT_CAP m either side), arriving at most RIGHT_WAIT steps after
+#: the earliest arrival; so two agents meeting in a corridor or a bay each keep to their right
+RIGHT_COST = 0.5
+RIGHT_CAP = 2.0
+#: the keep-right search may also hold an earlier-planned agent at its start for these many steps
+DELAYS = (10, 20, 40)
 
 
 @dataclass(frozen=True)
@@ -105,141 +109,6 @@ class TeamSchedule:
         return (1.0 - u) * P[k] + u * P[k + 1]
 
 
-def polygon_distances(points: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Distances of many points ``(M, 2)`` to the convex polygon with vertices ``V`` (0 inside)."""
-    a, b = V, np.roll(V, -1, axis=0)
-    ab = b - a
-    d = points[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("mej,ej->me", d, ab) / np.maximum(np.einsum("ej,ej->e", ab, ab), 1e-300), 0.0, 1.0)
-    dist = np.linalg.norm(d - t[..., None] * ab[None, :, :], axis=2).min(axis=1)
-    cross = ab[None, :, 0] * d[..., 1] - ab[None, :, 1] * d[..., 0]
-    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
-    return np.where(inside, 0.0, dist)
-
-
-class _Grid:
-    """The cells of a workspace: centres ``(nx, ny, 2)`` and index lookup."""
-
-    def __init__(self, workspace: tuple[float, float, float, float], cell: float) -> None:
-        x0, x1, y0, y1 = (float(v) for v in workspace)
-        self.x0, self.y0, self.cell = x0, y0, cell
-        self.nx = max(1, int(np.floor((x1 - x0) / cell + 1e-9)))
-        self.ny = max(1, int(np.floor((y1 - y0) / cell + 1e-9)))
-        xs = x0 + cell * (0.5 + np.arange(self.nx))
-        ys = y0 + cell * (0.5 + np.arange(self.ny))
-        self.centres = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
-
-    def index(self, q: np.ndarray) -> tuple[int, int]:
-        ix = int(np.clip(np.floor((q[0] - self.x0) / self.cell), 0, self.nx - 1))
-        iy = int(np.clip(np.floor((q[1] - self.y0) / self.cell), 0, self.ny - 1))
-        return ix, iy
-
-    def disc(self, q: np.ndarray, r: float) -> tuple[slice, slice, np.ndarray]:
-        """The cells whose centre is closer than r to q: (x slice, y slice, mask of that window)."""
-        i0 = max(0, int(np.floor((q[0] - r - self.x0) / self.cell)))
-        i1 = min(self.nx, int(np.ceil((q[0] + r - self.x0) / self.cell)) + 1)
-        j0 = max(0, int(np.floor((q[1] - r - self.y0) / self.cell)))
-        j1 = min(self.ny, int(np.ceil((q[1] + r - self.y0) / self.cell)) + 1)
-        sx, sy = slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
-        C = self.centres[sx, sy]
-        return sx, sy, np.linalg.norm(C - q, axis=-1) < r
-
-    def stencil(self, r: float) -> np.ndarray:
-        """The cells whose centre is closer than r to a cell's centre, as a square mask about it."""
-        h = int(np.ceil(r / self.cell))
-        d = np.arange(-h, h + 1) * self.cell
-        return np.hypot(d[:, None], d[None, :]) < r
-
-    def stamp(self, A: np.ndarray, c: tuple[int, int], m: np.ndarray, h: int) -> None:
-        """A |= the stencil m (half width h) about cell c, clipped to the grid."""
-        i0, j0 = c[0] - h, c[1] - h
-        a0, b0 = max(0, i0), max(0, j0)
-        a1, b1 = min(self.nx, i0 + m.shape[0]), min(self.ny, j0 + m.shape[1])
-        if a1 > a0 and b1 > b0:
-            A[a0:a1, b0:b1] |= m[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0]
-
-
-def _shift(A: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """A moved by (dx, dy) cells (what was at c is at c + (dx, dy)); zeros shifted in."""
-    out = np.zeros_like(A)
-    nx, ny = A.shape
-    xs_src = slice(max(0, -dx), nx - max(0, dx))
-    xs_dst = slice(max(0, dx), nx - max(0, -dx))
-    ys_src = slice(max(0, -dy), ny - max(0, dy))
-    ys_dst = slice(max(0, dy), ny - max(0, -dy))
-    out[xs_dst, ys_dst] = A[xs_src, ys_src]
-    return out
-
-
-def _move_masks(free: np.ndarray) -> list[np.ndarray]:
-    """For each move, the cells it may start from (both ends free; a diagonal, were there one, also both cells
-    beside it)."""
-    masks = []
-    for dx, dy in MOVES:
-        m = free & _shift(free, -dx, -dy)  # free here and at c + (dx, dy)
-        if dx != 0 and dy != 0:
-            m &= _shift(free, -dx, 0) & _shift(free, 0, -dy)
-        masks.append(m)
-    return masks
-
-
-def _earliest(
-    grid: _Grid,
-    free: np.ndarray,
-    occ: np.ndarray,
-    start: tuple[int, int],
-    goal: tuple[int, int],
-    every: int = 1,
-) -> list[tuple[int, int]] | None:
-    """The earliest arrival at ``goal`` from ``start`` through free cells not occupied at their time
-    (``occ[t]``), staying at the goal from then on, moving only into steps t with t % every == 0 (a slower
-    robot); the cells per schedule time, or None."""
-    T = occ.shape[0] - 1
-    if occ[0][start]:
-        return None
-    after = occ[:, goal[0], goal[1]]
-    last_busy = int(np.nonzero(after)[0].max()) if after.any() else -1
-    if last_busy >= T:
-        return None
-    masks = _move_masks(free)
-    reach = np.zeros(occ.shape, dtype=bool)
-    reach[0][start] = True
-    arrive = None
-    for t in range(1, T + 1):
-        cur = reach[t - 1]
-        nxt = np.zeros_like(cur)
-        for (dx, dy), m in zip(MOVES if t % every == 0 else MOVES[:1], masks, strict=False):
-            nxt |= _shift(cur & m, dx, dy)
-        nxt &= ~occ[t]
-        reach[t] = nxt
-        if t > last_busy and nxt[goal]:
-            arrive = t
-            break
-        if not nxt.any():
-            return None
-    if arrive is None:
-        return None
-    # back from the goal: a predecessor reached at t - 1; staying first, then the move that keeps direction
-    path = [goal]
-    cur = goal
-    heading = (0, 0)
-    for t in range(arrive, 0, -1):
-        options = []
-        for dx, dy in MOVES if t % every == 0 else MOVES[:1]:
-            prev = (cur[0] - dx, cur[1] - dy)
-            if not (0 <= prev[0] < grid.nx and 0 <= prev[1] < grid.ny) or not reach[t - 1][prev]:
-                continue
-            if not masks[MOVES.index((dx, dy))][prev]:
-                continue
-            options.append(((0 if (dx, dy) == heading else 1, abs(dx) + abs(dy)), prev, (dx, dy)))
-        assert options, "a reached cell has a reached predecessor"
-        options.sort(key=lambda o: o[0])
-        _, cur, heading = options[0]
-        path.append(cur)
-    path.reverse()
-    return path
-
-
 def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: float | None = None) -> TeamSchedule | None:
     """The team schedule of the module docstring (every agent's start and goal, radii and hold distances), or
     None when the search finds none within the run's length (``horizon_s``, default ``scenario.steps`` x dt)
@@ -248,7 +117,7 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
     if n == 0:
         return None
     d_min = float(scenario.controller.d_min)
-    grid = _Grid(scenario.workspace, CELL)
+    grid = Grid(scenario.workspace, CELL)
     fastest = max(float(q.s_bar) for q in params)
     step = CELL / (SPEED * fastest)
     every = [int(np.ceil(fastest / float(q.s_bar) - 1e-9)) for q in params]  # a slower robot moves every few steps
@@ -307,8 +176,52 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             occ[: min(T, int(np.ceil(r / CELL)) + 2 * SLACK + 2) + 1, sx, sy] |= m
         return occ
 
+    find = [None]  # the search in use: earliest, or the keep-right one (a cost field per agent)
+
+    release = [0] * n  # keep-right search: the step before which each agent stays at its start
+    allow = [False]  # delays allowed (the last pass)
+
+    def path_of(k: int, occ: np.ndarray) -> list[tuple[int, int]] | None:
+        if find[0] is None:
+            return earliest(grid, free[k], occ, cells_s[k], cells_g[k], every[k])
+        return cheapest(grid, free[k], occ, cells_s[k], cells_g[k], every[k], find[0][k], release[k])
+
+    def delayed(order: list[int], failed: int, paths: dict[int, list[tuple[int, int]]]) -> bool:
+        """Keep-right search: let an agent planned before the failed one leave its start later (``DELAYS``
+        steps, the nearest in order first) so that the failed one finds a schedule; True (paths replanned)."""
+        for a in range(failed - 1, -1, -1):
+            j = order[a]
+            for d in DELAYS:
+                if d <= release[j]:
+                    continue
+                old, saved = release[j], {q: paths[q] for q in order[a:failed]}
+                release[j] = d
+                for b in range(a, failed + 1):
+                    q = order[b]
+                    got = path_of(q, occupancy(q, order[:b], order[b + 1 :], paths))
+                    if got is None:
+                        break
+                    paths[q] = got
+                else:
+                    return True
+                release[j] = old
+                paths.update(saved)
+                paths.pop(order[failed], None)
+        return False
+
+    def right_costs() -> list[np.ndarray]:
+        """Per agent: RIGHT_COST per metre left of its route (the roadmap's, else the straight line), >= 0."""
+        out = []
+        for k, q in enumerate(params):
+            route = plan_route(starts[k], goals[k], obstacles, route_levels(q, d_min), scenario.workspace)
+            line = route.points if route is not None else np.array([starts[k], goals[k]])
+            left = np.clip(left_of(pts, line), -RIGHT_CAP, RIGHT_CAP).reshape(grid.nx, grid.ny)
+            out.append(RIGHT_COST * (left + RIGHT_CAP))
+        return out
+
     def search(first: list[int]) -> tuple[list[int], dict[int, list[tuple[int, int]]]] | None:
         order = list(first)
+        release[:] = [0] * n
         paths: dict[int, list[tuple[int, int]]] = {}
         seen: set[tuple[int, ...]] = set()
         pos = 0
@@ -317,8 +230,9 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             failed = None
             while pos < n:
                 k = order[pos]
-                occ = occupancy(k, order[:pos], order[pos + 1 :], paths)
-                got = _earliest(grid, free[k], occ, cells_s[k], cells_g[k], every[k])
+                got = path_of(k, occupancy(k, order[:pos], order[pos + 1 :], paths))
+                if got is None and allow[0] and delayed(order, pos, paths):
+                    got = paths[k]
                 if got is None:
                     failed = pos
                     break
@@ -331,8 +245,7 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
             blocker = None
 
             def alone(rest: list[int], k: int = k, failed: int = failed) -> bool:  # k finds one with these held
-                occ = occupancy(k, order[:failed], rest, paths)
-                return _earliest(grid, free[k], occ, cells_s[k], cells_g[k], every[k]) is not None
+                return path_of(k, occupancy(k, order[:failed], rest, paths)) is not None
 
             if later and alone([]):
                 for j in later:
@@ -361,17 +274,23 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
     rng = np.random.default_rng(ORDER_SEED)  # a fixed seed: the same orders for every agent and every run
     firsts += [[int(k) for k in rng.permutation(n)] for _ in range(SHUFFLES)]
     best: tuple[tuple[int, int], list[int], dict[int, list[tuple[int, int]]]] | None = None
-    tried: set[tuple[int, ...]] = set()
-    for first in firsts:
-        if tuple(first) in tried:
-            continue
-        tried.add(tuple(first))
-        found = search(first)
-        if found is None:
-            continue
-        score = (max(len(P) for P in found[1].values()), sum(len(P) for P in found[1].values()))
-        if best is None or score < best[0]:
-            best = (score, found[0], found[1])
+    for keep_right, delays in ((False, False), (True, False), (True, True)):  # each only when the last gave none
+        if keep_right and find[0] is None:
+            find[0] = right_costs()
+        allow[0] = delays
+        tried: set[tuple[int, ...]] = set()
+        for first in firsts:
+            if tuple(first) in tried:
+                continue
+            tried.add(tuple(first))
+            found = search(first)
+            if found is None:
+                continue
+            score = (max(len(P) for P in found[1].values()), sum(len(P) for P in found[1].values()))
+            if best is None or score < best[0]:
+                best = (score, found[0], found[1])
+        if best is not None:
+            break
     if best is None:
         return None
     _, order, paths = best
