@@ -37,6 +37,26 @@ def team_ring(scenario: Scenario, params: list[AgentParams]) -> tuple[np.ndarray
     hub = team_roundabout(scenario, params)
     if hub is None:
         return None
+    d_min = float(scenario.controller.d_min)
+    key = (  # the hub object is kept by team_roundabout's cache, so its id is never reused
+        id(hub),
+        tuple(
+            (tuple(q.goal), float(q.rho), hold_box(q, scenario.workspace), obstacle_clearance(q, d_min)) for q in params
+        ),
+        d_min,
+    )
+    if key not in _TEAM_RINGS:
+        _TEAM_RINGS[key] = _fit_ring(scenario, params, hub)
+    return _TEAM_RINGS[key]
+
+
+#: team rings by (team roundabout, goals and sizes, workspace): every agent of a process asks for the same one
+_TEAM_RINGS: dict[tuple, tuple[np.ndarray, float, tuple[int, ...]] | None] = {}
+
+
+def _fit_ring(
+    scenario: Scenario, params: list[AgentParams], hub: tuple[np.ndarray, tuple[int, ...], float]
+) -> tuple[np.ndarray, float, tuple[int, ...]] | None:
     centre, members, D_max = hub
     d_min = float(scenario.controller.d_min)
     obstacles = [o.polytope for o in scenario.obstacles]
