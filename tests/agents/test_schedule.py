@@ -220,3 +220,26 @@ def test_meetings_in_a_lane_need_the_keep_right_search_and_it_keeps_every_promis
         assert plan_schedule(sc, params) is None
     finally:
         schedule.RIGHT_COST, schedule.DELAYS = plain, (10, 20, 40)
+
+
+def test_another_process_computes_the_same_schedule(warehouse):
+    """Every agent process plans the schedule itself (distributed runtime): a fresh interpreter with another
+    hash seed gets the same order and the same places, bit for bit."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    sc, params, S = warehouse
+    code = (
+        "import hashlib, numpy as np\n"
+        "from drmpc.scenario import load_scenario\n"
+        "from drmpc.design import derive_params\n"
+        "from drmpc.agents import plan_schedule\n"
+        "sc = load_scenario('warehouse'); p, _ = derive_params(sc); S = plan_schedule(sc, p)\n"
+        "print(S.order, hashlib.sha256(b''.join(np.ascontiguousarray(P).tobytes() for P in S.paths)).hexdigest())\n"
+    )
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    mine = hashlib.sha256(b"".join(np.ascontiguousarray(P).tobytes() for P in S.paths)).hexdigest()
+    assert out.split()[-1] == mine and str(S.order) in out
