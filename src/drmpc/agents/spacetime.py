@@ -70,9 +70,9 @@ class Grid:
             A[a0:a1, b0:b1] |= m[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0]
 
 
-def shift(A: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """A moved by (dx, dy) cells (what was at c is at c + (dx, dy)); zeros shifted in."""
-    out = np.zeros_like(A)
+def shift(A: np.ndarray, dx: int, dy: int, fill: float = 0) -> np.ndarray:
+    """A moved by (dx, dy) cells (what was at c is at c + (dx, dy)); ``fill`` shifted in."""
+    out = np.full_like(A, fill)
     nx, ny = A.shape
     xs_src = slice(max(0, -dx), nx - max(0, dx))
     xs_dst = slice(max(0, dx), nx - max(0, -dx))
@@ -94,6 +94,22 @@ def move_masks(free: np.ndarray) -> list[np.ndarray]:
     return masks
 
 
+def moves_at(t: int, every: int, release: int = 0) -> tuple[tuple[int, int], ...]:
+    """The moves into step t: all of them on a step a robot moving every ``every`` steps may move (and past
+    ``release``), else staying only."""
+    return MOVES if t % every == 0 and t > release else MOVES[:1]
+
+
+def goal_opens(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> int | None:
+    """The last step at which the goal cell is occupied (-1: never), or None when no arrival can stay there
+    (the start is occupied at step 0, or the goal up to the last step)."""
+    if occ[0][start]:
+        return None
+    after = occ[:, goal[0], goal[1]]
+    last_busy = int(np.nonzero(after)[0].max()) if after.any() else -1
+    return None if last_busy >= occ.shape[0] - 1 else last_busy
+
+
 def earliest(
     grid: Grid,
     free: np.ndarray,
@@ -106,11 +122,8 @@ def earliest(
     (``occ[t]``), staying at the goal from then on, moving only into steps t with t % every == 0 (a slower
     robot); the cells per schedule time, or None."""
     T = occ.shape[0] - 1
-    if occ[0][start]:
-        return None
-    after = occ[:, goal[0], goal[1]]
-    last_busy = int(np.nonzero(after)[0].max()) if after.any() else -1
-    if last_busy >= T:
+    last_busy = goal_opens(occ, start, goal)
+    if last_busy is None:
         return None
     masks = move_masks(free)
     reach = np.zeros(occ.shape, dtype=bool)
@@ -119,7 +132,7 @@ def earliest(
     for t in range(1, T + 1):
         cur = reach[t - 1]
         nxt = np.zeros_like(cur)
-        for (dx, dy), m in zip(MOVES if t % every == 0 else MOVES[:1], masks, strict=False):
+        for (dx, dy), m in zip(moves_at(t, every), masks, strict=False):
             nxt |= shift(cur & m, dx, dy)
         nxt &= ~occ[t]
         reach[t] = nxt
@@ -136,7 +149,7 @@ def earliest(
     heading = (0, 0)
     for t in range(arrive, 0, -1):
         options = []
-        for dx, dy in MOVES if t % every == 0 else MOVES[:1]:
+        for dx, dy in moves_at(t, every):
             prev = (cur[0] - dx, cur[1] - dy)
             if not (0 <= prev[0] < grid.nx and 0 <= prev[1] < grid.ny) or not reach[t - 1][prev]:
                 continue
@@ -166,11 +179,8 @@ def cheapest(
     steps, plus ``cost`` of the cell it is in at each step), arriving at most ``RIGHT_WAIT`` steps after the
     earliest one; the same moves, occupancy and slower robots as :func:`earliest`. None when there is none."""
     T = occ.shape[0] - 1
-    if occ[0][start]:
-        return None
-    after = occ[:, goal[0], goal[1]]
-    last_busy = int(np.nonzero(after)[0].max()) if after.any() else -1
-    if last_busy >= T:
+    last_busy = goal_opens(occ, start, goal)
+    if last_busy is None:
         return None
     masks = move_masks(free)
     C = np.full(occ.shape, np.inf)
@@ -180,11 +190,8 @@ def cheapest(
     for t in range(1, T + 1):
         cur = C[t - 1]
         nxt = np.full_like(cur, np.inf)
-        for (dx, dy), m in zip(MOVES if t % every == 0 and t > release else MOVES[:1], masks, strict=False):
-            moved = shift(np.where(m, cur, np.inf), dx, dy)
-            if dx or dy:  # cells shifted in from outside the grid
-                moved[shift(np.ones_like(m), dx, dy) == 0] = np.inf
-            nxt = np.minimum(nxt, moved)
+        for (dx, dy), m in zip(moves_at(t, every, release), masks, strict=False):
+            nxt = np.minimum(nxt, shift(np.where(m, cur, np.inf), dx, dy, np.inf))
         nxt = nxt + 1.0 + cost
         nxt[occ[t]] = np.inf
         C[t] = nxt
@@ -203,7 +210,7 @@ def cheapest(
     cur_c = goal
     for t in range(best[1], 0, -1):
         options = []
-        for dx, dy in MOVES if t % every == 0 and t > release else MOVES[:1]:
+        for dx, dy in moves_at(t, every, release):
             prev = (cur_c[0] - dx, cur_c[1] - dy)
             if not (0 <= prev[0] < grid.nx and 0 <= prev[1] < grid.ny):
                 continue
