@@ -283,3 +283,61 @@ def test_the_tail_radius_lets_the_tail_advance_and_keeps_the_hold_step(seed):
         tail = Xk[:2] + p.eps_p[-1] * np.sqrt(rng.uniform()) * _unit(rng)
         h_new = tail + p.beta * np.sqrt(rng.uniform()) * _unit(rng)
         assert np.linalg.norm(h_new - h) <= hold_step(p) + 1e-9
+
+
+def _translated(p, dt: float, N: int, caps: np.ndarray, a: float):
+    """A straight plan (heading 0, omega 0) whose inputs run at min(tail v_max, caps[k]) ending beta behind its
+    hold point, and the same plan a metres further on: (old positions, new positions, old hold point)."""
+    v = np.minimum(HOLD_TAIL * p.v_max, caps)
+    x = np.concatenate([[0.0], np.cumsum(v * dt)])
+    h = x[-1] + p.beta
+    return x, x + a, h, v
+
+
+@pytest.mark.parametrize("a_max", [0.5, 1.5, 4.0])
+def test_the_stage_tail_radii_let_an_accelerating_robot_plan_translate_at_the_tail_speed(a_max):
+    """theory.md §8, "The tail's speed" with acceleration limits: the junction row keeps a hold plan's last input
+    within Delta - L dev of kappa's, so its last stages must be slow; with the hold mode's auto radii (stages < N
+    as well as N) a plan translated by dt HOLD_TAIL v_max per step — its inputs within the limits and its
+    junction row satisfied — is compatible with the old plan's candidate at every stage (exact kappa step at the
+    end). With condition 1's radii at the stages < N (the tail radius at N only), the same translation is not:
+    the test catches a stage-wise radius that is too small."""
+    rb = replace(make_scenario().robot, a_max=a_max)
+    agents = tuple(replace(ag, robot=rb) for ag in make_scenario().agents)
+    sc = make_scenario(
+        dt=0.2,
+        horizon=20,
+        robot=rb,
+        agents=agents,
+        controller=replace(make_scenario().controller, terminal=TerminalSpec(mode="hold")),
+    )
+    params, _ = derive_params(sc)
+    p = params[0]
+    dt, N = float(sc.dt), int(sc.horizon)
+    dv = a_max * dt
+    assert p.delta[0] == pytest.approx(dv)
+    # the fastest inputs the junction row and the limits allow: |v(N-1)| <= k_f beta + junction, dv more a stage
+    caps = p.k_f * p.beta + p.junction[0] + (N - 1 - np.arange(N)) * dv
+    a = dt * HOLD_TAIL * p.v_max
+    x, x_new, h, v = _translated(p, dt, N, caps, a)
+    assert np.all(np.abs(np.diff(v)) <= dv + 1e-12) and np.all(v <= p.v_max)
+    X = np.array([x[-1], 0.0, 0.0])
+    kap = kappa_np(X, np.array([h, 0.0]), p.k_f, p.ell)
+    assert abs(kap[0] - v[-1]) <= p.junction[0] + 1e-12  # the junction row
+    cand = np.concatenate([x[2:], [step_np(p.model, X, kap, p.ell, dt)[0]]])  # stages 1..N of the candidate
+    dev = np.abs(x_new[1:] - cand)
+    # stage N: tail_radius reaches the tail speed from the candidate's worst end state (beta + d from h); from
+    # this nominal one (beta from h) kappa's step is dt k_f d shorter
+    d = float(agent_tubes(sc, "robust")[0].true_tube.d_p[-1])
+    room = np.asarray(p.eps_p[1:], float).copy()
+    room[-1] += dt * p.k_f * d
+    assert np.all(dev <= room + 1e-9), (dev - room).max()
+    need = dt * HOLD_TAIL * p.v_max - v[:-1] * dt  # what each stage < N needs, > 0 on the slow stages
+    if np.any(need > 1e-6):
+        lower = np.asarray(p.eps_p[1:N], float).copy()
+        lower[need > 1e-6] = 0.0  # condition 1's radii only there: c d_p(k) is far below
+        c1 = 1.7 * np.asarray(agent_tubes(sc, "robust")[0].true_tube.d_p[1:N], float)
+        assert np.any(dev[:-1] > np.maximum(lower, c1) + 1e-6)
+    # and the radii cost what they say: s(N) = m(1) + sum e(l)
+    e = np.asarray(p.eps_p, float) + p.rho * np.asarray(p.eps_theta, float)
+    assert p.s[-1] == pytest.approx(p.m[1] + float(np.sum(e[1:])), abs=1e-9)

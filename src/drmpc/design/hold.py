@@ -12,7 +12,8 @@ hold points h_hat so that the candidate (h = h_hat) satisfies it and all agents 
 * :func:`hold_rows`: all of them for one agent, culled exactly (a row whose slack at h_hat exceeds
   :func:`hold_step` cannot bind) and padded to a fixed count with inert rows 0 . h >= -1;
 * :func:`tail_radius`: the stage-N compatibility radius that lets a hold plan's tail advance at
-  ``HOLD_TAIL`` x v_max instead of kappa's admissible speed (docs/theory.md §8, "The tail's speed").
+  ``HOLD_TAIL`` x v_max instead of kappa's admissible speed (docs/theory.md §8, "The tail's speed");
+  :func:`tail_radii`: the same at every stage, for robots with an acceleration limit.
 
 Pure numpy; nothing here solves anything.
 """
@@ -76,6 +77,41 @@ def tail_radius(v_max: float, k_f: float, beta: float, d: float, dt: float, tail
     advances up to dt tail v_max per step. Condition 1 asks only eps_p(N) >= its need, so any larger radius
     keeps every guarantee; what it costs is s(N) (one e(N) more, so D_ij and Delta_i grow by the same)."""
     return float(max(0.0, float(dt) * (float(tail) * float(v_max) - float(k_f) * (float(beta) + float(d)))))
+
+
+def tail_radii(
+    v_max: float,
+    k_f: float,
+    beta: float,
+    d: float,
+    dt: float,
+    horizon: int,
+    dv: float | None = None,
+    ldev: float = 0.0,
+    tail: float = HOLD_TAIL,
+) -> np.ndarray:
+    """The stage-wise compatibility radii eps_p(k), k = 0..N (index 0 is 0), the hold mode asks for at least
+    (docs/theory.md §8, "The tail's speed"): stage N's :func:`tail_radius`, and with an acceleration limit
+    (``dv`` = a_max dt, the largest change of v per step; ``ldev`` the junction row's L dev in v) also the
+    stages whose input cannot reach tail v_max.
+
+    A plan that translates by a = dt tail v_max per step has its stage k a ahead of the old plan's stage k; the
+    candidate's stage k is the old plan's stage k + 1, v_old(k) dt ahead of the old stage k. So the new stage k
+    lies a - v_old(k) dt from the candidate's, and eps_p(k) must be at least that. The junction row
+    (formulation §6) keeps the last input within dv - ldev of kappa's at the plan's end, which is within beta of
+    the hold point: |v(N-1)| <= k_f beta + dv - ldev, and input k is at most (N - 1 - k) dv more:
+    v_cap(k) = k_f beta - ldev + (N - k) dv, so eps_p(k) >= dt (tail v_max - v_cap(k)) where that is positive.
+    Without a limit every input may reach v_max and only stage N needs more than condition 1 asks. Larger
+    radii keep every guarantee (condition 1 is a lower bound); what they cost is s(k) from stage k on, and s(N)
+    by their sum."""
+    N = int(horizon)
+    out = np.zeros(N + 1)
+    out[N] = tail_radius(v_max, k_f, beta, d, dt, tail)
+    if dv is not None and np.isfinite(dv) and N > 1:
+        k = np.arange(1, N)
+        v_cap = float(k_f) * float(beta) - float(ldev) + (N - k) * float(dv)
+        out[1:N] = np.maximum(0.0, float(dt) * (float(tail) * float(v_max) - v_cap))
+    return out
 
 
 def closest_point(x: np.ndarray, V: np.ndarray) -> tuple[float, np.ndarray]:

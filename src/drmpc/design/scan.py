@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..scenario import Scenario, neighbour_graph
-from .hold import tail_radius
+from .hold import tail_radii
 from .params import (
     BETA_MIN_ROUNDS,
     FIXED_POINT_ROUNDS,
@@ -36,7 +36,7 @@ from .params import (
     terminal_stage_bound,
     terminal_weight_min,
 )
-from .rate import RateNumbers, rate_numbers, rate_radius, rate_stage_bound
+from .rate import RateNumbers, kappa_change, rate_numbers, rate_radius, rate_stage_bound
 from .terminal import AgentParams
 from .tube import compatibility_body_bound, neighbour_margins
 
@@ -246,7 +246,11 @@ def hold_scan(scenario: Scenario, agents: list[AgentTube]) -> tuple[list[Termina
                     b, src = rate, "rate limits"
             e = compatibility(comp, compatibility_min(a, float(k_f), b, dt))
             if comp.auto:  # the tail's speed (design.hold.tail_radius); given numbers win
-                e[0][-1] = max(float(e[0][-1]), tail_radius(a.spec.robot.v_max, float(k_f), b, d, dt))
+                rb = a.spec.robot
+                dv = None if rb.a_max is None else float(rb.a_max) * dt
+                ldev = float(kappa_change(float(k_f), rb.offset, d, float(a.true_tube.d_theta[-1]), b + d)[0])
+                tails = tail_radii(rb.v_max, float(k_f), b, d, dt, len(e[0]) - 1, dv, ldev)
+                e = (np.maximum(e[0], tails), e[1])
             per_kind.append(TerminalChoice(float(k_f), b, e[0], e[1], src, float(k_f)))
         choices = [per_kind[w] for w in which]
         miss, what = choice_miss(scenario, reps, per_kind)
@@ -276,7 +280,19 @@ def _kind(a: AgentTube) -> tuple[object, ...]:
     """What the hold-mode numbers of agent ``a`` depend on (agents with equal keys get equal numbers)."""
     rb, tt = a.spec.robot, a.true_tube
     arrays = (tt.d_p, tt.d_theta, a.m, a.tube.r_p)
-    return (a.model, a.rho, a.s_bar, a.c_adm, a.sigma, rb.offset, rb.omega_max, *(tuple(x) for x in arrays))
+    return (
+        a.model,
+        a.rho,
+        a.s_bar,
+        a.c_adm,
+        a.sigma,
+        rb.offset,
+        rb.v_max,
+        rb.omega_max,
+        rb.a_max,
+        rb.alpha_max,
+        *(tuple(x) for x in arrays),
+    )
 
 
 def derive_numbers(scenario: Scenario, method: str | None = None, mode: str | None = None) -> list[Derived]:
