@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from builders import ROBOT
-from drmpc.agents import Agent
+from drmpc.agents import Agent, passage_steps
 from drmpc.agents.schedule import CELL
 from drmpc.core import point_polygon_distance, polygon_distance, stagewise
 from drmpc.design import hold_box, hold_distance, obstacle_clearance, terminal_contraction
@@ -211,3 +211,51 @@ def test_a_run_of_fallbacks_comes_to_rest_in_the_hold_disc(monkeypatch):
     bound = sc.dt * a.p.k_f * g / (1.0 - rho) + g + 1e-4
     step_len = np.linalg.norm(np.diff(states[0, -5:, :2], axis=0), axis=1)
     assert np.all(step_len <= bound), (step_len, bound)
+
+
+#: two rooms joined by a 1.2 m door in a 0.3 m wall: narrower than two hold radii R_obs (docs/formulation.md §9.2)
+DOOR_WALLS = [
+    ("wall_low", ((4.85, 0.0), (5.15, 0.0), (5.15, 2.4), (4.85, 2.4))),
+    ("wall_high", ((4.85, 3.6), (5.15, 3.6), (5.15, 6.0), (4.85, 6.0))),
+]
+
+
+@pytest.mark.slow
+def test_a_door_narrower_than_two_hold_radii_is_crossed_by_passage_steps(monkeypatch):
+    """formulation §9.2, theory.md §15: two robots swap rooms through a door no hold disc fits in (2 R_obs > 1.2 m),
+    adversarial disturbance inside W. Each crosses in a passage step (its plan's end jumps the door, no
+    compatibility row) while the other keeps its candidate; every candidate of every step — the one after a
+    passage step included — is feasible in exact geometry (the hold points D_ij apart and R_obs from the walls),
+    the continuous-time verdict SAFE, and both reach their goals."""
+    sc = _scene(
+        [("a1", (1.5, 2.0, 0.0), (8.5, 4.0)), ("a2", (8.5, 2.0, 3.1416), (1.5, 4.0))],
+        DOOR_WALLS,
+        steps=170,
+        workspace=(0.0, 10.0, 0.0, 6.0),
+        route="on",
+    )
+    jumps: list = []
+    original = passage_steps.solo_step
+
+    def solo(self, t, measured, plans, q):
+        out = original(self, t, measured, plans, q)
+        own = plans[self.id]
+        dev = np.linalg.norm(out.X[1:, :2] - own.states[1:, :2], axis=1)
+        jumps.append((self.id, t, out.status, float(np.max(dev - self.eps_p[1:]))))
+        return out
+
+    monkeypatch.setattr(passage_steps, "solo_step", solo)
+    summary, seen, ctrl = _run_checked(sc, monkeypatch)
+    # not _assert_hold_run: IPOPT may stop at its iteration limit while a robot waits at the door (measured: one
+    # such solve in this run); its fallback is the candidate, checked feasible with every other one below
+    assert all(p.mode == "hold" for p in ctrl.params) and ctrl.init.method == "stationary"
+    assert summary["verdict"] == "safe" and summary["collisions"] == 0
+    bad = [s for s in seen if s[1] < -1e-6]
+    assert not bad, bad[:5]
+    R = ctrl.agents[0].R_obs
+    assert 2 * R > 1.2  # no hold point fits in the door
+    # each robot jumped once, and the jump really left its announced sets (the others had to keep still)
+    assert sorted(j[0] for j in jumps if j[2] == "ok") == ["a1", "a2"], jumps
+    assert all(j[3] > 0.1 for j in jumps if j[2] == "ok"), jumps
+    for ag in ctrl.agents:
+        assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 0.1, (ag.id, ag.Xhat[0])

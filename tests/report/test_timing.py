@@ -70,7 +70,7 @@ def test_a_closed_loop_measures_each_agent_step_whole_and_leaves_solver_builds_o
     problem for a new shape (made to take 0.5 s here) does not count the build; a baseline records none."""
     import time
 
-    from drmpc.agents import agent as agent_module
+    from drmpc.agents import pool as agent_module  # the solver pool builds the problems
     from drmpc.run import run
     from drmpc.scenario import load_scenario
 

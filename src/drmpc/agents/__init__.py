@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from .agent import Agent, AgentStep, SolverPool
+from .agent import Agent
 from .guess import candidate_guesses, dual_guess, ranked_guesses, track_path, visibility_path
 from .hubs import RING_CORNERS, team_ring
 from .initial import ORDERS, PAIR_MARGIN, ROUNDS, TRIES, InitialPlan, JointProblem, initial_plan, plan_and_report
+from .pool import AgentStep, SolverPool
 from .roadmap import (
     MAX_TURN,
     Route,

@@ -28,8 +28,6 @@ the agent and its neighbours. The costs track :meth:`Agent.reference` (the goal 
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -49,71 +47,15 @@ from ..design import (
     pack_rows,
 )
 from ..exchange import AssumedPlan
-from ..scenario import Scenario, SolverSpec, neighbour_graph, solve_budget_seconds
-from ..solve import CompiledSolver, LocalProblem, ProblemShape, ScaledRows, SolveResult
+from ..scenario import Scenario, neighbour_graph, solve_budget_seconds
+from ..solve import LocalProblem, ProblemShape, ScaledRows, SolveResult
+from . import passage_steps
 from .check import PlanCheck, accept_early, check_plan
 from .guess import dual_guess
+from .pool import AgentStep, SolverPool
 from .route import Router, routing_on, uses_schedule
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
 from .warm import SlotMemory, WarmStart
-
-
-class SolverPool:
-    """Problems and compiled solvers of one process, keyed by shape: agents of equal shape share them.
-
-    Only for use within one thread: a CasADi function must not be called from two threads at once.
-    """
-
-    def __init__(self, spec: SolverSpec) -> None:
-        self.spec = spec
-        self._problems: dict[ProblemShape, LocalProblem] = {}
-        self._solvers: dict[ProblemShape, CompiledSolver] = {}
-        self.build_s = 0.0
-        self._problem_s = 0.0
-
-    def problem(self, shape: ProblemShape) -> LocalProblem:
-        if shape not in self._problems:
-            t0 = time.perf_counter()
-            self._problems[shape] = LocalProblem(shape)
-            self._problem_s += time.perf_counter() - t0
-        return self._problems[shape]
-
-    @property
-    def built_s(self) -> float:
-        """Everything built so far, in seconds: the symbolic problems, their solvers and the solvers' budgeted
-        variants (what a step that meets a new shape pays once)."""
-        return self._problem_s + sum(s.build_s for s in self._solvers.values())
-
-    def get(self, shape: ProblemShape) -> tuple[LocalProblem, CompiledSolver]:
-        prob = self.problem(shape)
-        if shape not in self._solvers:
-            sol = CompiledSolver(prob.nlp(), self.spec, labels=prob.g_labels, name=f"agent_s{shape.slots}")
-            self.build_s += sol.build_s
-            self._solvers[shape] = sol
-        return prob, self._solvers[shape]
-
-    @property
-    def n_solvers(self) -> int:
-        return len(self._solvers)
-
-
-@dataclass
-class AgentStep:
-    """What one agent did at one step."""
-
-    agent_id: str
-    step: int
-    u: np.ndarray
-    X: np.ndarray  # (N+1, 3) nominal plan applied
-    U: np.ndarray  # (N, 2)
-    status: str  # "ok" | "fallback"
-    solve_ms: float
-    iterations: int
-    detail: str = ""
-    cost: float = float("nan")
-    slots: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
-    hold: np.ndarray | None = None  # the plan's hold point h (the goal in the strict mode)
 
 
 class Agent:
@@ -127,6 +69,7 @@ class Agent:
         pool: SolverPool,
         *,
         cull: bool = True,
+        passages: bool = True,
     ) -> None:
         self.scenario = scenario
         self.p = p = params[index]
@@ -186,12 +129,32 @@ class Agent:
         routed = routing_on(scenario, p) or uses_schedule(scenario, params) is not None
         self.router = Router(scenario, params, index) if routed else None
         self.ref = p.goal
+        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, in the simulator
+        #: only (``passages`` False in the distributed runtime: its wire format carries no request), complete or
+        #: edge communication graphs
+        # not with a communication radius: agents that see different plans could grant differently
+        self.passages = (
+            bool(passages)
+            and self.hold_mode
+            and self.router is not None
+            and len(self.obstacles) > 0
+            and scenario.communication.mode != "radius"
+        )
+        #: the hold point q this agent asks to jump to at its next step (announced with its plan), or None
+        self.passage_req: np.ndarray | None = None
+        self._pass_cool = 0
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
         """The reference point of the cost at step t: the route's carrot when routing is on, else the goal."""
         if self.router is None:
             return self.p.goal
-        return self.router.reference(t, measured, plans, lead=self.Xhat[-1, :2])
+        ref = self.router.reference(t, measured, plans, lead=self.Xhat[-1, :2])
+        if self.passages:
+            way = passage_steps.make_way(self, plans)
+            if way is not None:
+                self.router.last.update(mode="make_way", ref=way.copy())
+                return way
+        return ref
 
     # ------------------------------------------------------------------------------------------ state
     def shape(self, slots: int, holds: int = 0) -> ProblemShape:
@@ -232,7 +195,15 @@ class Agent:
         self.u_prev = np.zeros(2)  # robots start at rest
 
     def assumed_plan(self, step: int) -> AssumedPlan:
-        return AssumedPlan(self.id, step, self.Xhat.copy(), self.p.s.copy(), self.p.body, self.centre.copy())
+        return AssumedPlan(
+            self.id,
+            step,
+            self.Xhat.copy(),
+            self.p.s.copy(),
+            self.p.body,
+            self.centre.copy(),
+            passage=None if self.passage_req is None else self.passage_req.copy(),
+        )
 
     def warm_up(self) -> int:
         """Build the solver of every slot count this agent can need (with the fewest hold rows in the hold
@@ -312,17 +283,24 @@ class Agent:
         compat: bool = True,
         table: SlotTable | None = None,
         guess: tuple[np.ndarray, np.ndarray] | None = None,
+        rows: list[HoldRow] | None = None,
+        box: tuple[float, float, float, float] | None = None,
+        h0: np.ndarray | None = None,
+        solo: bool = False,
     ) -> dict[str, Any]:
         """Problem, solver, parameters, bounds and warm start of this step's problem.
 
         ``compat = False`` drops the compatibility constraint (initial plans); ``table`` forces a slot table;
-        ``guess`` replaces the shifted candidate as the primal starting point.
+        ``guess`` replaces the shifted candidate as the primal starting point; ``rows``, ``box`` and ``h0``
+        replace the hold rows, the hold point's box and its starting point, and ``solo`` adds the passage
+        step's pair margins (:func:`drmpc.agents.passage.solo_extra`; a passage step, §9.2).
         """
         p, N, F = self.p, self.N, self.F
         if table is None:
             table = self.assign(self.relevance(plans, compat))
         S = len(table)
-        rows = self.hold_rows(plans) if self.hold_mode else []
+        if rows is None:
+            rows = self.hold_rows(plans) if self.hold_mode else []
         H = hold_size(len(rows)) if self.hold_mode else 0
         prob, solver = self.pool.get(self.shape(S, H))
         Xc, Uc = self.candidate(measured) if guess is None else guess
@@ -351,8 +329,10 @@ class Agent:
             **self.radii(compat),
         )
         margins = self.slot_margins(table, lambda j: plans[self.all[j].id].margins)
-        lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat, margins=margins)
-        w0 = prob.join_w(Xc, Uc, D, self.h)
+        if solo:
+            margins = margins + passage_steps.solo_margins(self, table)
+        lbx, ubx, lbg, ubg = self.bounds(prob, active, compat=compat, margins=margins, box=box)
+        w0 = prob.join_w(Xc, Uc, D, self.h if h0 is None else h0)
         lam_x0, lam_g0 = self.warm.multipliers(prob, LX, LG)
         return dict(
             problem=prob,
@@ -436,6 +416,7 @@ class Agent:
         *,
         compat: bool = True,
         margins: np.ndarray | None = None,
+        box: tuple[float, float, float, float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbx, ubx, lbg, ubg) of this agent's problem ``prob`` with the slot activity ``active (slots, N)``
         and the slots' disc margins ``margins (slots, N)`` (see :meth:`slot_margins`); ``compat = False``
@@ -452,7 +433,7 @@ class Agent:
             d_min=self.scenario.controller.d_min,
             active=active,
             margins=margins,
-            hold_box=self.hold_box(),
+            hold_box=self.hold_box() if box is None else box,
             rate_limit=p.delta,
             junction=p.junction,
         )
@@ -504,7 +485,59 @@ class Agent:
         return check_plan(self, X, U, plans, table, compat=compat, h=h, rows=rows, x0=x0)
 
     def step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
-        """Solve Problem 2 at time t and update the assumed trajectory for t + 1."""
+        """Solve Problem 2 at time t and update the assumed trajectory for t + 1 (or, when a passage request is
+        granted, the passage step of formulation §9.2: this agent's solo solve, or its candidate kept while a
+        neighbour crosses)."""
+        role, q, who = passage_steps.role(self, t, plans)
+        if role == "solo":
+            out = passage_steps.solo_step(self, t, measured, plans, q)
+        elif role == "keep":
+            out = passage_steps.keep_step(self, t, measured, plans, who)
+        else:
+            out = self._solve_step(t, measured, plans)
+        if self.passages:
+            self.passage_req = passage_steps.request(self, plans)
+            if self.passage_req is not None:
+                out.extra["passage_request"] = self.passage_req.tolist()
+        return out
+
+    def _finish(
+        self,
+        t: int,
+        X: np.ndarray,
+        U: np.ndarray,
+        h: np.ndarray,
+        status: str,
+        table: SlotTable,
+        extra: dict[str, Any],
+        res: SolveResult | None = None,
+        detail: str = "",
+    ) -> AgentStep:
+        """Apply the plan (X, U) with hold point h: the input, the rates' memory, the shift; the step's record."""
+        if self.router is not None:
+            extra.setdefault("events", []).extend(self.router.pop_events())
+        self.slots.table = table
+        u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
+        self.u_prev = np.array(u, float)
+        self.shift(X, U, h)
+        return AgentStep(
+            agent_id=self.id,
+            step=t,
+            u=u,
+            X=X,
+            U=U,
+            status=status,
+            solve_ms=res.time_ms if res is not None else 0.0,
+            iterations=res.iterations if res is not None else 0,
+            detail=detail,
+            cost=res.cost if res is not None and status == "ok" else float("nan"),
+            slots=len(table),
+            extra=extra,
+            hold=h,
+        )
+
+    def _solve_step(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> AgentStep:
+        """Problem 2 at time t (the usual step)."""
         measured = self.unwrap(measured)
         self.ref = self.route_reference(t, measured, plans)
         inp = self.build_inputs(measured, plans)
@@ -543,28 +576,7 @@ class Agent:
                 # applied all the same (nothing better exists), but said
                 detail = f"{detail}; fallback_infeasible: {chk.describe()}"
                 extra.setdefault("events", []).append({"kind": "fallback_infeasible", "detail": chk.describe()})
-        if self.router is not None:
-            extra.setdefault("events", []).extend(self.router.pop_events())
-        self.slots.table = table
-        # the input actually applied must lie in U (the solver honours bounds; guard anyway)
-        u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
-        self.u_prev = np.array(u, float)  # the next step's rate rows start from the input applied now
-        self.shift(X, U, h)
-        return AgentStep(
-            agent_id=self.id,
-            step=t,
-            u=u,
-            X=X,
-            U=U,
-            status=status,
-            solve_ms=res.time_ms if res is not None else 0.0,
-            iterations=res.iterations if res is not None else 0,
-            detail=detail,
-            cost=res.cost if res is not None and status == "ok" else float("nan"),
-            slots=len(table),
-            extra=extra,
-            hold=h,
-        )
+        return self._finish(t, X, U, h, status, table, extra, res, detail)
 
     def shift(self, X: np.ndarray, U: np.ndarray, h: np.ndarray | None = None) -> None:
         """Assumed trajectory for t + 1 (docs/formulation.md §4): drop the first step, append kappa about the

@@ -32,6 +32,9 @@ class AssumedPlan:
     body: Polytope  # robot-frame body (origin at the head point)
     hold: np.ndarray | None = None  # (2,) the announced hold point h_hat (None: the last announced head point)
     hold_spread: float = 0.0  # receiver side: how far the sender's announced hold point may be from ``hold``
+    #: a passage request (docs/formulation.md §9.2): the hold point q past a narrow stretch the sender asks to
+    #: jump to at this step (simulation only: the wire format does not carry it, so no runtime agent asks)
+    passage: np.ndarray | None = None
 
     @property
     def N(self) -> int:

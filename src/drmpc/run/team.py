@@ -185,6 +185,8 @@ class DistributedTeam:
         for i, r in enumerate(out):
             assert r is not None
             self.agents[i].shift(r.X, r.U, r.hold)
+            req = r.extra.get("passage_request")
+            self.agents[i].passage_req = None if req is None else np.asarray(req, float)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:

@@ -61,7 +61,9 @@ class CentralizedTeam:
         t0 = time.perf_counter()
         self.pool = SolverPool(scenario.controller.solver)
         # the agents' problems are used for their costs and constraints only (no compatibility constraint)
-        self.agents = [Agent(scenario, self.params, i, self.pool, cull=False) for i in range(scenario.n_agents)]
+        self.agents = [
+            Agent(scenario, self.params, i, self.pool, cull=False, passages=False) for i in range(scenario.n_agents)
+        ]
         # u_prev a parameter: the rate rows start from the inputs applied at the previous step (from rest at t = 0)
         self.joint = JointProblem(self.agents, [a.p.m for a in self.agents], u_prev=True)
         self.solver = CompiledSolver(

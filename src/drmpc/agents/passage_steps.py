@@ -1,0 +1,218 @@
+"""The passage step's parts of an agent's step (docs/formulation.md §9.2, docs/theory.md §15): who solves alone
+and who keeps its candidate (:func:`role`), the request an agent announces (:func:`request`), the reference
+that makes way for a neighbour's request (:func:`make_way`), the solo solve (:func:`solo_step`) and the kept
+candidate (:func:`keep_step`). Functions of an :class:`~drmpc.agents.Agent` (``ag``); the geometry and the
+grants are in :mod:`drmpc.agents.passage`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..design import hold_rows
+from ..exchange import AssumedPlan
+from .guess import track_path
+from .meeting import yield_point
+from .passage import (
+    PASS_BOX,
+    PASS_COOLDOWN,
+    PASS_NEAR,
+    PASS_PAD,
+    PASS_REACH,
+    WAY_PAD,
+    find_passage,
+    grants,
+    solo_extra,
+    solo_radius,
+)
+
+if TYPE_CHECKING:
+    from .agent import Agent
+    from .pool import AgentStep
+    from .slots import SlotTable
+
+
+def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndarray | None, str]:
+    """("solo", q, id) when this agent's passage request is granted this step, ("keep", None, id) when a
+    granted neighbour is within its solo radius, else ("solve", None, "") (agents/passage.py)."""
+    if not any(pl.passage is not None for pl in plans.values()):
+        return "solve", None, ""
+    dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
+    granted = grants(plans, ag.all, t, dt, N, d_min)
+    if ag.index in granted:
+        return "solo", granted[ag.index], ag.id
+    own = plans.get(ag.id)
+    xi = ag.Xhat[0, :2] if own is None else own.states[0, :2]
+    for j, _q in granted.items():
+        if j not in ag.neighbours:
+            continue
+        xj = plans[ag.all[j].id].states[0, :2]
+        if float(np.linalg.norm(xi - xj)) < solo_radius(ag.all[j], ag.p, dt, N, d_min):
+            return "keep", None, ag.all[j].id
+    return "solve", None, ""
+
+
+def request(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
+    """The hold point q past the narrow stretch ahead to ask for at the next step (agents/passage.py), or
+    None: route rules only (no team schedule), the announced hold point at the stretch's entry, q within
+    the horizon's reach of the robot along the route and D_ij + PASS_PAD from every neighbour's announced
+    hold point."""
+    if ag._pass_cool > 0:
+        ag._pass_cool -= 1
+        return None
+    R = ag.router
+    if R is None or R.clock is not None or R.route is None:
+        return None
+    route = R.route
+    s_h, _ = route.project(ag.h)
+    box = ag.hold_box()
+    found = find_passage(route, ag.obstacles, ag.R_obs, box, s_h)
+    if found is None or float(np.linalg.norm(ag.h - found.entry)) > ag.p.beta + PASS_NEAR:
+        return None
+    s_x, _ = route.project(ag.Xhat[0, :2])
+    reach = PASS_REACH * ag.N * float(ag.scenario.dt) * float(ag.p.s_bar)
+    if found.s_q - s_x > reach or float(np.linalg.norm(found.q - ag.h)) <= ag.hold_step:
+        return None  # out of reach, or no farther than the hold point can move anyway
+    # no neighbour's announced body on the way through (else the solve is doomed; the margins are the solve's)
+    way = route.points_at(np.linspace(max(0.0, min(s_x, found.s_entry)), found.s_q, 24))
+    for j in ag.neighbours:
+        plan = plans.get(ag.all[j].id)
+        if plan is None:
+            continue
+        room = ag.p.rho + ag.all[j].rho + float(ag.scenario.controller.d_min)  # bodies on the way
+        gaps = np.linalg.norm(way[:, None, :] - np.asarray(plan.states, float)[None, :, :2], axis=2)
+        if float(np.min(gaps)) < room:
+            return None
+    return found.q
+
+
+def make_way(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
+    """A reference away from a neighbour's requested passage point q (agents/passage.py, "making way"): when
+    this agent's announced hold point is within D_ij + PASS_PAD + WAY_PAD of q and the requester comes
+    earlier in the agent list (or this agent asks for none itself), the free hold point nearest to it (the
+    yield rings) that keeps D_ij + PASS_PAD + 2 WAY_PAD from q and D from the other announced hold points;
+    None otherwise (the route's reference stands)."""
+    R = ag.router
+    if R is None:
+        return None
+    for j in ag.neighbours:
+        plan = plans.get(ag.all[j].id)
+        if plan is None or plan.passage is None:
+            continue
+        q = np.asarray(plan.passage, float)
+        need = ag.D[j] + PASS_PAD + WAY_PAD
+        if float(np.linalg.norm(ag.h - q)) >= need:
+            continue
+        if j > ag.index and ag.passage_req is not None:
+            continue
+        others = [(q, need + WAY_PAD)]
+        for k in ag.neighbours:
+            pk = plans.get(ag.all[k].id)
+            if k != j and pk is not None:
+                others.append((pk.hold_point, ag.D[k]))
+        away = ag.h - q
+        heading = away / max(float(np.linalg.norm(away)), 1e-9)
+        point = yield_point(ag.h, heading, [], others, R.free_hold, R.sight_polys(ag.h))
+        if point is not None:
+            return point
+    return None
+
+
+def keep_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan], who: str) -> AgentStep:
+    """A neighbour crosses a passage: apply the candidate (status ``kept``), checked in exact geometry."""
+    measured = ag.unwrap(measured)
+    ag.ref = ag.route_reference(t, measured, plans)
+    X, U = ag.candidate(measured)
+    h = ag.centre.copy()
+    table = ag.assign(ag.relevance(plans))
+    rows = ag.hold_rows(plans) if ag.hold_mode else []
+    ag.warm.forget()
+    chk = ag.check_plan(X, U, plans, table, h=h, rows=rows)
+    extra: dict[str, Any] = {"fallback_check": chk.as_dict()}
+    extra["events"] = [{"kind": "passage_yield", "detail": f"kept its candidate while {who} crosses a passage"}]
+    detail = f"passage of {who}" if chk.ok else f"passage of {who}; fallback_infeasible: {chk.describe()}"
+    return ag._finish(t, X, U, h, "kept", table, extra, detail=detail)
+
+
+def solo_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan], q: np.ndarray) -> AgentStep:
+    """The passage step (formulation §9.2): solve without the compatibility constraint for a plan whose hold
+    point lies within the box about q (spread rows against every neighbour's announced hold point,
+    obstacle rows at q, the solo pair margins); applied only when solved and checked in exact geometry,
+    else the candidate (a fallback) and no new request for PASS_COOLDOWN steps."""
+    measured = ag.unwrap(measured)
+    ag.ref = ag.route_reference(t, measured, plans)
+    ag.ref = np.asarray(q, float).copy()
+    half = 2.0 * float(ag.p.beta) + PASS_BOX
+    x0, x1, y0, y1 = ag.hold_box()
+    box = (max(x0, q[0] - half), min(x1, q[0] + half), max(y0, q[1] - half), min(y1, q[1] + half))
+    pairs = []
+    for j in ag.neighbours:
+        plan = plans.get(ag.all[j].id)
+        if plan is not None:
+            pairs.append((plan.hold_point, ag.D[j], 1e-9, f"agent {ag.all[j].id}"))
+    obstacles = [(O, f"obstacle {o.id}") for O, o in zip(ag.obstacles, ag.scenario.obstacles, strict=True)]
+    rows = hold_rows(q, float(np.sqrt(2.0)) * half, pairs, obstacles, ag.R_obs)
+    guess = passage_guess(ag, measured, q)
+    inp = ag.build_inputs(measured, plans, compat=False, guess=guess, rows=rows, box=box, h0=q, solo=True)
+    prob, table = inp["problem"], inp["table"]
+    res = None if t in ag._force_fail else inp["solver"].solve(**inp["args"], budget=ag.budget)
+    extra: dict[str, Any] = {}
+    if res is not None and res.ok:
+        X, U = prob.unpack(res.w)
+        h = prob.split_h(res.w)
+        chk = ag.check_plan(X, U, plans, table, compat=False, h=h, rows=rows)
+        if chk.ok:
+            ag.remember(prob, table, res)
+            extra["events"] = [{"kind": "passage", "detail": f"jumped to ({q[0]:.3f}, {q[1]:.3f})"}]
+            return ag._finish(t, X, U, h, "ok", table, extra, res)
+        why = f"plan refused: {chk.describe()}"
+    else:
+        why = "injected failure" if res is None else res.status
+    # nothing applied: the candidate, as after any failed solve (it is compatible, so everything holds)
+    ag._pass_cool = PASS_COOLDOWN
+    ag.warm.forget()
+    Xc, Uc = ag.candidate(measured)
+    h = ag.centre.copy()
+    ctable = ag.assign(ag.relevance(plans))
+    crow = ag.hold_rows(plans)
+    chk = ag.check_plan(Xc, Uc, plans, ctable, h=h, rows=crow)
+    extra["fallback_check"] = chk.as_dict()
+    extra["events"] = [{"kind": "passage_failed", "detail": why}]
+    if not chk.ok:
+        extra["events"].append({"kind": "fallback_infeasible", "detail": chk.describe()})
+    return ag._finish(t, Xc, Uc, h, "fallback", ctable, extra, res, detail=f"passage failed: {why}")
+
+
+def passage_guess(ag: Agent, measured: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A starting point for the passage step: the prediction model tracking the route from the robot to q
+    (arriving four steps before the horizon's end, so the plan can slow down)."""
+    path = [measured[:2]]
+    R = ag.router
+    if R is not None and R.route is not None:
+        route = R.route
+        s_x, _ = route.project(measured[:2])
+        s_q, _ = route.project(q)
+        if s_q > s_x:
+            path.extend(route.points_at(np.linspace(s_x, s_q, 12)))
+    path.append(np.asarray(q, float))
+    return track_path(replace(ag.p, start=np.asarray(measured, float)), np.array(path), ag.N,
+                      float(ag.scenario.dt), arrive=max(1, ag.N - 4))  # fmt: skip
+
+
+def solo_margins(ag: Agent, table: SlotTable) -> np.ndarray:
+    """The passage step's extra pair margins ``(slots, N)`` (:func:`drmpc.agents.passage.solo_extra`; 0 for
+    obstacles and for neighbours of this agent's kind)."""
+    out = np.zeros((len(table), ag.N))
+    cache: dict[int, np.ndarray] = {}
+    for s, row in enumerate(table):
+        for k0, key in enumerate(row):
+            if key is None or key[0] != "a":
+                continue
+            j = key[1]
+            if j not in cache:
+                cache[j] = solo_extra(ag.p, ag.all[j])
+            out[s, k0] = cache[j][k0]
+    return out
