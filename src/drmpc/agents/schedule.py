@@ -78,6 +78,11 @@ RESTARTS = 2
 #: 36.2 to 35.4 s and found one for the forest without its clearing at 34.7 s instead of 39.7 s)
 SHUFFLES = 8
 ORDER_SEED = 0
+#: when none of those orders gives a schedule in any pass: MORE_SHUFFLES further permutations of the same stream
+#: (so every schedule found before is found unchanged), with the plain and then the keep-right search (measured:
+#: the outsider paper_fast_advised, four robots with D_ij = 2.83 m in a 6.5 m room, has none in the first 11
+#: orders and one in the 40 after them)
+MORE_SHUFFLES = 40
 #: the keep-right search (only when no order gives a schedule): every step costs 1, plus RIGHT_COST per metre a
 #: cell lies left of the agent's route (capped at RIGHT_CAP m either side), arriving at most RIGHT_WAIT steps after
 #: the earliest arrival; so two agents meeting in a corridor or a bay each keep to their right
@@ -273,13 +278,18 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
     firsts = [list(range(n)), sorted(range(n), key=lambda k: (-far[k], k)), sorted(range(n), key=lambda k: (far[k], k))]
     rng = np.random.default_rng(ORDER_SEED)  # a fixed seed: the same orders for every agent and every run
     firsts += [[int(k) for k in rng.permutation(n)] for _ in range(SHUFFLES)]
+    more = [[int(k) for k in rng.permutation(n)] for _ in range(MORE_SHUFFLES)]
     best: tuple[tuple[int, int], list[int], dict[int, list[tuple[int, int]]]] | None = None
-    for keep_right, delays in ((False, False), (True, False), (True, True)):  # each only when the last gave none
-        if keep_right and find[0] is None:
-            find[0] = right_costs()
+    passes = [(False, False, firsts), (True, False, firsts), (True, True, firsts)]
+    passes += [(False, False, more), (True, False, more)]
+    costs: list[list[np.ndarray] | None] = [None]
+    for keep_right, delays, orders in passes:  # each only when the last gave none
+        if keep_right and costs[0] is None:
+            costs[0] = right_costs()
+        find[0] = costs[0] if keep_right else None
         allow[0] = delays
         tried: set[tuple[int, ...]] = set()
-        for first in firsts:
+        for first in orders:
             if tuple(first) in tried:
                 continue
             tried.add(tuple(first))
