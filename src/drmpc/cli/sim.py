@@ -176,7 +176,21 @@ def navigation_line(sc: Any, params: list[Any]) -> str:
     if ring is not None and len(ring[2]) == len(params):
         return f"team roundabout about ({ring[0][0]:.2f}, {ring[0][1]:.2f}), radius {ring[1]:.2f} m (every robot)"
     why = "controller.schedule: off" if sc.controller.schedule == "off" else "the schedule search found none"
-    return f"route rules (§9.1: yielding, right-hand rule, roundabouts found on the way; {why})"
+    line = f"route rules (§9.1: yielding, right-hand rule, roundabouts found on the way; {why})"
+    if sc.controller.schedule != "off" and len(params) > 1 and sc.obstacles:
+        from ..design import hold_distance, obstacle_clearance
+
+        d_min = float(sc.controller.d_min)
+        D = max(hold_distance(p, q, d_min) for k, p in enumerate(params) for q in params[k + 1 :])
+        R = max(obstacle_clearance(p, d_min) for p in params)
+        wall = max(float(p.alpha) for p in params)
+        line += (
+            f"; doors narrower than 2 R_obs = {2 * R:.3g} m are crossed one robot at a time by passage steps (§9.2, "
+            f"simulator only), but two robots pass each other only where hold points fit D_ij = {D:.3g} m apart "
+            f"side by side: a corridor about R_obs + D_ij + r_p(N) + beta = {R + D + wall:.3g} m wide along a wall, "
+            f"R_obs + D_ij + R_obs = {2 * R + D:.3g} m between obstacles"
+        )
+    return line
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
