@@ -259,3 +259,42 @@ def test_a_door_narrower_than_two_hold_radii_is_crossed_by_passage_steps(monkeyp
     assert all(j[3] > 0.1 for j in jumps if j[2] == "ok"), jumps
     for ag in ctrl.agents:
         assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 0.1, (ag.id, ag.Xhat[0])
+
+
+@pytest.mark.slow
+def test_a_door_swap_of_two_different_robots_keeps_every_candidate_feasible(monkeypatch):
+    """theory.md §15 (b) for a mixed pair: a large and a small robot swap through the 1.2 m door; the pair's extra
+    solo margin x_ij is > 0 at some stage (0 for one kind), both cross by a passage step, every candidate of every
+    step is feasible in exact geometry and both arrive. This run does not show that x_ij is needed (measured: it
+    also passes with x_ij = 0; the solo plans keep more than the margin here): the inequality x_ij closes is
+    checked in tests/agents/test_passage.py."""
+    from drmpc.agents.passage import solo_extra
+    from drmpc.core import box
+
+    small = replace(ROBOT, footprint=tuple(map(tuple, box(0.3, 0.2, (-0.1, 0.0)).vertices)), v_max=0.6)
+    sc = _scene(
+        [("a1", (1.5, 2.0, 0.0), (8.5, 4.0)), ("a2", (8.5, 2.0, 3.1416), (1.5, 4.0))],
+        DOOR_WALLS,
+        steps=200,
+        workspace=(0.0, 10.0, 0.0, 6.0),
+        route="on",
+    )
+    sc = replace(sc, agents=(sc.agents[0], replace(sc.agents[1], robot=small)))
+    jumps: list = []
+    original = passage_steps.solo_step
+
+    def solo(self, t, measured, plans, q):
+        out = original(self, t, measured, plans, q)
+        jumps.append((self.id, out.status))
+        return out
+
+    monkeypatch.setattr(passage_steps, "solo_step", solo)
+    summary, seen, ctrl = _run_checked(sc, monkeypatch)
+    assert sorted(j[0] for j in jumps if j[1] == "ok") == ["a1", "a2"], jumps
+    a1, a2 = ctrl.params
+    assert max(float(np.max(solo_extra(a1, a2))), float(np.max(solo_extra(a2, a1)))) > 1e-4
+    assert summary["verdict"] == "safe" and summary["collisions"] == 0
+    bad = [s for s in seen if s[1] < -1e-6]
+    assert not bad, bad[:5]
+    for ag in ctrl.agents:
+        assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 0.1, (ag.id, ag.Xhat[0])

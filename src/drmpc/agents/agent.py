@@ -142,6 +142,8 @@ class Agent:
         )
         #: the hold point q this agent asks to jump to at its next step (announced with its plan), or None
         self.passage_req: np.ndarray | None = None
+        #: the passage point q it is waiting for while its way is blocked (announced so the others make way)
+        self.passage_intent: np.ndarray | None = None
         self._pass_cool = 0
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
@@ -203,6 +205,7 @@ class Agent:
             self.p.body,
             self.centre.copy(),
             passage=None if self.passage_req is None else self.passage_req.copy(),
+            passage_intent=None if self.passage_intent is None else self.passage_intent.copy(),
         )
 
     def warm_up(self) -> int:
@@ -496,9 +499,13 @@ class Agent:
         else:
             out = self._solve_step(t, measured, plans)
         if self.passages:
-            self.passage_req = passage_steps.request(self, plans)
-            if self.passage_req is not None:
-                out.extra["passage_request"] = self.passage_req.tolist()
+            got = passage_steps.request(self, plans)
+            self.passage_intent = None if got is None else got[0]
+            self.passage_req = None if got is None or not got[1] else got[0]
+            if got is not None:
+                out.extra["passage_intent"] = got[0].tolist()
+                if got[1]:
+                    out.extra["passage_request"] = got[0].tolist()
         return out
 
     def _finish(

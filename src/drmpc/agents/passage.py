@@ -9,9 +9,9 @@ levels, :func:`drmpc.agents.roadmap.route_levels`). A **passage step** lets the 
   (route rules; not the team schedule) has a stretch with clearance below R_obs_i ahead, its announced hold
   point is at the stretch's entry and a hold point q past the stretch is within reach, the agent announces q
   with its plan;
-* **making way** (:meth:`drmpc.agents.Agent.make_way`, reference only): an agent whose announced hold point is
-  within D_ij + ``PASS_PAD`` + ``WAY_PAD`` of an announced q (of an earlier agent, or of anyone while it has
-  no request itself) takes a reference that far from q until the request is gone;
+* **making way** (:func:`drmpc.agents.passage_steps.make_way`, reference only): an agent whose announced hold
+  point is within D_ij + ``PASS_PAD`` + ``WAY_PAD`` of an announced q or intent (of an earlier agent, or of
+  anyone while it is parked at its own goal) takes a reference that far from q until it is gone;
 * **grant** (:func:`grants`, the same on every agent: only announced data): requests in agent order whose q
   keeps D_ij + ``PASS_PAD`` from every other announced hold point (:func:`passage_clear`), each granted
   unless an earlier granted one is within :func:`solo_radius`;

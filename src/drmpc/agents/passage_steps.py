@@ -55,11 +55,12 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
     return "solve", None, ""
 
 
-def request(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
-    """The hold point q past the narrow stretch ahead to ask for at the next step (agents/passage.py), or
-    None: route rules only (no team schedule), the announced hold point at the stretch's entry, q within
-    the horizon's reach of the robot along the route and D_ij + PASS_PAD from every neighbour's announced
-    hold point."""
+def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool] | None:
+    """(q, free) for the narrow stretch ahead (agents/passage.py), or None: route rules only (no team schedule),
+    the announced hold point at the stretch's entry, q within the horizon's reach of the robot along the route.
+    ``free``: no neighbour's announced body lies on the way from the robot to q (else the solve is doomed); the
+    agent asks for the step (``AssumedPlan.passage``) only then, and otherwise announces q as an intent
+    (``AssumedPlan.passage_intent``) so that the neighbours near q make way."""
     if ag._pass_cool > 0:
         ag._pass_cool -= 1
         return None
@@ -76,7 +77,6 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
     reach = PASS_REACH * ag.N * float(ag.scenario.dt) * float(ag.p.s_bar)
     if found.s_q - s_x > reach or float(np.linalg.norm(found.q - ag.h)) <= ag.hold_step:
         return None  # out of reach, or no farther than the hold point can move anyway
-    # no neighbour's announced body on the way through (else the solve is doomed; the margins are the solve's)
     way = route.points_at(np.linspace(max(0.0, min(s_x, found.s_entry)), found.s_q, 24))
     for j in ag.neighbours:
         plan = plans.get(ag.all[j].id)
@@ -85,14 +85,14 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
         room = ag.p.rho + ag.all[j].rho + float(ag.scenario.controller.d_min)  # bodies on the way
         gaps = np.linalg.norm(way[:, None, :] - np.asarray(plan.states, float)[None, :, :2], axis=2)
         if float(np.min(gaps)) < room:
-            return None
-    return found.q
+            return found.q, False
+    return found.q, True
 
 
 def make_way(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
-    """A reference away from a neighbour's requested passage point q (agents/passage.py, "making way"): when
-    this agent's announced hold point is within D_ij + PASS_PAD + WAY_PAD of q and the requester comes
-    earlier in the agent list (or this agent asks for none itself), the free hold point nearest to it (the
+    """A reference away from a neighbour's passage point q (its intent or request; agents/passage.py, "making
+    way"): when this agent's announced hold point is within D_ij + PASS_PAD + WAY_PAD of q and that neighbour
+    comes earlier in the agent list (or this agent is parked at its own goal), the free hold point nearest to it (the
     yield rings) that keeps D_ij + PASS_PAD + 2 WAY_PAD from q and D from the other announced hold points;
     None otherwise (the route's reference stands)."""
     R = ag.router
@@ -100,13 +100,14 @@ def make_way(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
         return None
     for j in ag.neighbours:
         plan = plans.get(ag.all[j].id)
-        if plan is None or plan.passage is None:
+        if plan is None or plan.passage_intent is None:
             continue
-        q = np.asarray(plan.passage, float)
+        q = np.asarray(plan.passage_intent, float)
         need = ag.D[j] + PASS_PAD + WAY_PAD
         if float(np.linalg.norm(ag.h - q)) >= need:
             continue
-        if j > ag.index and ag.passage_req is not None:
+        done = float(np.linalg.norm(ag.h - ag.p.goal)) <= ag.p.beta + WAY_PAD  # parked at its own goal
+        if j > ag.index and not done:
             continue
         others = [(q, need + WAY_PAD)]
         for k in ag.neighbours:

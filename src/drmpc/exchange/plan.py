@@ -35,6 +35,8 @@ class AssumedPlan:
     #: a passage request (docs/formulation.md §9.2): the hold point q past a narrow stretch the sender asks to
     #: jump to at this step (simulation only: the wire format does not carry it, so no runtime agent asks)
     passage: np.ndarray | None = None
+    #: the same point while the sender's way through is blocked (no request yet): the others near it make way
+    passage_intent: np.ndarray | None = None
 
     @property
     def N(self) -> int:

@@ -185,8 +185,9 @@ class DistributedTeam:
         for i, r in enumerate(out):
             assert r is not None
             self.agents[i].shift(r.X, r.U, r.hold)
-            req = r.extra.get("passage_request")
+            req, intent = r.extra.get("passage_request"), r.extra.get("passage_intent")
             self.agents[i].passage_req = None if req is None else np.asarray(req, float)
+            self.agents[i].passage_intent = None if intent is None else np.asarray(intent, float)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
