@@ -257,6 +257,9 @@ def test_a_door_narrower_than_two_hold_radii_is_crossed_by_passage_steps(monkeyp
     # each robot jumped once, and the jump really left its announced sets (the others had to keep still)
     assert sorted(j[0] for j in jumps if j[2] == "ok") == ["a1", "a2"], jumps
     assert all(j[3] > 0.1 for j in jumps if j[2] == "ok"), jumps
+    # the run's metrics count them, and the neighbours' kept candidates apart from the fallbacks
+    assert summary["passages"] == sum(1 for j in jumps if j[2] == "ok")
+    assert summary["kept"] >= summary["passages"]
     for ag in ctrl.agents:
         assert np.linalg.norm(ag.Xhat[0, :2] - ag.p.goal) < 0.1, (ag.id, ag.Xhat[0])
 

@@ -269,6 +269,11 @@ def print_verdict(summary: dict[str, Any], out: Path | None) -> None:
     inj = m.get("injected_failures")
     print(f"  fallbacks: {m.get('fallbacks')}" + ("" if inj is None else f" ({plural(int(inj), 'injected failure')})"))
     print(f"  suboptimal steps (early-stopped solves, iterate checked and applied): {m.get('suboptimal', 0)}")
+    if m.get("passages") or m.get("kept"):
+        print(
+            f"  passage steps (formulation §9.2): {m.get('passages', 0)}, candidates kept meanwhile by the "
+            f"neighbours: {m.get('kept', 0)}"
+        )
     fg = m.get("final_goal_distance") or {}
     wr = m.get("within_terminal_radius") or {}
     print(

@@ -448,6 +448,9 @@ def summarize(
         "solve_time": solve_time_stats(log),  # p50/p95/p99/max per agent, the team step, the budget (timing)
         "iterations": iterations,
         "fallbacks": int(np.sum(status == "fallback")),
+        # candidates kept while a neighbour took a passage step (docs/formulation.md §9.2): no solve, no failure
+        "kept": int(np.sum(status == "kept")),
+        "passages": sum(1 for e in log.events if isinstance(e, dict) and e.get("kind") == "passage"),
         # solves stopped early whose iterate passed the exact check and the cost test (docs/theory.md §14)
         "suboptimal": sum(1 for e in log.events if isinstance(e, dict) and e.get("kind") == "suboptimal"),
         "interrupted": bool(log.interrupted),
