@@ -129,10 +129,9 @@ class Agent:
         routed = routing_on(scenario, p) or uses_schedule(scenario, params) is not None
         self.router = Router(scenario, params, index) if routed else None
         self.ref = p.goal
-        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, in the simulator
-        #: only (``passages`` False in the distributed runtime: its wire format carries no request), complete or
-        #: edge communication graphs
-        # not with a communication radius: agents that see different plans could grant differently
+        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, in the simulator only
+        #: (``passages`` False in the distributed runtime: its wire format carries no request), and not with a
+        #: communication radius (agents that see different plans could grant differently)
         self.passages = (
             bool(passages)
             and self.hold_mode
@@ -140,10 +139,9 @@ class Agent:
             and len(self.obstacles) > 0
             and scenario.communication.mode != "radius"
         )
-        #: the hold point q this agent asks to jump to at its next step (announced with its plan), or None
-        self.passage_req: np.ndarray | None = None
-        #: the passage point q it is waiting for while its way is blocked (announced so the others make way)
-        self.passage_intent: np.ndarray | None = None
+        #: (q, free) of :func:`~drmpc.agents.passage_steps.request`, announced with the next plan: q as the
+        #: intent, and as the request when the way through is free; None without a passage ahead
+        self.passage: tuple[np.ndarray, bool] | None = None
         self._pass_cool = 0
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
@@ -204,8 +202,8 @@ class Agent:
             self.p.s.copy(),
             self.p.body,
             self.centre.copy(),
-            passage=None if self.passage_req is None else self.passage_req.copy(),
-            passage_intent=None if self.passage_intent is None else self.passage_intent.copy(),
+            passage=self.passage[0].copy() if self.passage is not None and self.passage[1] else None,
+            passage_intent=None if self.passage is None else self.passage[0].copy(),
         )
 
     def warm_up(self) -> int:
@@ -499,13 +497,9 @@ class Agent:
         else:
             out = self._solve_step(t, measured, plans)
         if self.passages:
-            got = passage_steps.request(self, plans)
-            self.passage_intent = None if got is None else got[0]
-            self.passage_req = None if got is None or not got[1] else got[0]
-            if got is not None:
-                out.extra["passage_intent"] = got[0].tolist()
-                if got[1]:
-                    out.extra["passage_request"] = got[0].tolist()
+            self.passage = passage_steps.request(self, plans)
+            if self.passage is not None:
+                out.extra["passage"] = [self.passage[0].tolist(), self.passage[1]]
         return out
 
     def _finish(
@@ -524,8 +518,9 @@ class Agent:
         if self.router is not None:
             extra.setdefault("events", []).extend(self.router.pop_events())
         self.slots.table = table
+        # the input actually applied must lie in U (the solver honours bounds; guard anyway)
         u = np.clip(U[0], [-self.p.v_max, -self.p.omega_max], [self.p.v_max, self.p.omega_max])
-        self.u_prev = np.array(u, float)
+        self.u_prev = np.array(u, float)  # the next step's rate rows start from the input applied now
         self.shift(X, U, h)
         return AgentStep(
             agent_id=self.id,

@@ -5,7 +5,7 @@ moves at most Delta_i per step, so hold points cannot enter a door narrower than
 stops in front of it although the body, heading along the route, fits through (the route's smaller growth
 levels, :func:`drmpc.agents.roadmap.route_levels`). A **passage step** lets the plan's end jump over the gap:
 
-* **request** (:func:`find_passage`, :meth:`drmpc.agents.Agent.passage_request`): when the agent's route
+* **request** (:func:`find_passage`, :func:`drmpc.agents.passage_steps.request`): when the agent's route
   (route rules; not the team schedule) has a stretch with clearance below R_obs_i ahead, its announced hold
   point is at the stretch's entry and a hold point q past the stretch is within reach, the agent announces q
   with its plan;
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import Polytope, point_polygon_distance
+from ..core import Polytope, point_polygon_distance, points_polygon_distances
 from ..design import AgentParams, hold_distance, hold_step
 from ..exchange import AssumedPlan
 from .roadmap import Route
@@ -72,10 +72,6 @@ def clearance(x: np.ndarray, obstacles: list[Polytope]) -> float:
     return min((point_polygon_distance(x, O) for O in obstacles), default=float("inf"))
 
 
-def _inside(x: np.ndarray, box: tuple[float, float, float, float]) -> bool:
-    return bool(box[0] <= x[0] <= box[1] and box[2] <= x[1] <= box[3])
-
-
 def find_passage(
     route: Route,
     obstacles: list[Polytope],
@@ -91,12 +87,13 @@ def find_passage(
         return None
     S = np.arange(max(0.0, s_from), L + SAMPLE / 2, SAMPLE)
     P = route.points_at(S)
-    c = np.array([clearance(p, obstacles) for p in P])
+    c = np.min([points_polygon_distances(P, O) for O in obstacles], axis=0)
     narrow = np.nonzero(c < R - NARROW_TOL)[0]
     if len(narrow) == 0:
         return None
     k0 = int(narrow[0])
-    ok = (c >= R + PASS_PAD) & np.array([_inside(p, box) for p in P])
+    inside = (P[:, 0] >= box[0]) & (P[:, 0] <= box[1]) & (P[:, 1] >= box[2]) & (P[:, 1] <= box[3])
+    ok = (c >= R + PASS_PAD) & inside
     clear_after = np.nonzero(ok[k0:])[0]
     if len(clear_after) == 0:
         return None

@@ -46,7 +46,7 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
         return "solo", granted[ag.index], ag.id
     own = plans.get(ag.id)
     xi = ag.Xhat[0, :2] if own is None else own.states[0, :2]
-    for j, _q in granted.items():
+    for j in granted:
         if j not in ag.neighbours:
             continue
         xj = plans[ag.all[j].id].states[0, :2]
@@ -126,12 +126,7 @@ def keep_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedP
     """A neighbour crosses a passage: apply the candidate (status ``kept``), checked in exact geometry."""
     measured = ag.unwrap(measured)
     ag.ref = ag.route_reference(t, measured, plans)
-    X, U = ag.candidate(measured)
-    h = ag.centre.copy()
-    table = ag.assign(ag.relevance(plans))
-    rows = ag.hold_rows(plans) if ag.hold_mode else []
-    ag.warm.forget()
-    chk = ag.check_plan(X, U, plans, table, h=h, rows=rows)
+    X, U, h, table, chk = _checked_candidate(ag, measured, plans)
     extra: dict[str, Any] = {"fallback_check": chk.as_dict()}
     extra["events"] = [{"kind": "passage_yield", "detail": f"kept its candidate while {who} crosses a passage"}]
     detail = f"passage of {who}" if chk.ok else f"passage of {who}; fallback_infeasible: {chk.describe()}"
@@ -144,7 +139,7 @@ def solo_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedP
     obstacle rows at q, the solo pair margins); applied only when solved and checked in exact geometry,
     else the candidate (a fallback) and no new request for PASS_COOLDOWN steps."""
     measured = ag.unwrap(measured)
-    ag.ref = ag.route_reference(t, measured, plans)
+    ag.route_reference(t, measured, plans)  # the router keeps its own time; the cost tracks q this step
     ag.ref = np.asarray(q, float).copy()
     half = 2.0 * float(ag.p.beta) + PASS_BOX
     x0, x1, y0, y1 = ag.hold_box()
@@ -174,17 +169,25 @@ def solo_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedP
         why = "injected failure" if res is None else res.status
     # nothing applied: the candidate, as after any failed solve (it is compatible, so everything holds)
     ag._pass_cool = PASS_COOLDOWN
-    ag.warm.forget()
-    Xc, Uc = ag.candidate(measured)
-    h = ag.centre.copy()
-    ctable = ag.assign(ag.relevance(plans))
-    crow = ag.hold_rows(plans)
-    chk = ag.check_plan(Xc, Uc, plans, ctable, h=h, rows=crow)
+    Xc, Uc, h, ctable, chk = _checked_candidate(ag, measured, plans)
     extra["fallback_check"] = chk.as_dict()
     extra["events"] = [{"kind": "passage_failed", "detail": why}]
     if not chk.ok:
         extra["events"].append({"kind": "fallback_infeasible", "detail": chk.describe()})
     return ag._finish(t, Xc, Uc, h, "fallback", ctable, extra, res, detail=f"passage failed: {why}")
+
+
+def _checked_candidate(
+    ag: Agent, measured: np.ndarray, plans: dict[str, AssumedPlan]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, SlotTable, Any]:
+    """The candidate applied instead of a solve (kept, or a failed passage solve): (X, U) with the announced
+    hold point, this step's slot table, and its exact check against this step's rows (warm start forgotten)."""
+    X, U = ag.candidate(measured)
+    h = ag.centre.copy()
+    table = ag.assign(ag.relevance(plans))
+    ag.warm.forget()
+    chk = ag.check_plan(X, U, plans, table, h=h, rows=ag.hold_rows(plans) if ag.hold_mode else [])
+    return X, U, h, table, chk
 
 
 def passage_guess(ag: Agent, measured: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

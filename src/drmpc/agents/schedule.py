@@ -47,11 +47,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import Polytope
+from ..core import Polytope, points_polygon_distances
 from ..design import AgentParams, hold_box, hold_distance, obstacle_clearance
 from ..scenario import Scenario
 from .roadmap import plan_route, route_levels
-from .spacetime import Grid, cheapest, earliest, left_of, polygon_distances
+from .spacetime import Grid, cheapest, earliest, left_of
 
 #: cell size (m), the schedule's speed (one cell per step at SPEED x the least s_bar)
 CELL = 0.2
@@ -131,7 +131,7 @@ def plan_schedule(scenario: Scenario, params: list[AgentParams], horizon_s: floa
     pts = grid.centres.reshape(-1, 2)
     clearance = np.full(len(pts), np.inf)
     for O in obstacles:
-        clearance = np.minimum(clearance, polygon_distances(pts, np.asarray(O.vertices, float)))
+        clearance = np.minimum(clearance, points_polygon_distances(pts, O))
     clearance = clearance.reshape(grid.nx, grid.ny)
     starts = [np.asarray(q.start[:2], float) for q in params]
     goals = [np.asarray(q.goal, float) for q in params]

@@ -16,18 +16,6 @@ MOVES = ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))
 RIGHT_WAIT = 40
 
 
-def polygon_distances(points: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Distances of many points ``(M, 2)`` to the convex polygon with vertices ``V`` (0 inside)."""
-    a, b = V, np.roll(V, -1, axis=0)
-    ab = b - a
-    d = points[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("mej,ej->me", d, ab) / np.maximum(np.einsum("ej,ej->e", ab, ab), 1e-300), 0.0, 1.0)
-    dist = np.linalg.norm(d - t[..., None] * ab[None, :, :], axis=2).min(axis=1)
-    cross = ab[None, :, 0] * d[..., 1] - ab[None, :, 1] * d[..., 0]
-    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
-    return np.where(inside, 0.0, dist)
-
-
 class Grid:
     """The cells of a workspace: centres ``(nx, ny, 2)`` and index lookup."""
 

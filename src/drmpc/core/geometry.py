@@ -287,6 +287,21 @@ def point_polygon_distance(x: np.ndarray, P: Polytope | np.ndarray) -> float:
     return min(_point_segment(x, V[i], V[(i + 1) % len(V)]) for i in range(len(V)))
 
 
+def points_polygon_distances(points: np.ndarray, P: Polytope | np.ndarray) -> np.ndarray:
+    """Distances (0 inside) of many points ``(M, 2)`` to a convex polygon (vertices in either orientation):
+    :func:`point_polygon_distance` for all of them in one array pass."""
+    V = _vertices(P)
+    pts = np.asarray(points, float).reshape(-1, 2)
+    a, b = V, np.roll(V, -1, axis=0)
+    ab = b - a
+    d = pts[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("mej,ej->me", d, ab) / np.maximum(np.einsum("ej,ej->e", ab, ab), 1e-300), 0.0, 1.0)
+    dist = np.linalg.norm(d - t[..., None] * ab[None, :, :], axis=2).min(axis=1)
+    cross = ab[None, :, 0] * d[..., 1] - ab[None, :, 1] * d[..., 0]
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    return np.where(inside, 0.0, dist)
+
+
 def closest_points(P: Polytope | np.ndarray, Q: Polytope | np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """(distance, point on P, point on Q) of two convex polygons; for overlapping ones the distance is 0 and
     the points are the two centroids of the vertex sets."""

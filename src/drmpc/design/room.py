@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import point_polygon_distance
+from ..core import point_polygon_distance, points_polygon_distances
 from ..scenario import Scenario, neighbour_graph
 from .params import (
     BETA_MIN_ROUNDS,
@@ -390,18 +390,6 @@ def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) 
 PASSAGE_STEP, PASSAGE_CELLS = 0.05, 600
 
 
-def _polygon_distance(P: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Distances (0 inside) from the points ``P (M, 2)`` to the convex polygon with vertices ``V`` (either way)."""
-    W = np.roll(V, -1, axis=0)
-    E = W - V
-    rel = P[:, None, :] - V[None, :, :]
-    t = np.clip(np.einsum("mkj,kj->mk", rel, E) / np.einsum("kj,kj->k", E, E), 0.0, 1.0)
-    seg = np.linalg.norm(rel - t[..., None] * E[None], axis=2).min(axis=1)
-    cross = E[None, :, 0] * rel[..., 1] - E[None, :, 1] * rel[..., 0]
-    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
-    return np.where(inside, 0.0, seg)
-
-
 def hold_passage_notes(scenario: Scenario, params: list[AgentParams]) -> list[str]:
     """Hold mode: the agents whose hold point cannot reach its goal. A hold point keeps R_obs_i from every
     obstacle and stays in its hold box; each step it moves along a segment inside the supporting half-plane of
@@ -428,7 +416,7 @@ def hold_passage_notes(scenario: Scenario, params: list[AgentParams]) -> list[st
     for o in scenario.obstacles:
         V = np.asarray(o.polytope.vertices, float)
         near = np.all((P >= V.min(axis=0) - reach) & (P <= V.max(axis=0) + reach), axis=1)
-        dist[near] = np.minimum(dist[near], _polygon_distance(P[near], V))
+        dist[near] = np.minimum(dist[near], points_polygon_distances(P[near], V))
     labelled: dict[tuple[float, ...], np.ndarray] = {}
     shape = X.shape
 

@@ -185,9 +185,8 @@ class DistributedTeam:
         for i, r in enumerate(out):
             assert r is not None
             self.agents[i].shift(r.X, r.U, r.hold)
-            req, intent = r.extra.get("passage_request"), r.extra.get("passage_intent")
-            self.agents[i].passage_req = None if req is None else np.asarray(req, float)
-            self.agents[i].passage_intent = None if intent is None else np.asarray(intent, float)
+            got = r.extra.get("passage")
+            self.agents[i].passage = None if got is None else (np.asarray(got[0], float), bool(got[1]))
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
