@@ -121,3 +121,57 @@ def test_solo_radius_is_symmetric_in_the_reach_and_covers_the_hold_distance(who)
     sc, params = _params()
     r = solo_radius(params[who], params[1 - who], sc.dt, sc.horizon, sc.controller.d_min)
     assert r > hold_distance(params[0], params[1], sc.controller.d_min) + sc.horizon * sc.dt * 2 * params[0].s_bar
+
+
+def test_the_handshake_jumps_only_with_every_near_agents_commitment():
+    """formulation §9.2, the handshake: a requester solves alone only when every agent within its solo radius
+    committed in its plan of this step to keep its candidate; a commitment binds while the requester may jump
+    (its plan of the step still requests, or is missing) and is released once its fresh plan requests no more;
+    a late plan is no commitment; agents beyond the solo radius (plus a late one's margin) need none."""
+    from drmpc.agents import Agent, SolverPool
+    from drmpc.agents.passage_steps import commitments, role
+
+    sc, params = _params()
+    d_min, N, dt = sc.controller.d_min, sc.horizon, sc.dt
+    pool = SolverPool(sc.controller.solver)
+    a1, a2, a3 = (Agent(sc, params, i, pool) for i in range(3))
+    a1.passages = True  # no router in this open scene: the request is put into its plan by hand
+    far = solo_radius(params[0], params[2], dt, N, d_min)
+    D = hold_distance(params[0], params[1], d_min)
+    moved = dt * (params[0].s_bar + params[2].s_bar)  # one step's motion of both
+    q = np.array([1.0, 0.0])
+    base = {
+        "a1": _plan("a1", params[0], (-1.0, 0.0), q),
+        "a2": _plan("a2", params[1], (-1.0, -(D + 0.5))),
+        "a3": _plan("a3", params[2], (-1.0, far + 0.5 * moved)),
+        "a4": _plan("a4", params[3], (-1.0, -(far + 30.0))),
+    }
+    # step 5: a2 is near and has not committed yet: a1 solves as usual; a2 commits for step 6, a3 (beyond the
+    # radius, but within it plus one step's motion) too, a4 does not
+    assert role(a1, 5, base)[0] == "solve"
+    assert commitments(a2, 5, base) == ("a1",) and commitments(a3, 5, base) == ("a1",)
+    assert commitments(Agent(sc, params, 3, pool), 5, base) == ()
+    committed = dict(base, a2=replace(base["a2"], commit=("a1",)))
+    assert role(a1, 5, committed) == ("solo", pytest.approx(q), "a1")
+    assert role(a2, 5, committed)[0] == "keep"  # bound while a1's plan requests
+    # a late plan of a2 (shifted from step 4) commits nobody for step 5, whatever it says
+    late = dict(committed, a2=replace(committed["a2"], step=4, hold_spread=0.1))
+    assert role(a1, 5, late)[0] == "solve"
+    # a2 keeps while a1's plan of the step is missing (a1 may have jumped), and is released by a fresh plan of
+    # a1 that requests no more
+    gone = dict(committed, a1=replace(base["a1"], step=4, hold_spread=0.1))
+    assert role(a2, 5, gone)[0] == "keep"
+    assert role(a2, 5, dict(committed, a1=replace(base["a1"], passage=None)))[0] == "solve"
+    # a committed agent never solves alone in that step, even with a granted request of its own
+    a2.passages = True
+    both = dict(committed, a2=replace(committed["a2"], passage=np.array([3.0, 40.0])))
+    assert role(a2, 5, both)[0] == "keep"
+    # an agent without a plan of the step counts as near by its margin m(0): a3's plan, late, blocks the jump
+    # once its margin reaches the gap, not before
+    gap = float(np.linalg.norm(base["a3"].states[0, :2] - base["a1"].states[0, :2]))
+    s3 = base["a3"].margins.copy()
+    s3[0] = gap - far - 0.1
+    ok = dict(committed, a3=replace(base["a3"], step=4, hold_spread=0.1, margins=s3))
+    assert role(a1, 5, ok)[0] == "solo"
+    s3[0] = gap - far + 0.1
+    assert role(a1, 5, dict(ok, a3=replace(ok["a3"], margins=s3.copy())))[0] == "solve"

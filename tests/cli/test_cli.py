@@ -111,7 +111,7 @@ def test_check_prints_the_report(capsys):
         ("circle8", "navigation: team roundabout about (0.00, 0.00)"),
         ("corridor", "navigation: team schedule (§9.1)"),
         (str(OUTSIDER / "doorway2.yaml"), "navigation: route rules"),
-        (str(OUTSIDER / "doorway2.yaml"), "crossed one robot at a time by passage steps (§9.2, simulator only)"),
+        (str(OUTSIDER / "doorway2.yaml"), "crossed one robot at a time by passage steps (§9.2, simulator and runtime)"),
         (str(OUTSIDER / "lcorridor_moved.yaml"), "a corridor about R_obs + D_ij + r_p(N) + beta = 3.83 m wide"),
     ],
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import struct
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -50,7 +51,47 @@ def test_plan_round_trip_is_bit_exact():
     assert (q.agent_id, q.step, h.step, h.send_time, h.fingerprint, h.kind) == ("a2", 3, 3, 1234.5, FP, PLAN)
     assert q.body is BODY  # the receiver's own copy of the body
     assert np.array_equal(q.hold_point, p.hold_point)
-    assert len(data) == 35 + 2 + 4 + 8 * (3 * (N + 1) + (N + 1) + 2 * 4 + 2)  # 537 bytes
+    assert len(data) == 35 + 2 + 4 + 8 * (3 * (N + 1) + (N + 1) + 2 * 4 + 2) + 2  # 539 bytes
+    assert q.passage is None and q.passage_intent is None and q.commit == ()
+
+
+def test_the_passage_handshake_round_trips_and_every_corruption_of_it_is_refused():
+    """formulation §9.2: a request, an intent and the commitments travel with the plan, bit for bit; a flag,
+    a point, an id or a length that is wrong is refused with a reason, never decoded into something else."""
+    p = replace(_plan(), passage=np.array([1.25, -3.5]), passage_intent=np.array([0.5, 2.0]), commit=("a1",))
+    data = encode_plan(p, FP)
+    q, _ = decode_plan(data, CHECK, "a2")
+    assert q.passage.tobytes() == p.passage.tobytes() and q.passage_intent.tobytes() == p.passage_intent.tobytes()
+    assert q.commit == ("a1",)
+    only_intent = decode_plan(encode_plan(replace(p, passage=None, commit=()), FP), CHECK, "a2")[0]
+    assert only_intent.passage is None and np.array_equal(only_intent.passage_intent, p.passage_intent)
+    tail = 8 * (3 * (N + 1) + (N + 1) + 2 * 4 + 2) + 4 + 35 + 2  # where the handshake starts
+    assert data[tail] == 3 and data[-4] == 1  # both flags; one commitment ("a1": length 2)
+    cases = {
+        "flags": data[:tail] + bytes([4]) + data[tail + 1 :],
+        "cut point": data[: tail + 9],
+        "cut commits": data[:-1],
+        "trailing": data + b"x",
+        "unknown agent": encode_plan(replace(p, commit=("zz",)), FP),
+        "twice": encode_plan(replace(p, commit=("a1", "a1")), FP),
+        "nan point": encode_plan(replace(p, passage=np.array([np.nan, 0.0])), FP),
+    }
+    reasons = {}
+    for name, bad in cases.items():
+        with pytest.raises(CodecError) as exc:
+            decode_plan(bad, CHECK, "a2")
+        reasons[name] = exc.value.reason
+    assert reasons == {
+        "flags": "shape",
+        "cut point": "truncated",
+        "cut commits": "truncated",
+        "trailing": "shape",
+        "unknown agent": "commit",
+        "twice": "commit",
+        "nan point": "nonfinite",
+    }
+    with pytest.raises(CodecError, match="version 2 plans carry no passage handshake"):
+        decode_plan(data[:4] + b"\x02" + data[5:], CHECK, "a2")  # a build from before
 
 
 @pytest.mark.parametrize("kind", sorted(bad_messages(_plan(), FP, 3)))
@@ -115,7 +156,7 @@ def test_header_checks():
     for bad, reason in [
         (data[:10], "truncated"),
         (b"DRMQ" + data[4:], "magic"),
-        (data[:4] + b"\x03" + data[5:], "version"),
+        (data[:4] + b"\x07" + data[5:], "version"),
         (data[:5] + b"\x09" + data[6:], "kind"),
     ]:
         with pytest.raises(CodecError) as exc:

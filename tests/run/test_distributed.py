@@ -108,7 +108,7 @@ def test_launch_reproduces_the_simulator(spawn, tmp_path):
     net = summary["meta"]["network"]
     assert net["bad_messages"] == 0 and net["lost_agents"] == [] and net["event_counts"] == {}
     assert all(a["completed_steps"] == 8 for a in net["agents"].values())
-    assert net["recorder"]["plan_bytes"]["max"] == 537  # codec version 2: the hold point
+    assert net["recorder"]["plan_bytes"]["max"] == 539  # codec version 3: the hold point, an empty handshake
     for f in ("scenario.yaml", "trajectory.csv", "summary.json", "plans.csv"):
         assert (out / f).is_file()
     assert summary["metrics"]["verdict"] == "safe"
@@ -121,11 +121,11 @@ def test_malformed_and_wrongly_signed_messages_are_dropped_and_counted(spawn, tm
     net = summary["meta"]["network"]
     for aid in ("a1", "a2", "a4"):
         c = net["agents"][aid]["counters"]
-        assert c["bad_messages"] == 10, c
+        assert c["bad_messages"] == 11, c
         assert c["bad_by_reason"]["fingerprint"] == 1 and c["bad_by_reason"]["sender"] == 1
-        assert {"magic", "version", "nonfinite", "shape", "step", "body"} <= set(c["bad_by_reason"])
+        assert {"magic", "version", "nonfinite", "shape", "step", "body", "commit"} <= set(c["bad_by_reason"])
     assert net["agents"]["a3"]["counters"]["bad_messages"] == 0
-    assert net["event_counts"]["bad_message"] == 30
+    assert net["event_counts"]["bad_message"] == 33
     # dropped, never used: the trajectories are still the simulator's
     assert max_diff(out, 6) <= 1e-9
 

@@ -303,3 +303,52 @@ def test_only_a_plausible_plan_counts_as_a_neighbour_being_ahead(setup):
     for fake in node._forged:
         node._on_plan("agent/a2/plan", fake)
     assert node.team_step["a2"] == 5 and node.inbox.queue.qsize() == 6  # a1's own lies never reach its inbox
+
+
+def test_a_passage_jump_is_accepted_only_after_its_request_and_a_requester_gone_silent_may_have_jumped():
+    """formulation §9.2 on the receiver: a plan that left the sender's announced sets (incompatible, its hold
+    point moved far) is a passage step's when the sender's plan before requested q and the new hold point lies
+    in the passage box about q: kept. The same plan without the request, or landing outside the box, is
+    dropped. A requester whose plan of the step is missing may have jumped: its stop set is not capped."""
+    doc = load_scenario("paper").to_dict()
+    doc["controller"]["terminal"]["mode"] = "hold"
+    sc = load_scenario(doc)
+    params, _ = derive_params(sc, "robust")
+    hold_setup = (sc, params)
+    inbox, events = make(hold_setup)
+    a2 = params[1].id
+    lim = inbox.nb[a2].limits
+    seed_hold = inbox.nb[a2].seed.hold_point
+    q = seed_hold + np.array([1.0, 0.0])
+    asks = replace(plan_of(hold_setup, 1, 1), hold=seed_hold, passage=q)
+    send(inbox, hold_setup, asks, 1)
+    assert 1 in inbox.nb[a2].plans
+    # the jump: stage k moved by 0.05 k m sideways (incompatible), the hold point near q (moved 1 m >> Delta)
+    X = plan_of(hold_setup, 1, 2).states.copy()
+    X[:, 1] += 0.05 * np.arange(sc.horizon + 1)
+    jump = AssumedPlan(a2, 2, X, params[1].s.copy(), params[1].body, q + np.array([0.0, 0.5 * lim.passage_box]))
+    assert lim.compatible(jump, asks) is not None and lim.hold_moved(jump, asks) is not None  # a jump indeed
+    send(inbox, hold_setup, jump, 2)
+    assert 2 in inbox.nb[a2].plans and not inbox.counters["bad_by_reason"]
+    # the same jump after a plan without a request, or outside the box: dropped
+    inbox2, _ = make(hold_setup)
+    send(inbox2, hold_setup, replace(asks, passage=None), 1)
+    send(inbox2, hold_setup, jump, 2)
+    assert 2 not in inbox2.nb[a2].plans and sum(inbox2.counters["bad_by_reason"].values()) == 1
+    inbox3, _ = make(hold_setup)
+    send(inbox3, hold_setup, asks, 1)
+    send(inbox3, hold_setup, replace(jump, hold=q + np.array([0.0, 1.01 * lim.passage_box])), 2)
+    assert 2 not in inbox3.nb[a2].plans
+    # silent at step 2 after requesting at step 1: the stop set grows without the stop cap (it may have jumped)
+    inbox4, _ = make(hold_setup)
+    send(inbox4, hold_setup, asks, 1)
+    own2 = AssumedPlan(params[0].id, 6, plan_of(hold_setup, 0, 6).states, params[0].s.copy(), params[0].body)
+    inbox4.assumed(6, own2)
+    inbox5, _ = make(hold_setup)
+    send(inbox5, hold_setup, replace(asks, passage=None), 1)
+    inbox5.assumed(6, own2)
+    asked, plain = inbox4.stops[a2], inbox5.stops[a2]
+    nb = inbox4.nb[a2]
+    uncapped = asks.reachable(6, nb.reach, nb.m1, None, nb.w)
+    assert np.allclose(asked.margins, uncapped.margins, atol=1e-9)
+    assert asked.margins[-1] > plain.margins[-1] + nb.reach  # the capped one stops growing with the motion

@@ -9,6 +9,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from drmpc.exchange import MemoryHub, decode_header
 from drmpc.report import summarize
@@ -148,3 +149,43 @@ def test_an_agent_behind_schedule_stops_its_robot_and_leaves_the_team(tmp_path):
     assert log.meta["network"]["lost_agents"] == ["a1"]
     assert (log.status[1:] != "stopped").all()
     assert summarize(log)["verdict"] == "safe"
+
+
+DOOR = {
+    "name": "door-runtime",
+    "dt": 0.2,
+    "horizon": 20,
+    "steps": 85,
+    "seed": 0,
+    "workspace": [0.0, 10.0, 0.0, 6.0],
+    "disturbance": {"position": 0.005, "heading": 0.002},
+    "robot": {"offset": 0.2, "footprint": {"box": {"length": 0.4, "width": 0.3, "center": [-0.15, 0.0]}}},
+    "agents": [
+        {"id": "a1", "start": [1.5, 2.0, 0.0], "goal": [8.5, 4.0]},
+        {"id": "a2", "start": [8.5, 2.0, 3.1416], "goal": [1.5, 4.0]},
+    ],
+    "obstacles": [
+        {"id": "wall_low", "vertices": [[4.85, 0.0], [5.15, 0.0], [5.15, 2.4], [4.85, 2.4]]},
+        {"id": "wall_high", "vertices": [[4.85, 3.6], [5.15, 3.6], [5.15, 6.0], [4.85, 6.0]]},
+    ],
+    "controller": {"solve_budget": "none"},
+}
+
+
+@pytest.mark.slow
+def test_a_door_swap_on_the_runtime_crosses_by_the_handshake_as_in_the_simulator():
+    """formulation §9.2 on the wire: two robots swap rooms through a door narrower than two hold radii; each
+    node announces its request, the other commits in its plan, the requester jumps a step later while the
+    other keeps its candidate, and every receiver accepts the jump plan (no plan dropped). The memory-bus team
+    reproduces the simulator's run bit for bit (no wall-clock budget: deterministic solves), jumps included."""
+    sc = load_scenario(DOOR)
+    log, ref = team(sc), run(sc)
+    jumps = sorted((e["step"], e["agent"]) for e in log.events if e["kind"] == "passage")
+    assert {a for _, a in jumps} == {"a1", "a2"}, jumps
+    assert jumps == sorted((e["step"], e["agent"]) for e in ref.events if e["kind"] == "passage")
+    kept = {(e["step"], e["agent"]) for e in log.events if e["kind"] == "passage_yield"}
+    assert {t for t, _ in kept} == {t for t, _ in jumps}  # the other one kept its candidate at each jump
+    assert not [e for e in log.events if e["kind"] == "bad_message"]
+    assert np.array_equal(log.states, ref.states) and np.array_equal(log.inputs, ref.inputs)
+    s = summarize(log)
+    assert s["verdict"] == "safe" and s["collisions"] == 0

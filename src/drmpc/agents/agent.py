@@ -129,9 +129,8 @@ class Agent:
         routed = routing_on(scenario, p) or uses_schedule(scenario, params) is not None
         self.router = Router(scenario, params, index) if routed else None
         self.ref = p.goal
-        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, in the simulator only
-        #: (``passages`` False in the distributed runtime: its wire format carries no request), and not with a
-        #: communication radius (agents that see different plans could grant differently)
+        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, and not with a
+        #: communication radius (an agent out of range could not commit)
         self.passages = (
             bool(passages)
             and self.hold_mode
@@ -142,7 +141,9 @@ class Agent:
         #: (q, free) of :func:`~drmpc.agents.passage_steps.request`, announced with the next plan: q as the
         #: intent, and as the request when the way through is free; None without a passage ahead
         self.passage: tuple[np.ndarray, bool] | None = None
-        self._pass_cool = 0
+        self._pass_cool = self._pass_wait = 0
+        #: the requesters it commits to keep its candidate for at the next step (the handshake, §9.2)
+        self.commit: tuple[str, ...] = ()
 
     def route_reference(self, t: int, measured: np.ndarray, plans: dict[str, AssumedPlan]) -> np.ndarray:
         """The reference point of the cost at step t: the route's carrot when routing is on, else the goal."""
@@ -204,6 +205,7 @@ class Agent:
             self.centre.copy(),
             passage=self.passage[0].copy() if self.passage is not None and self.passage[1] else None,
             passage_intent=None if self.passage is None else self.passage[0].copy(),
+            commit=self.commit,
         )
 
     def warm_up(self) -> int:
@@ -496,10 +498,7 @@ class Agent:
             out = passage_steps.keep_step(self, t, measured, plans, who)
         else:
             out = self._solve_step(t, measured, plans)
-        if self.passages:
-            self.passage = passage_steps.request(self, plans)
-            if self.passage is not None:
-                out.extra["passage"] = [self.passage[0].tolist(), self.passage[1]]
+        passage_steps.announce(self, t, plans, role, out)
         return out
 
     def _finish(

@@ -49,8 +49,10 @@ PASS_NEAR = 0.6
 PASS_REACH = 0.7
 #: the hold point's box about q: q +- (2 beta + PASS_BOX) (metres)
 PASS_BOX = 0.2
-#: steps without a new request after a passage step that failed
+#: steps without a new request after a passage step that failed (or a request that waited PASS_WAIT steps)
 PASS_COOLDOWN = 5
+#: steps a request stays out without the commitments of every agent near it before it is withdrawn
+PASS_WAIT = 6
 #: making way: the reference keeps this much more than D_ij + PASS_PAD from a requested q (metres)
 WAY_PAD = 0.2
 #: route sampling step (metres)

@@ -22,6 +22,7 @@ from .passage import (
     PASS_NEAR,
     PASS_PAD,
     PASS_REACH,
+    PASS_WAIT,
     WAY_PAD,
     find_passage,
     grants,
@@ -36,23 +37,77 @@ if TYPE_CHECKING:
 
 
 def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndarray | None, str]:
-    """("solo", q, id) when this agent's passage request is granted this step, ("keep", None, id) when a
-    granted neighbour is within its solo radius, else ("solve", None, "") (agents/passage.py)."""
-    if not any(pl.passage is not None for pl in plans.values()):
+    """This step's part in the passage handshake (formulation §9.2): ("keep", None, id) when this agent's own
+    announced plan commits it to a requester that may jump now (its plan of step t is missing or still
+    carries the request); ("solo", q, id) when its own announced plan carries a request that is granted and
+    every other agent is committed to it or too far to matter (:func:`all_committed`); else ("solve", None,
+    "")."""
+    own = plans.get(ag.id)
+    if own is None:
+        return "solve", None, ""
+    for c in own.commit:
+        pc = plans.get(c)
+        if pc is None or pc.step != t or pc.hold_spread > 0 or pc.passage is not None:
+            return "keep", None, c
+    if own.passage is None or not ag.passages:
         return "solve", None, ""
     dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
     granted = grants(plans, ag.all, t, dt, N, d_min)
-    if ag.index in granted:
+    if ag.index in granted and all_committed(ag, t, plans):
         return "solo", granted[ag.index], ag.id
+    return "solve", None, ""
+
+
+def all_committed(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> bool:
+    """Every neighbour's plan of step t commits it to this agent, or it is farther than the solo radius (a
+    neighbour whose plan of step t is missing: by its margin m(0) more, since it may update with an older
+    view of this agent)."""
+    dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
+    xi = plans[ag.id].states[0, :2]
+    for j in ag.neighbours:
+        pj = plans.get(ag.all[j].id)
+        if pj is None:
+            return False
+        fresh = pj.step == t and pj.hold_spread == 0
+        if fresh and ag.id in pj.commit:
+            continue
+        gap = float(np.linalg.norm(xi - pj.states[0, :2])) - (0.0 if fresh else float(pj.margins[0]))
+        if gap < solo_radius(ag.all[j], ag.p, dt, N, d_min):
+            return False
+    return True
+
+
+def commitments(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, ...]:
+    """The requesters this agent commits to for step t + 1 (announced with its next plan): those whose request of
+    step t is granted and that are within the solo radius plus one step's motion of both."""
+    if not any(pl.passage is not None for pl in plans.values()):
+        return ()
+    dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
     own = plans.get(ag.id)
     xi = ag.Xhat[0, :2] if own is None else own.states[0, :2]
-    for j in granted:
-        if j not in ag.neighbours:
+    out = []
+    for j in grants(plans, ag.all, t, dt, N, d_min):
+        if j == ag.index or j not in ag.neighbours:
             continue
-        xj = plans[ag.all[j].id].states[0, :2]
-        if float(np.linalg.norm(xi - xj)) < solo_radius(ag.all[j], ag.p, dt, N, d_min):
-            return "keep", None, ag.all[j].id
-    return "solve", None, ""
+        pj = ag.all[j]
+        moved = dt * (float(pj.s_bar) + float(ag.p.s_bar))  # both move one step before the requester decides
+        if float(np.linalg.norm(xi - plans[pj.id].states[0, :2])) < solo_radius(pj, ag.p, dt, N, d_min) + moved:
+            out.append(pj.id)
+    return tuple(out)
+
+
+def announce(ag: Agent, t: int, plans: dict[str, AssumedPlan], role: str, out: AgentStep) -> None:
+    """After the step: the request (or intent) and the commitments this agent announces with its next plan,
+    also in ``out.extra`` (the simulator's worker processes report them to the main process)."""
+    if ag.passages:
+        asked = ag.passage is not None and ag.passage[1] and role != "solo"
+        ag._pass_wait = ag._pass_wait + 1 if asked else 0
+        ag.passage = request(ag, plans)
+        if ag.passage is not None:
+            out.extra["passage"] = [ag.passage[0].tolist(), ag.passage[1]]
+    ag.commit = commitments(ag, t, plans)
+    if ag.commit:
+        out.extra["commit"] = list(ag.commit)
 
 
 def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool] | None:
@@ -63,6 +118,9 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool]
     (``AssumedPlan.passage_intent``) so that the neighbours near q make way."""
     if ag._pass_cool > 0:
         ag._pass_cool -= 1
+        return None
+    if ag._pass_wait >= PASS_WAIT:  # asked that long without every commitment: let the others move a while
+        ag._pass_wait, ag._pass_cool = 0, PASS_COOLDOWN
         return None
     R = ag.router
     if R is None or R.clock is not None or R.route is None:

@@ -186,7 +186,7 @@ def navigation_line(sc: Any, params: list[Any]) -> str:
         wall = max(float(p.alpha) for p in params)
         line += (
             f"; doors narrower than 2 R_obs = {2 * R:.3g} m are crossed one robot at a time by passage steps (§9.2, "
-            f"simulator only), but two robots pass each other only where hold points fit D_ij = {D:.3g} m apart "
+            f"simulator and runtime), but two robots pass each other only where hold points fit D_ij = {D:.3g} m apart "
             f"side by side: a corridor about R_obs + D_ij + r_p(N) + beta = {R + D + wall:.3g} m wide along a wall, "
             f"R_obs + D_ij + R_obs = {2 * R + D:.3g} m between obstacles"
         )

@@ -447,10 +447,9 @@ def hold_passage_notes(scenario: Scenario, params: list[AgentParams]) -> list[st
             f"and r_p(N) + beta = {p.alpha:.4g} m from the walls, and no path at that clearance joins its start to "
             f"within beta = {p.beta:.4g} m of its goal (a gap between two obstacles needs >= {2 * R:.4g} m, between "
             f"an obstacle and a wall >= {R + p.alpha:.4g} m), so its plans cannot end there by steps the hold "
-            "point moves along: the simulator (`drmpc run`, route rules, no communication radius) crosses such a gap "
-            "in a passage step when the body fits through heading along the route (docs/formulation.md §9.2); the "
-            "distributed runtime takes no passage step, so there widen the gap or move the goal (a smaller "
-            "terminal.radius or a head point nearer the body's centre, smaller rho, shrinks R_obs as much as beta "
-            "or rho falls)"
+            "point moves along: with route rules and no communication radius such a gap is crossed in a passage "
+            "step (`drmpc run` and `drmpc launch` alike) when the body fits through heading along the route "
+            "(docs/formulation.md §9.2); otherwise widen the gap or move the goal (a smaller terminal.radius or a "
+            "head point nearer the body's centre, smaller rho, shrinks R_obs as much as beta or rho falls)"
         )
     return notes

@@ -9,11 +9,15 @@ Every message starts with the same little-endian header::
 closed-loop step the message is for, ``send time`` the sender's wall clock (seconds since the epoch).
 
 * ``PLAN`` (an :class:`~drmpc.exchange.plan.AssumedPlan`): ``N u16 | vertices u16`` then float64 arrays: assumed states
-  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame), the hold point ``(2,)``.
-  39 + id + 8 (4N + 6 + 2V) bytes: 537 bytes for N = 12, a four-vertex body and a two-letter id.
+  ``(N+1, 3)``, announced margins ``(N+1,)``, body vertices ``(V, 2)`` (robot frame), the hold point ``(2,)``;
+  then the passage handshake (docs/formulation.md §9.2): ``flags u8`` (bit 0: a passage request follows, bit 1:
+  a passage intent follows; other bits 0), the request's point ``(2,)`` f64 and the intent's point ``(2,)`` f64
+  when flagged, ``commits u8`` and that many ``id length u8 | id`` (the requesters the sender commits to).
+  39 + id + 8 (4N + 6 + 2V) + 2 bytes without the handshake: 539 bytes for N = 12, a four-vertex body and a
+  two-letter id.
 
-Version 2 added the hold point; a version-1 message (a drmpc build from before the hold mode) is refused with a
-``version`` error that says so.
+Version 2 added the hold point, version 3 the passage handshake; an older message (a drmpc build from before)
+is refused with a ``version`` error that says so.
 * ``RECORD`` and ``INITIAL`` (what an agent reports each step; the t = 0 plan served to the agents): a *tree*,
   ``meta length u32 | meta JSON | arrays``. The JSON holds plain values and ``{"$a": i}`` references to the
   arrays, whose dtypes (float64, int64, bool) and shapes it lists; the arrays follow as raw little-endian bytes.
@@ -38,9 +42,12 @@ from ..core import Polytope
 from .plan import AssumedPlan
 
 MAGIC = b"DRMP"
-VERSION = 2
+VERSION = 3
 #: what each older version lacks (the error a receiver gives for it)
-OLD_VERSIONS = {1: "version 1 plans carry no hold point (a drmpc build from before the hold terminal mode)"}
+OLD_VERSIONS = {
+    1: "version 1 plans carry no hold point (a drmpc build from before the hold terminal mode)",
+    2: "version 2 plans carry no passage handshake (a drmpc build from before passage steps in the runtime)",
+}
 PLAN, RECORD, INITIAL = 1, 2, 3
 KINDS = {PLAN: "plan", RECORD: "record", INITIAL: "initial"}
 MAX_ID = 64
@@ -134,7 +141,61 @@ def encode_plan(plan: AssumedPlan, fingerprint: str, send_time: float | None = N
     if X.shape != (N + 1, 3) or s.shape != (N + 1,) or V.ndim != 2 or V.shape[1] != 2:
         raise ValueError(f"plan arrays have shapes {X.shape}, {s.shape}, {V.shape}")
     head = _header(PLAN, fingerprint, plan.agent_id, plan.step, send_time)
-    return head + _PLAN.pack(N, V.shape[0]) + X.tobytes() + s.tobytes() + V.tobytes() + hp.tobytes()
+    return head + _PLAN.pack(N, V.shape[0]) + X.tobytes() + s.tobytes() + V.tobytes() + hp.tobytes() + _handshake(plan)
+
+
+def _handshake(plan: AssumedPlan) -> bytes:
+    """The passage handshake's bytes of ``plan`` (flags, request, intent, commits)."""
+    flags, points = 0, b""
+    for bit, q in ((1, plan.passage), (2, plan.passage_intent)):
+        if q is not None:
+            flags |= bit
+            points += np.ascontiguousarray(q, dtype="<f8").reshape(2).tobytes()
+    ids = [c.encode("utf-8") for c in plan.commit]
+    if len(ids) > 255 or any(not 1 <= len(c) <= MAX_ID for c in ids):
+        raise ValueError(f"a plan commits to at most 255 agents with ids of 1..{MAX_ID} bytes, got {plan.commit!r}")
+    return bytes([flags]) + points + bytes([len(ids)]) + b"".join(bytes([len(c)]) + c for c in ids)
+
+
+def _decode_handshake(data: bytes, off: int, sender: str, agents: Any) -> tuple[Any, Any, tuple[str, ...]]:
+    """(request, intent, commits) from ``data[off:]``, which must hold exactly them; CodecError otherwise."""
+    if len(data) < off + 2:
+        raise CodecError("shape", "no room for the passage handshake")
+    flags = data[off]
+    off += 1
+    if flags & ~3:
+        raise CodecError("shape", f"unknown passage flags {flags:#x}")
+    points = []
+    for bit in (1, 2):
+        if not flags & bit:
+            points.append(None)
+            continue
+        if len(data) < off + 16:
+            raise CodecError("truncated", "a passage point does not fit")
+        q = np.frombuffer(data, dtype="<f8", count=2, offset=off).astype(float)
+        if not np.all(np.isfinite(q)):
+            raise CodecError("nonfinite", "a passage point is not finite")
+        points.append(q)
+        off += 16
+    if len(data) < off + 1:
+        raise CodecError("truncated", "no room for the commitments")
+    n = data[off]
+    off += 1
+    commits: list[str] = []
+    for _ in range(n):
+        if len(data) < off + 1 or not 1 <= data[off] <= MAX_ID or len(data) < off + 1 + data[off]:
+            raise CodecError("truncated", "a commitment's id does not fit")
+        try:
+            c = data[off + 1 : off + 1 + data[off]].decode("utf-8")
+        except UnicodeDecodeError:
+            raise CodecError("commit", "a commitment's id is not text") from None
+        off += 1 + data[off]
+        if c not in agents or c == sender or c in commits:
+            raise CodecError("commit", f"commitment to {c!r}: not another agent of this scenario, or twice")
+        commits.append(c)
+    if off != len(data):
+        raise CodecError("shape", f"{len(data) - off} trailing bytes after the passage handshake")
+    return points[0], points[1], tuple(commits)
 
 
 @dataclass(frozen=True)
@@ -152,7 +213,7 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
     """Decode and validate a PLAN message. ``key_sender``: the agent id in the key it arrived under, which the
     header's sender must equal. The plan's body is the receiver's own copy of the sender's body (the
     message's vertices must equal it exactly). Raises :class:`CodecError` (reasons: the header's, fingerprint,
-    kind, sender, step, shape, nonfinite, margins, body).
+    kind, sender, step, shape, nonfinite, margins, body, commit).
 
     These are the checks of the format; what a receiver can check further against the scenario (the step it
     is at, the sender's margins s_j(k), the workspace's reach, one step's motion, compatibility with the
@@ -179,8 +240,10 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
         raise CodecError("shape", f"{nv} body vertices")
     n_float = 3 * (N + 1) + (N + 1) + 2 * nv + 2
     off = h.size + _PLAN.size
-    if len(data) != off + 8 * n_float:
-        raise CodecError("shape", f"{len(data)} bytes, a plan of N = {N} with {nv} vertices has {off + 8 * n_float}")
+    if len(data) < off + 8 * n_float + 2:
+        raise CodecError(
+            "shape", f"{len(data)} bytes, a plan of N = {N} with {nv} vertices has at least {off + 8 * n_float + 2}"
+        )
     arr = np.frombuffer(data, dtype="<f8", count=n_float, offset=off).astype(float)
     if not np.all(np.isfinite(arr)):
         raise CodecError("nonfinite", "the plan holds NaN or infinite values")
@@ -192,7 +255,9 @@ def decode_plan(data: bytes, check: PlanCheck, key_sender: str | None = None) ->
         raise CodecError("margins", "negative announced margins")
     if V.shape != body.vertices.shape or not np.array_equal(V, body.vertices):
         raise CodecError("body", f"the body of {h.sender!r} differs from the scenario's")
-    return AssumedPlan(h.sender, h.step, X.copy(), s, body, hp), h
+    passage, intent, commits = _decode_handshake(data, off + 8 * n_float, h.sender, check.bodies)
+    plan = AssumedPlan(h.sender, h.step, X.copy(), s, body, hp, passage=passage, passage_intent=intent, commit=commits)
+    return plan, h
 
 
 # ---------------------------------------------------------------------------------------------------------

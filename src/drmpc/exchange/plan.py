@@ -33,10 +33,13 @@ class AssumedPlan:
     hold: np.ndarray | None = None  # (2,) the announced hold point h_hat (None: the last announced head point)
     hold_spread: float = 0.0  # receiver side: how far the sender's announced hold point may be from ``hold``
     #: a passage request (docs/formulation.md §9.2): the hold point q past a narrow stretch the sender asks to
-    #: jump to at this step (simulation only: the wire format does not carry it, so no runtime agent asks)
+    #: jump to; it jumps at a step only when every agent near it has committed to keep its candidate then
     passage: np.ndarray | None = None
     #: the same point while the sender's way through is blocked (no request yet): the others near it make way
     passage_intent: np.ndarray | None = None
+    #: the requesters this sender commits to: at this plan's step it applies its candidate (no solve) while
+    #: any of them may jump (docs/formulation.md §9.2, the handshake)
+    commit: tuple[str, ...] = ()
 
     @property
     def N(self) -> int:

@@ -100,6 +100,7 @@ def bad_messages(plan: AssumedPlan, fingerprint: str, t: int) -> dict[str, bytes
         "step": encode_plan(replace(plan, step=10**6), fingerprint),
         "sender": encode_plan(replace(plan, agent_id=plan.agent_id + "x"), fingerprint),
         "body": encode_plan(replace(plan, body=plan.body.grow(0.05)), fingerprint),
+        "commit": encode_plan(replace(plan, commit=(plan.agent_id,)), fingerprint),  # commits to itself
     }
     return out
 

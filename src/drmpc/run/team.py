@@ -187,6 +187,7 @@ class DistributedTeam:
             self.agents[i].shift(r.X, r.U, r.hold)
             got = r.extra.get("passage")
             self.agents[i].passage = None if got is None else (np.asarray(got[0], float), bool(got[1]))
+            self.agents[i].commit = tuple(r.extra.get("commit", ()))
         return out  # type: ignore[return-value]
 
     def close(self) -> None:

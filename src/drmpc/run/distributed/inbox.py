@@ -20,7 +20,10 @@ must lie within the workspace's reach and within n Delta_j (+ HOLD_SLACK) of the
 before (Delta_j = 2 beta_j + eps_p_j(N), how far a hold point moves in one step). A strict-mode sender's hold point
 is its goal, which no receiver uses: it is not checked. A late neighbour's plan is shifted with its hold point's
 spread grown by Delta_j per missed step, so the receiver's hold row against it holds whatever the neighbour did
-(docs/formulation.md §6). A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a
+(docs/formulation.md §6). A plan after one that requested a passage q may be that passage step's (its hold point
+in the passage box about q): it is exempt from the compatibility and hold checks; a silent neighbour whose
+newest plan requested may have jumped, so its stop set is not capped (docs/formulation.md §9.2).
+A plan failing a check is dropped with its reason (counted in ``bad_by_reason``, a
 ``bad_message`` event); a sender whose plans fail these checks ``max_bad_plans`` times in a row is no longer
 trusted and from then on treated as lost, without the ``stop_steps`` cap (its robot may still be moving). Of the
 plans of one step that pass, the newest wins. A lost neighbour's later plans are ignored.
@@ -36,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ...agents.passage import PASS_BOX
 from ...core import stagewise
 from ...design import AgentParams, hold_step
 from ...exchange import AssumedPlan, CodecError, PlanCheck, cover, decode_plan, reach_per_step
@@ -90,6 +94,7 @@ class PlanLimits:
     hold_mode: bool = False  # its plans carry a hold point the receiver uses (and checks)
     gamma_p: float = 0.0  # one step's disturbance on the head point (a stop plan's held state vs the plan before)
     gamma_theta: float = 0.0  # and on the heading
+    passage_box: float = 0.0  # a passage step's hold point from the requested q: sqrt 2 (2 beta + PASS_BOX)
 
     @classmethod
     def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
@@ -111,6 +116,7 @@ class PlanLimits:
             hold_mode=p.mode == "hold",
             gamma_p=float(scenario.disturbance.position),
             gamma_theta=float(scenario.disturbance.heading),
+            passage_box=float(np.sqrt(2.0)) * (2.0 * float(p.beta) + PASS_BOX),
         )
 
     def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
@@ -163,6 +169,17 @@ class PlanLimits:
             f"hold point moved {moved:.6g} m since its plan of step {prev.step}; in {n} step(s) it moves at most "
             f"{n} x Delta = {allowed:.6g} m"
         )
+
+    def jumped(self, plan: AssumedPlan, prev: AssumedPlan) -> bool:
+        """``plan`` (step t) is a passage step's (docs/formulation.md §9.2) after ``prev`` (step t0 < t): prev
+        carried a request q and plan's hold point lies in the passage box about q, moved on by at most
+        (t - t0 - 1) Delta_j. Such a plan is exempt from the compatibility and hold-point checks (it left its
+        announced sets while every agent near it kept its candidate)."""
+        if prev.passage is None or not self.hold_mode:
+            return False
+        n = int(plan.step) - int(prev.step)
+        allowed = self.passage_box + max(n - 1, 0) * self.hold_step + HOLD_SLACK
+        return n >= 1 and float(np.linalg.norm(plan.hold_point - np.asarray(prev.passage, float))) <= allowed
 
     def compatible(self, plan: AssumedPlan, prev: AssumedPlan) -> tuple[str, str] | None:
         """``("incompatible", detail)`` when ``plan`` (step t) is not within the compatibility bound of ``prev``
@@ -446,7 +463,7 @@ class Inbox:
         if failed is not None:
             return failed
         prev = nb.newest(plan.step - 1)
-        if prev is None:
+        if prev is None or nb.limits.jumped(plan, prev):
             return None
         return nb.limits.hold_moved(plan, prev) or nb.limits.compatible(plan, prev)
 
@@ -534,7 +551,7 @@ class Inbox:
         elapsed = nb.since(base, now) / self.dt if self.dt else None
         if nb.parked:  # never started: static at its start pose, margin w_j (docs/formulation.md §4.4)
             return base.reachable(t, 0.0, nb.w, 0, 0.0)
-        if not nb.capped:
+        if not nb.capped or base.passage is not None:  # untrusted, or it may have jumped a passage since base
             return base.reachable(t, nb.reach, nb.m1, None, nb.w, elapsed=elapsed)
         return base.reachable(t, nb.reach, nb.m1, self.stop_steps, nb.w, along=HOLD_ALONG, elapsed=elapsed)
 

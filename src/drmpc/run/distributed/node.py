@@ -103,7 +103,7 @@ class AgentNode:
         t0 = time.perf_counter()
         self.params, self.report = derive_params(scenario, self.method)
         self.pool = SolverPool(scenario.controller.solver)
-        self.agent = Agent(scenario, self.params, self.index, self.pool, passages=False)  # no request on the wire
+        self.agent = Agent(scenario, self.params, self.index, self.pool)
         self.build_s = time.perf_counter() - t0
         if self.faults.fail_steps:
             self.agent.force_failure(set(self.faults.fail_steps))

@@ -37,7 +37,7 @@ from .initial import Prepared, initial_message, plan_around_parked
 from .refusals import ACL_LOG, count_refusals
 
 #: the statuses an agent may report for a step
-STATUSES = ("ok", "fallback", "stopped")
+STATUSES = ("ok", "fallback", "kept", "stopped")
 #: keep at most this many dropped-record events in the log (all are counted)
 MAX_DROP_EVENTS = 200
 _LEN = struct.Struct(">I")
