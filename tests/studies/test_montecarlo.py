@@ -109,10 +109,32 @@ def test_beyond_w_is_refused_unless_forced_and_then_reports_what_breaks_first(tm
     assert summary["first_theory"]["step"] < first["step"]
 
 
+def test_a_seed_written_just_before_the_interrupt_is_in_the_table(tmp_path, monkeypatch):
+    import drmpc.studies.montecarlo as mc
+
+    write = mc.write_seed
+
+    def write_then_interrupt(out, bid, rec):  # the signal lands between the seed file and its bookkeeping
+        path = write(out, bid, rec)
+        if rec["seed"] == 1:
+            raise KeyboardInterrupt("signal 15")
+        return path
+
+    monkeypatch.setattr(mc, "write_seed", write_then_interrupt)
+    out = tmp_path / "mc"
+    res = run_batch(SHORT, 3, out)
+    assert res.interrupted and res.ran == [0, 1]
+    assert [int(r["seed"]) for r in _table(out / "runs.csv")] == [0, 1]
+    assert json.loads((out / "summary.json").read_text())["seeds"]["completed"] == 2
+
+
 @pytest.mark.slow
 def test_interrupted_parallel_batch_keeps_finished_seeds_and_resumes(tmp_path):
+    # SIGTERM as soon as the third seed file appears, when its worker has most likely not reported it yet: the
+    # table must hold it all the same. 200 seeds (~0.1 s each) so that the batch cannot finish before the signal.
     out = tmp_path / "int"
-    cmd = [sys.executable, "-m", "drmpc.cli", "montecarlo", "paper", "--seeds", "40", "--steps", "4"]
+    seeds = 200
+    cmd = [sys.executable, "-m", "drmpc.cli", "montecarlo", "paper", "--seeds", str(seeds), "--steps", "4"]
     proc = subprocess.Popen(
         [*cmd, "--workers", "2", "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE,
@@ -121,14 +143,17 @@ def test_interrupted_parallel_batch_keeps_finished_seeds_and_resumes(tmp_path):
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     deadline = time.time() + 120
-    while time.time() < deadline and len(list((out / "seeds").glob("seed_*.json"))) < 3:
-        time.sleep(0.2)
+    while len(list((out / "seeds").glob("seed_*.json"))) < 3:
+        if proc.poll() is not None or time.time() > deadline:
+            proc.kill()
+            pytest.fail(f"no 3 finished seeds (exit {proc.poll()}): {proc.communicate()[1]}")
+        time.sleep(0.001)
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "--resume" in stdout
     done = sorted(int(p.stem.split("_")[1]) for p in (out / "seeds").glob("seed_*.json"))
-    assert 3 <= len(done) < 40
+    assert 3 <= len(done) < seeds
     assert [int(r["seed"]) for r in _table(out / "runs.csv")] == done  # the partial table: every finished seed
     assert json.loads((out / "summary.json").read_text())["interrupted"] is True
     # resume the first 8 seeds in-process: only the missing ones run, and the table equals a fresh batch

@@ -271,7 +271,18 @@ def run_batch(
         except KeyboardInterrupt:
             interrupted = True
     elif todo:
-        interrupted = _run_parallel(scenario, todo, out, bid, force, min(workers, len(todo)), finished, plant)
+        try:
+            interrupted = _run_parallel(scenario, todo, out, bid, force, min(workers, len(todo)), finished, plant)
+        except KeyboardInterrupt:  # the signal came while the workers were being stopped
+            interrupted = True
+    if interrupted:
+        # a seed whose file was written but whose result was not taken in when the interrupt came (a worker's
+        # result still in the queue, or the signal between write_seed and finished) is finished all the same:
+        # the table and the summary hold every seed file on disk, as a resume reads them
+        wanted = set(todo)
+        for s, rec in sorted(read_seed_files(out, bid).items()):
+            if s in wanted and s not in ran:
+                finished(rec)
     wall = time.perf_counter() - t0
     summary = summarize_batch(
         scenario,
