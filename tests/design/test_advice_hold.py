@@ -109,3 +109,42 @@ def test_hold_start_advice_on_an_obstacle_followed_passes(follow: str):
     doc = set_radius(corridor(y), alpha) if follow == "radius" else corridor(y - shift)
     after = report(doc)
     assert after.all_pass, "\n".join(f"{c.id}: {c.detail}" for c in fails(after))
+
+
+def test_hold_start_advice_in_a_corridor_too_narrow_to_pass_says_the_robots_may_not_pass():
+    """The outsider lcorridor's finding: moving the start clears 5h, but in a 2 m corridor two hold points
+    never pass each other (D_ij apart); the FAIL line says so with the corridor's width (the free width
+    through the start, 2 m) and the width passing needs (check's navigation line). A corridor that wide (the
+    block moved back) has no such note on its 5h line."""
+    from drmpc.design.room import passing_width
+
+    sc = load_scenario(corridor(1.25))
+    params, rep = derive_params(sc)
+    need = passing_width(params[0], params, sc.controller.d_min)
+    hits = advice(rep, "5h", rf"this start lies in a stretch {NUM} m wide, .* about {NUM} m wide")
+    assert float(hits[0].group(1)) == pytest.approx(2.0, abs=1e-3)
+    assert float(hits[0].group(2)) == pytest.approx(need, abs=5e-3) and need > 2.0
+    wide = corridor(1.25)
+    wide["obstacles"][0]["vertices"] = [[0.0, need + 0.1], [9.0 - need - 0.1, need + 0.1], [9.0 - need - 0.1, 9.0],
+                                        [0.0, 9.0]]  # fmt: skip
+    wide["agents"][0]["start"] = [0.8, need + 0.1 - 0.75, 0.0]  # as close to the block as before: 5h still fails
+    wide["agents"][1]["start"] = [8.2, 8.2, -1.5708]
+    after = report(wide)
+    lines = [c.detail for c in fails(after) if c.id == "5h"]
+    assert lines and not any("this start lies in a stretch" in d for d in lines), lines
+
+
+def test_the_free_width_is_the_width_across_a_corridor_also_at_its_dead_end():
+    import numpy as np
+
+    from drmpc.core import free_width
+
+    B = np.array([[0.0, 2.0], [7.0, 2.0], [7.0, 9.0], [0.0, 9.0]])  # the inside of a 2 m L corridor
+    box = (0.0, 9.0, 0.0, 9.0)
+    for x in ([0.8, 1.0], [3.0, 0.5], [0.5, 1.5], [8.0, 5.0]):  # mid-corridor, near a wall, near the dead end
+        assert free_width(np.array(x), [B], box, 3.0) == pytest.approx(2.0, abs=1e-3), x
+    assert free_width(np.array([0.1, 1.9]), [B], box, 3.0) < 1.0  # in the dead end's corner: no wide disc
+    assert free_width(np.array([8.0, 1.0]), [B], box, 3.0) > 2.0  # the L's corner holds a larger disc
+    assert free_width(np.array([5.0, 3.0]), [], (0.0, 10.0, 0.0, 6.0), 4.0) == pytest.approx(6.0, abs=0.15)
+    assert free_width(np.array([1.0, 1.0]), [], (0.0, 10.0, 0.0, 6.0), 1.0) < 6.0 - 1.0  # centres within reach
+    assert free_width(np.array([3.0, 5.0]), [B], box, 3.0) == 0.0  # inside the block

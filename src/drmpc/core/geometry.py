@@ -302,6 +302,39 @@ def points_polygon_distances(points: np.ndarray, P: Polytope | np.ndarray) -> np
     return np.where(inside, 0.0, dist)
 
 
+def free_width(
+    x: np.ndarray,
+    polygons: list[Polytope | np.ndarray],
+    workspace: tuple[float, float, float, float],
+    reach: float,
+    n: int = 61,
+) -> float:
+    """How wide the free stretch is that the point ``x`` stands in: the diameter of the largest disc that holds
+    x and meets no polygon and no wall of the box ``workspace`` = (xmin, xmax, ymin, ymax), its centre searched
+    on an n x n grid within ``reach`` of x and refined once on a grid of the cells about the best one (0 when x
+    itself is not free). In a corridor of width w that is w, also near its dead end (a point in a corner lies in
+    no disc that wide); in a room, about the room's smaller side (when a centre that far from the walls lies
+    within reach)."""
+    x = np.asarray(x, float)[:2]
+    x0, x1, y0, y1 = (float(v) for v in workspace)
+
+    def best(centre: np.ndarray, half: float) -> tuple[float, np.ndarray]:
+        g = np.linspace(-half, half, int(n))
+        C = (centre[None, None, :] + np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1)).reshape(-1, 2)
+        r = np.minimum.reduce([C[:, 0] - x0, x1 - C[:, 0], C[:, 1] - y0, y1 - C[:, 1]])
+        for P in polygons:
+            r = np.minimum(r, points_polygon_distances(C, P))
+        r = np.where((r > 0) & (np.linalg.norm(C - x, axis=1) <= r), r, 0.0)
+        k = int(np.argmax(r))
+        return float(r[k]), C[k]
+
+    r, c = best(x, float(reach))
+    if r <= 0:
+        return 0.0
+    r2, _ = best(c, 2.0 * float(reach) / (int(n) - 1))
+    return 2.0 * max(r, r2)
+
+
 def closest_points(P: Polytope | np.ndarray, Q: Polytope | np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """(distance, point on P, point on Q) of two convex polygons; for overlapping ones the distance is 0 and
     the points are the two centroids of the vertex sets."""

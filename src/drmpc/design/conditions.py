@@ -366,7 +366,7 @@ def hold_start_condition(scenario: Scenario, params: list[AgentParams]) -> list[
                 (
                     # a slack in [-tol, 0) passes: it reads as within the tolerance, never negative on a PASS line
                     f"{'slack within the tolerance 1e-09 m' if -1e-9 <= slack < 0 else f'slack {slack:.4g} m'} "
-                    f"(tightest: {what}){hold_start_fix(p, slack, what, scenario)}"
+                    f"(tightest: {what}){hold_start_fix(p, slack, what, scenario, params)}"
                     if not p.terminal_empty
                     else f"hold disc empty (beta = {p.beta:.4g} <= 0, see conditions 2-4)"
                 ),

@@ -24,8 +24,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import point_polygon_distance, points_polygon_distances
+from ..core import free_width, point_polygon_distance, points_polygon_distances
 from ..scenario import Scenario, neighbour_graph
+from .hold import hold_distance, obstacle_clearance
 from .params import (
     BETA_MIN_ROUNDS,
     ROOM_FRACTION,
@@ -366,23 +367,51 @@ def rate_fix(x: Derived, dt: float, scenario: Scenario | None) -> str:
     return radius + "; in the hold mode the automatic beta grows as the gain falls, so a lower gain does not help)"
 
 
-def hold_start_fix(p: AgentParams, slack: float, what: str, scenario: Scenario) -> str:
+def hold_start_fix(
+    p: AgentParams, slack: float, what: str, scenario: Scenario, params: list[AgentParams] | None = None
+) -> str:
     """Condition 5h's advice besides moving the start: every hold distance grows with beta = alpha - r_p(N), the
     walls' and obstacles' one for one (R_obs and the hold box do not depend on the gain), a pair's by both radii,
     so a terminal.radius smaller by the shortfall clears the line when it is still above r_p(N) (a pair then
-    keeps the shortfall as slack). Empty when the line passes or no radius can clear it."""
+    keeps the shortfall as slack). Empty when the line passes or no radius can clear it. With ``params`` (the
+    team), a start in a stretch narrower than two robots need to pass each other there (:func:`passing_width`)
+    adds that the move alone may leave them unable to pass (a stall, not a collision)."""
     if slack >= 0 or p.terminal_empty:
         return ""
     r_p = float(p.tube.r_p[-1])
     given = scenario.controller.terminal.radius
     alpha = float(given) if given is not None else float(p.alpha)
     new = math.floor((alpha + slack) * 1e3) / 1e3
+    narrow = _narrow_start(p, scenario, params)
     if new <= r_p:  # a radius smaller by the whole shortfall leaves no terminal set: only the move is certain
-        return f"; move the start by {up(-slack, 1e-4):.4g} m"
+        return f"; move the start by {up(-slack, 1e-4):.4g} m{narrow}"
     return (
         f"; move the start by {up(-slack, 1e-4):.4g} m, or give a smaller terminal radius, "
         f"controller.terminal.radius <= {new:.4g} m (alpha = {alpha:.4g} m now; the hold discs grow with "
-        "beta = alpha - r_p(N))"
+        f"beta = alpha - r_p(N)){narrow}"
+    )
+
+
+def passing_width(p: AgentParams, params: list[AgentParams], d_min: float) -> float:
+    """How wide a corridor along a wall must be for agent p's hold point to pass another robot's: R_obs_p from
+    the obstacle side, D_pq to the other hold point, alpha_p from the wall (the largest over the others q)."""
+    D = max((hold_distance(p, q, d_min) for q in params if q.id != p.id), default=0.0)
+    return obstacle_clearance(p, d_min) + D + float(p.alpha)
+
+
+def _narrow_start(p: AgentParams, scenario: Scenario, params: list[AgentParams] | None) -> str:
+    """The 5h advice's warning for a start in a stretch too narrow for passing (empty otherwise)."""
+    if params is None or len(params) < 2 or not scenario.obstacles:
+        return ""
+    need = passing_width(p, params, float(scenario.controller.d_min))
+    width = free_width(p.start[:2], [o.polytope for o in scenario.obstacles], scenario.workspace, need)
+    if width >= need:
+        return ""
+    return (
+        f". Note: this start lies in a stretch {width:.3g} m wide, and two robots' hold points pass each other "
+        f"only where a corridor is about {need:.3g} m wide (R_obs + D_ij + alpha, along a wall): either change clears "
+        "5h, but the robots may still be unable to pass each other there (a stall, not a collision); widen the "
+        "stretch to that, or give the robots starts and goals whose routes do not meet in it"
     )
 
 
