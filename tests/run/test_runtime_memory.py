@@ -169,6 +169,8 @@ DOOR = {
         {"id": "wall_high", "vertices": [[4.85, 3.6], [5.15, 3.6], [5.15, 6.0], [4.85, 6.0]]},
     ],
     "controller": {"solve_budget": "none"},
+    # lockstep with a deadline no loaded machine misses: every plan is on time, as in the simulator
+    "network": {"deadline": 30.0},
 }
 
 
@@ -185,7 +187,21 @@ def test_a_door_swap_on_the_runtime_crosses_by_the_handshake_as_in_the_simulator
     assert jumps == sorted((e["step"], e["agent"]) for e in ref.events if e["kind"] == "passage")
     kept = {(e["step"], e["agent"]) for e in log.events if e["kind"] == "passage_yield"}
     assert {t for t, _ in kept} == {t for t, _ in jumps}  # the other one kept its candidate at each jump
-    assert not [e for e in log.events if e["kind"] == "bad_message"]
+    assert not [e for e in log.events if e["kind"] in ("bad_message", "late_plan")]
     assert np.array_equal(log.states, ref.states) and np.array_equal(log.inputs, ref.inputs)
     s = summarize(log)
     assert s["verdict"] == "safe" and s["collisions"] == 0
+
+
+@pytest.mark.slow
+def test_a_request_waiting_for_room_stays_out_while_the_others_make_way():
+    """Regression (the outsider doorway3, seed 8, adversarial W, with the two solves that ran past the budget
+    on a loaded machine replayed as injected failures): a2's request at the door is not granted for 40 steps
+    (a3's hold point near q) while a3 makes way. A first version of the handshake withdrew every request after
+    6 steps, which stopped the making way and left a3 2.6 m short of its goal at the step limit; a request that
+    is not granted must stay out. Simulator only (no wire needed): every robot reaches its goal, safely."""
+    doc = {**DOOR, "steps": 250, "seed": 8, "plant": {"draw": "adversarial"}}
+    doc["agents"] = [*DOOR["agents"], {"id": "a3", "start": [1.0, 4.8, 0.0], "goal": [8.8, 1.2]}]
+    log = run(load_scenario(doc), failures={"a1": {21, 51}})
+    s = summarize(log)
+    assert s["verdict"] == "safe" and max(s["final_goal_distance"].values()) < 0.1, s["final_goal_distance"]

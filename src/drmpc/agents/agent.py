@@ -142,6 +142,7 @@ class Agent:
         #: intent, and as the request when the way through is free; None without a passage ahead
         self.passage: tuple[np.ndarray, bool] | None = None
         self._pass_cool = self._pass_wait = 0
+        self._granted = False  # its request was granted in its own view this step (agents/passage_steps.py)
         #: the requesters it commits to keep its candidate for at the next step (the handshake, §9.2)
         self.commit: tuple[str, ...] = ()
 

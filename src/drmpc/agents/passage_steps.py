@@ -43,6 +43,7 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
     every other agent is committed to it or too far to matter (:func:`all_committed`); else ("solve", None,
     "")."""
     own = plans.get(ag.id)
+    ag._granted = False
     if own is None:
         return "solve", None, ""
     for c in own.commit:
@@ -53,7 +54,8 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
         return "solve", None, ""
     dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
     granted = grants(plans, ag.all, t, dt, N, d_min)
-    if ag.index in granted and all_committed(ag, t, plans):
+    ag._granted = ag.index in granted  # granted, waiting for the commitments unless all are in
+    if ag._granted and all_committed(ag, t, plans):
         return "solo", granted[ag.index], ag.id
     return "solve", None, ""
 
@@ -100,8 +102,8 @@ def announce(ag: Agent, t: int, plans: dict[str, AssumedPlan], role: str, out: A
     """After the step: the request (or intent) and the commitments this agent announces with its next plan,
     also in ``out.extra`` (the simulator's worker processes report them to the main process)."""
     if ag.passages:
-        asked = ag.passage is not None and ag.passage[1] and role != "solo"
-        ag._pass_wait = ag._pass_wait + 1 if asked else 0
+        # granted but not every commitment in (a request not granted waits for the others to make way instead)
+        ag._pass_wait = ag._pass_wait + 1 if ag._granted and role != "solo" else 0
         ag.passage = request(ag, plans)
         if ag.passage is not None:
             out.extra["passage"] = [ag.passage[0].tolist(), ag.passage[1]]
@@ -115,13 +117,14 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool]
     the announced hold point at the stretch's entry, q within the horizon's reach of the robot along the route.
     ``free``: no neighbour's announced body lies on the way from the robot to q (else the solve is doomed); the
     agent asks for the step (``AssumedPlan.passage``) only then, and otherwise announces q as an intent
-    (``AssumedPlan.passage_intent``) so that the neighbours near q make way."""
-    if ag._pass_cool > 0:
+    (``AssumedPlan.passage_intent``) so that the neighbours near q make way. For PASS_COOLDOWN steps after a
+    passage solve that failed, or after a request granted PASS_WAIT steps without every commitment, only the
+    intent goes out."""
+    cool = ag._pass_cool > 0
+    if cool:
         ag._pass_cool -= 1
-        return None
-    if ag._pass_wait >= PASS_WAIT:  # asked that long without every commitment: let the others move a while
-        ag._pass_wait, ag._pass_cool = 0, PASS_COOLDOWN
-        return None
+    elif ag._pass_wait >= PASS_WAIT:  # granted that long without every commitment: let the others move a while
+        ag._pass_wait, ag._pass_cool, cool = 0, PASS_COOLDOWN, True
     R = ag.router
     if R is None or R.clock is not None or R.route is None:
         return None
@@ -144,7 +147,7 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool]
         gaps = np.linalg.norm(way[:, None, :] - np.asarray(plan.states, float)[None, :, :2], axis=2)
         if float(np.min(gaps)) < room:
             return found.q, False
-    return found.q, True
+    return found.q, not cool  # cooling down: the intent only (the others keep making way, nobody keeps still)
 
 
 def make_way(ag: Agent, plans: dict[str, AssumedPlan]) -> np.ndarray | None:
