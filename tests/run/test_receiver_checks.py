@@ -352,3 +352,38 @@ def test_a_passage_jump_is_accepted_only_after_its_request_and_a_requester_gone_
     uncapped = asks.reachable(6, nb.reach, nb.m1, None, nb.w)
     assert np.allclose(asked.margins, uncapped.margins, atol=1e-9)
     assert asked.margins[-1] > plain.margins[-1] + nb.reach  # the capped one stops growing with the motion
+
+
+def test_a_jump_without_the_receivers_commitment_is_dropped():
+    """formulation §9.2: a receiver within the requester's solo radius that had not committed (its own plan of
+    the jump step commits to nobody) drops the jump plan (reason ``passage``, a content reason: repeated, the
+    sender is no longer trusted); with its commitment, or from beyond the solo radius, it keeps it."""
+    doc = load_scenario("paper").to_dict()
+    doc["controller"]["terminal"]["mode"] = "hold"
+    sc = load_scenario(doc)
+    params, _ = derive_params(sc, "robust")
+    hold_setup = (sc, params)
+    a1, a2 = params[0], params[1]
+
+    def case(commit: tuple[str, ...], far: float = 0.0):
+        inbox, _ = make(hold_setup)
+        seed_hold = inbox.nb[a2.id].seed.hold_point
+        q = seed_hold + np.array([1.0, 0.0])
+        asks = replace(plan_of(hold_setup, 1, 1), hold=seed_hold, passage=q)
+        send(inbox, hold_setup, asks, 1)
+        X1 = plan_of(hold_setup, 0, 1).states.copy()
+        away = X1[0, :2] - plan_of(hold_setup, 1, 1).states[0, :2]
+        X1[:, :2] += far * away / np.linalg.norm(away)  # moved that much farther from a2
+        inbox.assumed(1, AssumedPlan(a1.id, 1, X1, a1.s.copy(), a1.body, commit=commit))
+        X = plan_of(hold_setup, 1, 2).states.copy()
+        X[:, 1] += 0.05 * np.arange(sc.horizon + 1)
+        send(inbox, hold_setup, AssumedPlan(a2.id, 2, X, a2.s.copy(), a2.body, q), 2)
+        return inbox
+
+    gap = float(np.linalg.norm(plan_of(hold_setup, 0, 1).states[0, :2] - plan_of(hold_setup, 1, 1).states[0, :2]))
+    solo = make(hold_setup)[0].nb[a2.id].solo
+    assert gap < solo  # the two start within the solo radius of each other
+    assert 2 in case((a2.id,)).nb[a2.id].plans  # committed: kept
+    dropped = case(())
+    assert 2 not in dropped.nb[a2.id].plans and dropped.counters["bad_by_reason"] == {"passage": 1}
+    assert 2 in case((), far=solo + 1.0).nb[a2.id].plans  # beyond the solo radius: no commitment needed
