@@ -161,6 +161,12 @@ def test_the_handshake_jumps_only_with_every_near_agents_commitment():
     # a1 that requests no more
     gone = dict(committed, a1=replace(base["a1"], step=4, hold_spread=0.1))
     assert role(a2, 5, gone)[0] == "keep"
+    # ... and at the next step too while a1 stays silent, though a2 could not commit again (it did not see a
+    # fresh request): a1 may have jumped at step 5; a fresh plan of a1 releases it
+    step6 = {k: replace(v, step=6) for k, v in base.items()}
+    assert role(a2, 6, dict(step6, a1=replace(base["a1"], step=5, hold_spread=0.1)))[0] == "keep"
+    assert role(a2, 6, dict(step6, a1=replace(step6["a1"], passage=None)))[0] == "solve"
+    assert role(a2, 6, dict(step6, a1=replace(base["a1"], step=5, hold_spread=0.1)))[0] == "solve"  # released
     assert role(a2, 5, dict(committed, a1=replace(base["a1"], passage=None)))[0] == "solve"
     # a committed agent never solves alone in that step, even with a granted request of its own
     a2.passages = True

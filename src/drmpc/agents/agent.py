@@ -143,6 +143,7 @@ class Agent:
         self.passage: tuple[np.ndarray, bool] | None = None
         self._pass_cool = self._pass_wait = 0
         self._granted = False  # its request was granted in its own view this step (agents/passage_steps.py)
+        self._kept_for: str | None = None  # the requester it kept its candidate for at the last step
         #: the requesters it commits to keep its candidate for at the next step (the handshake, §9.2)
         self.commit: tuple[str, ...] = ()
 

@@ -39,16 +39,20 @@ if TYPE_CHECKING:
 def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndarray | None, str]:
     """This step's part in the passage handshake (formulation §9.2): ("keep", None, id) when this agent's own
     announced plan commits it to a requester that may jump now (its plan of step t is missing or still
-    carries the request); ("solo", q, id) when its own announced plan carries a request that is granted and
+    carries the request), or it kept for a requester at the step before and that one's plan of step t is
+    missing (it may have jumped then); ("solo", q, id) when its own announced plan carries a request that is granted and
     every other agent is committed to it or too far to matter (:func:`all_committed`); else ("solve", None,
     "")."""
     own = plans.get(ag.id)
     ag._granted = False
     if own is None:
         return "solve", None, ""
-    for c in own.commit:
+    kept, ag._kept_for = ag._kept_for, None
+    for c in (*own.commit, *(() if kept is None else (kept,))):
         pc = plans.get(c)
-        if pc is None or pc.step != t or pc.hold_spread > 0 or pc.passage is not None:
+        silent = pc is None or pc.step != t or pc.hold_spread > 0
+        if silent or (pc.passage is not None and c in own.commit):
+            ag._kept_for = c  # kept for c: kept again while c stays silent (it may have jumped meanwhile)
             return "keep", None, c
     if own.passage is None or not ag.passages:
         return "solve", None, ""
@@ -136,8 +140,9 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool]
         return None
     s_x, _ = route.project(ag.Xhat[0, :2])
     reach = PASS_REACH * ag.N * float(ag.scenario.dt) * float(ag.p.s_bar)
-    if found.s_q - s_x > reach or float(np.linalg.norm(found.q - ag.h)) <= ag.hold_step:
-        return None  # out of reach, or no farther than the hold point can move anyway
+    arrived = max(float(ag.hold_step), float(np.sqrt(2.0)) * (2.0 * float(ag.p.beta) + PASS_BOX))
+    if found.s_q - s_x > reach or float(np.linalg.norm(found.q - ag.h)) <= arrived:
+        return None  # out of reach, or already in q's passage box (jumped), or no farther than a step moves it
     way = route.points_at(np.linspace(max(0.0, min(s_x, found.s_entry)), found.s_q, 24))
     for j in ag.neighbours:
         plan = plans.get(ag.all[j].id)
