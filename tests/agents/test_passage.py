@@ -167,6 +167,10 @@ def test_the_handshake_jumps_only_with_every_near_agents_commitment():
     assert role(a2, 6, dict(step6, a1=replace(base["a1"], step=5, hold_spread=0.1)))[0] == "keep"
     assert role(a2, 6, dict(step6, a1=replace(step6["a1"], passage=None)))[0] == "solve"
     assert role(a2, 6, dict(step6, a1=replace(base["a1"], step=5, hold_spread=0.1)))[0] == "solve"  # released
+    # kept again for at most a horizon of silence (a requester that crashed does not freeze it for good)
+    assert role(a2, 5, gone)[0] == "keep"
+    later = [role(a2, 6 + k, dict(step6, a1=replace(base["a1"], step=5, hold_spread=0.1)))[0] for k in range(N + 1)]
+    assert later == ["keep"] * (N - 1) + ["solve", "solve"], later
     assert role(a2, 5, dict(committed, a1=replace(base["a1"], passage=None)))[0] == "solve"
     # a committed agent never solves alone in that step, even with a granted request of its own
     a2.passages = True

@@ -144,6 +144,7 @@ class Agent:
         self._pass_cool = self._pass_wait = 0
         self._granted = False  # its request was granted in its own view this step (agents/passage_steps.py)
         self._kept_for: str | None = None  # the requester it kept its candidate for at the last step
+        self._kept_steps = 0  # ... and for how many steps in a row
         #: the requesters it commits to keep its candidate for at the next step (the handshake, §9.2)
         self.commit: tuple[str, ...] = ()
 

@@ -40,18 +40,21 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
     """This step's part in the passage handshake (formulation §9.2): ("keep", None, id) when this agent's own
     announced plan commits it to a requester that may jump now (its plan of step t is missing or still
     carries the request), or it kept for a requester at the step before and that one's plan of step t is
-    missing (it may have jumped then); ("solo", q, id) when its own announced plan carries a request that is granted and
-    every other agent is committed to it or too far to matter (:func:`all_committed`); else ("solve", None,
-    "")."""
+    missing (it may have jumped then; for at most N steps in a row: by then a jump plan is in its hold tail,
+    and the requester's set is the one it can reach, uncapped); ("solo", q, id) when its own announced plan
+    carries a request that is granted and every other agent is committed to it or too far to matter
+    (:func:`all_committed`); else ("solve", None, "")."""
     own = plans.get(ag.id)
     ag._granted = False
     if own is None:
         return "solve", None, ""
     kept, ag._kept_for = ag._kept_for, None
-    for c in (*own.commit, *(() if kept is None else (kept,))):
+    again = kept is not None and ag._kept_steps < ag.N  # kept again for at most a horizon of silence
+    for c in (*own.commit, *((kept,) if again else ())):
         pc = plans.get(c)
         silent = pc is None or pc.step != t or pc.hold_spread > 0
         if silent or (pc.passage is not None and c in own.commit):
+            ag._kept_steps = ag._kept_steps + 1 if c == kept else 1
             ag._kept_for = c  # kept for c: kept again while c stays silent (it may have jumped meanwhile)
             return "keep", None, c
     if own.passage is None or not ag.passages:
