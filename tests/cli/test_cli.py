@@ -121,6 +121,27 @@ def test_check_says_what_decides_who_goes_first_in_the_hold_mode(capsys, name, s
     assert says in out, out
 
 
+@pytest.mark.parametrize("radius", [8.0, 30.0])
+def test_check_says_whether_doors_are_crossed_with_a_communication_radius(tmp_path, capsys, radius):
+    """With communication: {radius: r} passage steps run only when r reaches the handshake's radius
+    (formulation §9.2): the navigation line says which, with the radius needed."""
+    from drmpc.agents.passage import handshake_radius
+    from drmpc.design import derive_params
+
+    doc = yaml.safe_load((OUTSIDER / "doorway2.yaml").read_text())
+    doc["communication"] = {"radius": radius}
+    f = tmp_path / "door_radius.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    sc = load_scenario(str(f))
+    need = handshake_radius(derive_params(sc)[0], sc.dt, sc.horizon, sc.controller.d_min)
+    assert 8.0 < need < 30.0
+    main(["check", str(f), "--no-initial"])
+    out = capsys.readouterr().out
+    crossed = "crossed one robot at a time by passage steps" in out
+    assert crossed == (radius >= need), out
+    assert crossed or f"are not crossed: passage steps need communication.radius >= {need:.3g} m" in out
+
+
 def test_check_asks_for_more_steps_when_the_schedule_needs_them(tmp_path, capsys):
     sc = load_scenario("warehouse")
     f = tmp_path / "short.yaml"

@@ -205,3 +205,22 @@ def test_a_request_waiting_for_room_stays_out_while_the_others_make_way():
     log = run(load_scenario(doc), failures={"a1": {21, 51}})
     s = summarize(log)
     assert s["verdict"] == "safe" and max(s["final_goal_distance"].values()) < 0.1, s["final_goal_distance"]
+
+
+@pytest.mark.slow
+def test_passage_steps_run_with_a_communication_radius_that_reaches_the_handshakes():
+    """formulation §9.2: with communication: {radius: r} at least the handshake's radius, passage steps run (an
+    agent out of range is beyond every solo radius); here r covers the whole room, so the run is the complete
+    graph's, state for state. Below it they are off and the door is not crossed (the robots wait at it)."""
+    from drmpc.agents.passage import handshake_radius
+    from drmpc.design import derive_params
+
+    base = load_scenario({**DOOR, "steps": 40})
+    need = handshake_radius(derive_params(base)[0], base.dt, base.horizon, base.controller.d_min)
+    wide = replace(base, communication=CommunicationSpec(mode="radius", radius=max(need, 12.0)))
+    narrow = replace(base, communication=CommunicationSpec(mode="radius", radius=need - 0.5))
+    ref, log, off = run(base), run(wide), run(narrow)
+    assert [e["step"] for e in log.events if e["kind"] == "passage"] == [33]
+    assert np.array_equal(log.states, ref.states) and np.array_equal(log.inputs, ref.inputs)
+    assert not [e for e in off.events if e["kind"] == "passage"]
+    assert summarize(log)["verdict"] == "safe" and summarize(off)["verdict"] == "safe"

@@ -52,6 +52,7 @@ from ..solve import LocalProblem, ProblemShape, ScaledRows, SolveResult
 from . import passage_steps
 from .check import PlanCheck, accept_early, check_plan
 from .guess import dual_guess
+from .passage import passages_in_range
 from .pool import AgentStep, SolverPool
 from .route import Router, routing_on, uses_schedule
 from .slots import Key, SlotPlanner, SlotTable, slot_geometry
@@ -129,14 +130,14 @@ class Agent:
         routed = routing_on(scenario, p) or uses_schedule(scenario, params) is not None
         self.router = Router(scenario, params, index) if routed else None
         self.ref = p.goal
-        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules, and not with a
-        #: communication radius (an agent out of range could not commit)
+        #: passage steps (agents/passage.py, formulation §9.2): hold mode with route rules; with a communication
+        #: radius only one at least the handshake's (an agent out of range must be too far to need to commit)
         self.passages = (
             bool(passages)
             and self.hold_mode
             and self.router is not None
             and len(self.obstacles) > 0
-            and scenario.communication.mode != "radius"
+            and passages_in_range(scenario, params)
         )
         #: (q, free) of :func:`~drmpc.agents.passage_steps.request`, announced with the next plan: q as the
         #: intent, and as the request when the way through is free; None without a passage ahead

@@ -35,6 +35,7 @@ import numpy as np
 from ..core import Polytope, point_polygon_distance, points_polygon_distances
 from ..design import AgentParams, hold_distance, hold_step
 from ..exchange import AssumedPlan
+from ..scenario import Scenario
 from .roadmap import Route
 
 #: a stretch is narrow where the route's clearance is below R_obs - NARROW_TOL (metres)
@@ -113,6 +114,31 @@ def solo_radius(p_i: AgentParams, p_j: AgentParams, dt: float, N: int, d_min: fl
     reach = float(N) * float(dt) * (float(p_i.s_bar) + float(p_j.s_bar))
     holds = 2.0 * float(p_i.beta) + PASS_BOX + hold_step(p_j)
     return reach + hold_distance(p_i, p_j, d_min) + holds + float(p_i.s[-1]) + float(p_j.s[-1])
+
+
+def handshake_radius(params: list[AgentParams], dt: float, N: int, d_min: float) -> float:
+    """The communication radius the handshake needs (formulation §9.2): the largest solo radius of a pair plus
+    one step's motion of both, so that an agent out of range (announced positions beyond it) is beyond the
+    solo radius of every requester at the jump step and needs no commitment."""
+    return max(
+        (
+            solo_radius(p, q, dt, N, d_min) + float(dt) * (float(p.s_bar) + float(q.s_bar))
+            for p in params
+            for q in params
+            if q is not p
+        ),
+        default=0.0,
+    )
+
+
+def passages_in_range(scenario: Scenario, params: list[AgentParams]) -> bool:
+    """Passage steps may run: always with the complete graph or edges, with ``communication: {radius: r}`` only
+    when r >= :func:`handshake_radius`."""
+    comm = scenario.communication
+    if comm.mode != "radius":
+        return True
+    need = handshake_radius(params, float(scenario.dt), int(scenario.horizon), float(scenario.controller.d_min))
+    return float(comm.radius) >= need
 
 
 def grants(

@@ -50,10 +50,11 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
         return "solve", None, ""
     kept, ag._kept_for = ag._kept_for, None
     again = kept is not None and ag._kept_steps < ag.N  # kept again for at most a horizon of silence
+    ranged = ag.scenario.communication.mode == "radius"  # a plan left out is out of range, not silent
     for c in (*own.commit, *((kept,) if again else ())):
         pc = plans.get(c)
-        silent = pc is None or pc.step != t or pc.hold_spread > 0
-        if silent or (pc.passage is not None and c in own.commit):
+        silent = not ranged if pc is None else (pc.step != t or pc.hold_spread > 0)
+        if silent or (pc is not None and pc.passage is not None and c in own.commit):
             ag._kept_steps = ag._kept_steps + 1 if c == kept else 1
             ag._kept_for = c  # kept for c: kept again while c stays silent (it may have jumped meanwhile)
             return "keep", None, c
@@ -70,12 +71,16 @@ def role(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> tuple[str, np.ndar
 def all_committed(ag: Agent, t: int, plans: dict[str, AssumedPlan]) -> bool:
     """Every neighbour's plan of step t commits it to this agent, or it is farther than the solo radius (a
     neighbour whose plan of step t is missing: by its margin m(0) more, since it may update with an older
-    view of this agent)."""
+    view of this agent). With a communication radius an agent left out is out of range, which is beyond
+    every solo radius (:func:`drmpc.agents.passage.passages_in_range`); else a neighbour without a plan blocks."""
     dt, N, d_min = float(ag.scenario.dt), ag.N, float(ag.scenario.controller.d_min)
     xi = plans[ag.id].states[0, :2]
+    ranged = ag.scenario.communication.mode == "radius"
     for j in ag.neighbours:
         pj = plans.get(ag.all[j].id)
         if pj is None:
+            if ranged:
+                continue
             return False
         fresh = pj.step == t and pj.hold_spread == 0
         if fresh and ag.id in pj.commit:

@@ -184,9 +184,17 @@ def navigation_line(sc: Any, params: list[Any]) -> str:
         D = max(hold_distance(p, q, d_min) for k, p in enumerate(params) for q in params[k + 1 :])
         R = max(obstacle_clearance(p, d_min) for p in params)
         wall = max(float(p.alpha) for p in params)
+        from ..agents.passage import handshake_radius, passages_in_range
+
+        need = handshake_radius(params, float(sc.dt), int(sc.horizon), d_min)
+        doors = (
+            "are crossed one robot at a time by passage steps (§9.2, simulator and runtime)"
+            if passages_in_range(sc, params)
+            else f"are not crossed: passage steps need communication.radius >= {need:.3g} m (§9.2)"
+        )
         line += (
-            f"; doors narrower than 2 R_obs = {2 * R:.3g} m are crossed one robot at a time by passage steps (§9.2, "
-            f"simulator and runtime), but two robots pass each other only where hold points fit D_ij = {D:.3g} m apart "
+            f"; doors narrower than 2 R_obs = {2 * R:.3g} m {doors}, but two robots pass each other only where hold "
+            f"points fit D_ij = {D:.3g} m apart "
             f"side by side: a corridor about R_obs + D_ij + r_p(N) + beta = {R + D + wall:.3g} m wide along a wall, "
             f"R_obs + D_ij + R_obs = {2 * R + D:.3g} m between obstacles"
         )
