@@ -220,6 +220,17 @@ DOOR_WALLS = [
 ]
 
 
+def _door_swap(steps: int) -> Scenario:
+    """Two robots swapping rooms through the 1.2 m door of DOOR_WALLS (route rules on)."""
+    return _scene(
+        [("a1", (1.5, 2.0, 0.0), (8.5, 4.0)), ("a2", (8.5, 2.0, 3.1416), (1.5, 4.0))],
+        DOOR_WALLS,
+        steps=steps,
+        workspace=(0.0, 10.0, 0.0, 6.0),
+        route="on",
+    )
+
+
 @pytest.mark.slow
 def test_a_door_narrower_than_two_hold_radii_is_crossed_by_passage_steps(monkeypatch):
     """formulation §9.2, theory.md §15: two robots swap rooms through a door no hold disc fits in (2 R_obs > 1.2 m),
@@ -227,13 +238,7 @@ def test_a_door_narrower_than_two_hold_radii_is_crossed_by_passage_steps(monkeyp
     compatibility row) while the other keeps its candidate; every candidate of every step — the one after a
     passage step included — is feasible in exact geometry (the hold points D_ij apart and R_obs from the walls),
     the continuous-time verdict SAFE, and both reach their goals."""
-    sc = _scene(
-        [("a1", (1.5, 2.0, 0.0), (8.5, 4.0)), ("a2", (8.5, 2.0, 3.1416), (1.5, 4.0))],
-        DOOR_WALLS,
-        steps=170,
-        workspace=(0.0, 10.0, 0.0, 6.0),
-        route="on",
-    )
+    sc = _door_swap(170)
     jumps: list = []
     original = passage_steps.solo_step
 
@@ -275,13 +280,7 @@ def test_a_door_swap_of_two_different_robots_keeps_every_candidate_feasible(monk
     from drmpc.core import box
 
     small = replace(ROBOT, footprint=tuple(map(tuple, box(0.3, 0.2, (-0.1, 0.0)).vertices)), v_max=0.6)
-    sc = _scene(
-        [("a1", (1.5, 2.0, 0.0), (8.5, 4.0)), ("a2", (8.5, 2.0, 3.1416), (1.5, 4.0))],
-        DOOR_WALLS,
-        steps=200,
-        workspace=(0.0, 10.0, 0.0, 6.0),
-        route="on",
-    )
+    sc = _door_swap(200)
     sc = replace(sc, agents=(sc.agents[0], replace(sc.agents[1], robot=small)))
     jumps: list = []
     original = passage_steps.solo_step

@@ -106,13 +106,19 @@ def find_passage(
     return Passage(entry=P[k0].copy(), s_entry=float(S[k0]), s_q=float(S[k1]), q=P[k1].copy())
 
 
+def passage_box(p: AgentParams) -> float:
+    """Half the side of the box about q that a passage step's hold point is kept in: 2 beta + PASS_BOX (its
+    corners are sqrt 2 times that from q)."""
+    return 2.0 * float(p.beta) + PASS_BOX
+
+
 def solo_radius(p_i: AgentParams, p_j: AgentParams, dt: float, N: int, d_min: float) -> float:
     """How far apart (announced positions at stage 0) agent j must be from a solo agent i to update at the same
     step: the solo plan stays within N dt s_bar_i of i's position and its hold point within 2 beta_i + PASS_BOX
     of q, which is within N dt s_bar_i too; j's plan and hold point stay within N dt s_bar_j + Delta_j of its;
     D_ij and both hold radii on top keep every row of either from binding against the other."""
     reach = float(N) * float(dt) * (float(p_i.s_bar) + float(p_j.s_bar))
-    holds = 2.0 * float(p_i.beta) + PASS_BOX + hold_step(p_j)
+    holds = passage_box(p_i) + hold_step(p_j)
     return reach + hold_distance(p_i, p_j, d_min) + holds + float(p_i.s[-1]) + float(p_j.s[-1])
 
 

@@ -17,7 +17,6 @@ from ..exchange import AssumedPlan
 from .guess import track_path
 from .meeting import yield_point
 from .passage import (
-    PASS_BOX,
     PASS_COOLDOWN,
     PASS_NEAR,
     PASS_PAD,
@@ -26,6 +25,7 @@ from .passage import (
     WAY_PAD,
     find_passage,
     grants,
+    passage_box,
     solo_extra,
     solo_radius,
 )
@@ -148,7 +148,7 @@ def request(ag: Agent, plans: dict[str, AssumedPlan]) -> tuple[np.ndarray, bool]
         return None
     s_x, _ = route.project(ag.Xhat[0, :2])
     reach = PASS_REACH * ag.N * float(ag.scenario.dt) * float(ag.p.s_bar)
-    arrived = max(float(ag.hold_step), float(np.sqrt(2.0)) * (2.0 * float(ag.p.beta) + PASS_BOX))
+    arrived = max(float(ag.hold_step), float(np.sqrt(2.0)) * passage_box(ag.p))
     if found.s_q - s_x > reach or float(np.linalg.norm(found.q - ag.h)) <= arrived:
         return None  # out of reach, or already in q's passage box (jumped), or no farther than a step moves it
     way = route.points_at(np.linspace(max(0.0, min(s_x, found.s_entry)), found.s_q, 24))
@@ -215,7 +215,7 @@ def solo_step(ag: Agent, t: int, measured: np.ndarray, plans: dict[str, AssumedP
     measured = ag.unwrap(measured)
     ag.route_reference(t, measured, plans)  # the router keeps its own time; the cost tracks q this step
     ag.ref = np.asarray(q, float).copy()
-    half = 2.0 * float(ag.p.beta) + PASS_BOX
+    half = passage_box(ag.p)
     x0, x1, y0, y1 = ag.hold_box()
     box = (max(x0, q[0] - half), min(x1, q[0] + half), max(y0, q[1] - half), min(y1, q[1] + half))
     pairs = []

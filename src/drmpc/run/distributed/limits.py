@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...agents.passage import PASS_BOX
+from ...agents.passage import passage_box
 from ...core import stagewise
 from ...design import AgentParams, hold_step
 from ...exchange import AssumedPlan
@@ -52,7 +52,7 @@ class PlanLimits:
     hold_mode: bool = False  # its plans carry a hold point the receiver uses (and checks)
     gamma_p: float = 0.0  # one step's disturbance on the head point (a stop plan's held state vs the plan before)
     gamma_theta: float = 0.0  # and on the heading
-    passage_box: float = 0.0  # a passage step's hold point from the requested q: sqrt 2 (2 beta + PASS_BOX)
+    passage_box: float = 0.0  # how far a passage step's hold point lies from the requested q: sqrt 2 passage_box(p)
 
     @classmethod
     def of(cls, scenario: Scenario, p: AgentParams, steps: int | None = None) -> PlanLimits:
@@ -74,7 +74,7 @@ class PlanLimits:
             hold_mode=p.mode == "hold",
             gamma_p=float(scenario.disturbance.position),
             gamma_theta=float(scenario.disturbance.heading),
-            passage_box=float(np.sqrt(2.0)) * (2.0 * float(p.beta) + PASS_BOX),
+            passage_box=float(np.sqrt(2.0)) * passage_box(p),
         )
 
     def check(self, plan: AssumedPlan) -> tuple[str, str] | None:
